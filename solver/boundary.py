@@ -1,0 +1,128 @@
+r"""Boundary types of :math:`\tilde{\mathcal R}` from the contact states of support points.
+
+Or & Rimon (Corollary IV.3 and the discussion after it) name three kinds of boundary curve of a
+3-contact tame stance by the imminent motion:
+
+* type 1 -- one force zero, two non-zero (tipping about two contacts);
+* type 2 -- three non-zero forces, two on their cone boundaries (sliding at two, rolling about
+  the third);
+* type 3 -- three non-zero forces, all on their cone boundaries (sliding at all three).
+
+For *k* > 3 contacts the same types are read off the count of non-zero and sliding forces
+(section VI: boundary points have at most three non-zero critical forces); anything else
+(e.g. four contacts sliding at once) has no type.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from solver.socp import ContactState, SupportResult
+
+__all__ = ["boundary_type", "boundary_pieces"]
+
+
+def boundary_type(states: Sequence[ContactState]) -> int | None:
+    """The paper's boundary type for one support point's contact states, or ``None``.
+
+    Examples
+    --------
+    >>> L, S, T = ContactState.LIFTED, ContactState.SLIDING, ContactState.STICKING
+    >>> boundary_type([L, T, T]), boundary_type([S, S, T]), boundary_type([S, S, S]), boundary_type([L, L, T])
+    (1, 2, 3, None)
+    """
+    nonzero = sum(s is not ContactState.LIFTED for s in states)
+    sliding = sum(s is ContactState.SLIDING for s in states)
+    if nonzero == 2:
+        return 1
+    if nonzero == 3 and sliding == 2:
+        return 2
+    if nonzero == 3 and sliding == 3:
+        return 3
+    return None
+
+
+def _on_box_side(p: Any, q: Any, box: tuple[float, float, float, float], eps: float) -> bool:
+    xmin, ymin, xmax, ymax = box
+    return (
+        (abs(p[0] - xmin) <= eps and abs(q[0] - xmin) <= eps)
+        or (abs(p[0] - xmax) <= eps and abs(q[0] - xmax) <= eps)
+        or (abs(p[1] - ymin) <= eps and abs(q[1] - ymin) <= eps)
+        or (abs(p[1] - ymax) <= eps and abs(q[1] - ymax) <= eps)
+    )
+
+
+def boundary_pieces(
+    ring: Sequence[SupportResult],
+    exact: dict[int, SupportResult],
+    clip_box: tuple[float, float, float, float] | None,
+    scale: float,
+) -> list[dict[str, Any]]:
+    """Labelled pieces along the inner polygon, counter-clockwise.
+
+    Parameters
+    ----------
+    ring
+        Optimal support results in increasing direction angle (consecutive results are
+        consecutive boundary points).
+    exact
+        Position *i* -> the query whose support point fell on the edge ``ring[i] - ring[i+1]``:
+        that edge is a piece of the true boundary and the query's states label it.
+    clip_box
+        The clip box of an unbounded region; edges along it are labelled ``"clip"``.
+    scale
+        Length scale for coincidence tests (m).
+
+    Returns
+    -------
+    list of dict
+        ``{"type": 1 | 2 | 3 | "clip" | None, "contact_states": [...] | None, "points": [...],
+        "exact": bool}``. A sampled edge between two points of the same type and states takes
+        that label; an edge between points of different types (a corner transition) is ``None``.
+    """
+    eps = 1e-9 * scale
+    n = len(ring)
+    edges: list[tuple[Any, Any, bool, list[float], list[float]]] = []
+    for i in range(n):
+        a, b = ring[i], ring[(i + 1) % n]
+        pa, pb = a.point, b.point
+        assert pa is not None and pb is not None
+        if float(np.hypot(*(pb - pa))) <= eps:
+            continue
+        if clip_box is not None and _on_box_side(pa, pb, clip_box, 1e-9 * max(1.0, abs(clip_box[2] - clip_box[0]))):
+            label: tuple[Any, Any, bool] = ("clip", None, True)
+        elif i in exact:
+            r = exact[i]
+            label = (boundary_type(r.states), tuple(s.value for s in r.states), True)
+        else:
+            ta, tb = boundary_type(a.states), boundary_type(b.states)
+            if ta == tb and a.states == b.states:
+                label = (ta, tuple(s.value for s in a.states), False)
+            else:
+                label = (None, None, False)
+        edges.append((*label, [float(pa[0]), float(pa[1])], [float(pb[0]), float(pb[1])]))
+    pieces: list[dict[str, Any]] = []
+    for t, states, ex, pa, pb in edges:
+        if pieces and (pieces[-1]["type"], pieces[-1]["_states"], pieces[-1]["exact"]) == (t, states, ex) and (
+            np.hypot(pieces[-1]["points"][-1][0] - pa[0], pieces[-1]["points"][-1][1] - pa[1]) <= eps
+        ):
+            pieces[-1]["points"].append(pb)
+            continue
+        pieces.append({"type": t, "_states": states, "exact": ex, "points": [pa, pb]})
+    if len(pieces) > 1:
+        first, last = pieces[0], pieces[-1]
+        if (first["type"], first["_states"], first["exact"]) == (last["type"], last["_states"], last["exact"]):
+            last["points"].extend(first["points"][1:])
+            pieces.pop(0)
+    return [
+        {
+            "type": p["type"],
+            "contact_states": list(p["_states"]) if p["_states"] is not None else None,
+            "exact": p["exact"],
+            "points": [[float(f"{v:.12g}") for v in q] for q in p["points"]],
+        }
+        for p in pieces
+    ]

@@ -1,0 +1,523 @@
+r"""The feasible COM region :math:`\tilde{\mathcal R}` from adaptive support queries.
+
+:math:`\tilde{\mathcal R}` is convex (Proposition II.1), so it is pinned between the inner
+polygon (hull of support points) and the outer polygon (intersection of the supporting
+half-planes :math:`d \cdot \tilde x \le h(d)`). Between two queried directions the true
+boundary lies in the triangle of the two support points and the intersection of their
+supporting lines; its height is the *gap*. The adaptive loop queries the outward normal of the
+edge with the largest gap until every gap is at most the tolerance, so the reported
+``hausdorff_bound`` is a certificate: the Hausdorff distance between the inner and outer
+polygons, hence between the inner polygon and :math:`\tilde{\mathcal R}`.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solver.boundary import boundary_pieces, boundary_type
+from solver.errors import SolverFailure, StanceError
+from solver.socp import SupportResult, SupportSolver, SupportStatus
+from solver.stance import Stance
+
+__all__ = ["Region", "SocpRegion", "compute_region", "support_region", "canonical_polygon"]
+
+FloatArray = NDArray[np.float64]
+
+#: Directions of the first pass (radians); fixed so results are reproducible.
+INITIAL_DIRECTIONS = 8
+#: Clip box half-width for unbounded regions, in stance diameters around the contacts.
+CLIP_DIAMETERS = 10.0
+#: Upper bound on support queries for one region.
+MAX_SOLVES = 4000
+#: A query whose support point lies within this many stance scales of the edge it was aimed at
+#: confirms that edge as an exact boundary piece (well above Clarabel's ~1e-9 accuracy).
+EXACT_TOL = 1e-7
+METHODS = ("both", "socp", "analytic")
+
+
+def _r(v: float) -> float:
+    """Fixed float formatting for JSON: 12 significant digits."""
+    return float(f"{v:.12g}")
+
+
+def _pt(p: Any) -> list[float]:
+    return [_r(float(p[0])), _r(float(p[1]))]
+
+
+def canonical_polygon(points: FloatArray) -> FloatArray:
+    """Convex hull of points, counter-clockwise from the lexicographically smallest vertex.
+
+    Degenerate inputs give the extreme points: one point, or a segment's two end points.
+
+    Examples
+    --------
+    >>> canonical_polygon(np.array([[1.0, 1], [0, 0], [1, 0], [0, 1], [0.5, 0.5]])).tolist()
+    [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.asarray(points, dtype=np.float64)
+    pts = np.unique(pts, axis=0)
+    if len(pts) >= 3:
+        span = float(np.max(np.ptp(pts, axis=0)))
+        try:
+            hull = ConvexHull(pts)
+            if hull.volume > 1e-14 * span**2:
+                v = pts[hull.vertices]
+                start = int(np.lexsort((v[:, 1], v[:, 0]))[0])
+                return np.asarray(np.roll(v, -start, axis=0))
+        except QhullError:
+            pass
+    if len(pts) == 1:
+        return pts
+    d = pts - pts.mean(axis=0)
+    u = np.linalg.svd(d, full_matrices=False)[2][0]
+    proj = d @ u
+    ends = pts[[int(np.argmin(proj)), int(np.argmax(proj))]]
+    return np.asarray(ends[np.lexsort((ends[:, 1], ends[:, 0]))])
+
+
+def _width(poly: FloatArray) -> float:
+    """Minimum width of a convex polygon over its edge directions (0 for a point or segment)."""
+    if len(poly) < 3:
+        return 0.0
+    e = np.roll(poly, -1, axis=0) - poly
+    length = np.hypot(e[:, 0], e[:, 1])
+    keep = length > 0
+    e, length, base = e[keep], length[keep], poly[keep]
+    rel = poly[None, :, :] - base[:, None, :]
+    dist = np.abs(rel[:, :, 0] * e[:, None, 1] - rel[:, :, 1] * e[:, None, 0]) / length[:, None]
+    return float(dist.max(axis=1).min())
+
+
+@dataclass
+class SocpRegion:
+    """The region as computed by support queries (the ``socp`` block of :meth:`Region.to_dict`)."""
+
+    status: str
+    results: list[SupportResult] = field(default_factory=list)
+    exact: dict[int, SupportResult] = field(default_factory=dict)
+    polygon: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    outer_polygon: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    hausdorff_bound: float = math.nan
+    tolerance: float = math.nan
+    converged: bool = True
+    recession_directions: list[FloatArray] = field(default_factory=list)
+    clip_box: tuple[float, float, float, float] | None = None
+    solves: int = 0
+    seconds: float = 0.0
+
+    @property
+    def area(self) -> float:
+        """Area of the inner polygon (m^2)."""
+        p = self.polygon
+        if len(p) < 3:
+            return 0.0
+        x, y = p[:, 0], p[:, 1]
+        return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+    def halfplanes(self) -> list[list[float]]:
+        """Supporting half-planes ``[a, b, c]`` meaning ``a x + b y <= c``, by direction angle."""
+        return [
+            [_r(r.direction[0]), _r(r.direction[1]), _r(r.value)]
+            for r in self.results
+            if r.status is SupportStatus.OPTIMAL
+        ]
+
+    def to_dict(self, stance: Stance) -> dict[str, Any]:
+        """JSON of the SOCP region."""
+        out: dict[str, Any] = {"status": self.status}
+        if self.status in ("bounded", "unbounded", "degenerate"):
+            vertices = []
+            seen: list[FloatArray] = []
+            eps = 1e-9 * stance.scale
+            for r in self.results:
+                assert r.point is not None
+                if seen and np.linalg.norm(seen[-1] - r.point) <= eps:
+                    continue
+                seen.append(r.point)
+                f = r.forces
+                assert f is not None
+                vertices.append(
+                    {
+                        "point": _pt(r.point),
+                        "direction": _pt(r.direction),
+                        "forces": [[_r(v) for v in row] for row in f],
+                        "contact_states": [s.value for s in r.states],
+                        "type": boundary_type(r.states),
+                    }
+                )
+            out.update(
+                polygon=[_pt(p) for p in self.polygon],
+                outer_polygon=[_pt(p) for p in self.outer_polygon],
+                halfplanes=self.halfplanes(),
+                hausdorff_bound=_r(self.hausdorff_bound),
+                tolerance=_r(self.tolerance),
+                converged=self.converged,
+                area=_r(self.area),
+                boundary=boundary_pieces(self.results, self.exact, self.clip_box, stance.scale),
+                vertices=vertices,
+            )
+        if self.status == "unbounded":
+            out["recession_directions"] = [_pt(r) for r in self.recession_directions]
+            assert self.clip_box is not None
+            out["clip_box"] = [_r(v) for v in self.clip_box]
+        out["solves"] = self.solves
+        out["seconds"] = _r(self.seconds)
+        return out
+
+
+@dataclass
+class Region:
+    r"""The answer for one stance: status, dimension, classification and the computed regions.
+
+    Attributes
+    ----------
+    status
+        ``bounded``, ``empty``, ``unbounded`` or ``degenerate`` (no interior; see ``dimension``).
+    dimension
+        0, 1 or 2 (``None`` when empty).
+    stance
+        The stance.
+    socp
+        The support-query region, or ``None`` for ``method="analytic"``.
+    analytic, crosscheck
+        JSON blocks of the analytic method and the comparison, when computed.
+    """
+
+    status: str
+    dimension: int | None
+    stance: Stance
+    socp: SocpRegion | None
+    analytic: dict[str, Any] | None = None
+    crosscheck: dict[str, Any] | None = None
+    seconds: float = 0.0
+
+    @property
+    def polygon(self) -> FloatArray:
+        """The region's polygon (CCW, m): the SOCP inner polygon, else the analytic one."""
+        if self.socp is not None:
+            return self.socp.polygon
+        if self.analytic is not None and "polygon" in self.analytic:
+            return np.asarray(self.analytic["polygon"], dtype=np.float64).reshape(-1, 2)
+        return np.zeros((0, 2))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON that the CLI prints and the HTTP service returns."""
+        out: dict[str, Any] = {
+            "status": self.status,
+            "dimension": self.dimension,
+            "stance": self.stance.classification(),
+        }
+        if self.socp is not None:
+            out["socp"] = self.socp.to_dict(self.stance)
+        if self.analytic is not None:
+            out["analytic"] = self.analytic
+        if self.crosscheck is not None:
+            out["crosscheck"] = self.crosscheck
+        out["seconds"] = _r(self.seconds)
+        return out
+
+
+# ---------------------------------------------------------------------- adaptive loop
+def _angle(d: FloatArray) -> float:
+    return math.atan2(float(d[1]), float(d[0])) % (2 * math.pi)
+
+
+def _gap(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float]:
+    """Gap of the interval between nodes ``(angle, dx, dy, h, px, py)``, and the outer vertex.
+
+    The gap is the distance from the supporting lines' intersection to the segment between
+    the two support points: an upper bound on how far the true boundary can be from it.
+    """
+    ta, dax, day, ha, pax, pay = a
+    tb, dbx, dby, hb, pbx, pby = b
+    span = (tb - ta) % _TWO_PI
+    if span >= math.pi - 1e-12 or span == 0.0:
+        return math.inf, math.nan, math.nan
+    det = dax * dby - day * dbx
+    qx = (ha * dby - hb * day) / det
+    qy = (dax * hb - dbx * ha) / det
+    ex, ey = pbx - pax, pby - pay
+    ee = ex * ex + ey * ey
+    t = 0.0 if ee == 0.0 else min(1.0, max(0.0, ((qx - pax) * ex + (qy - pay) * ey) / ee))
+    return math.hypot(qx - pax - t * ex, qy - pay - t * ey), qx, qy
+
+
+_TWO_PI = 2 * math.pi
+
+
+def _node(r: SupportResult) -> tuple[float, ...]:
+    assert r.point is not None
+    d = r.direction
+    return (_angle(d), float(d[0]), float(d[1]), r.value, float(r.point[0]), float(r.point[1]))
+
+
+def _query_checked(solver: SupportSolver, direction: FloatArray) -> SupportResult:
+    """A query, retried at two slightly rotated directions if Clarabel fails."""
+    r = solver.query(direction)
+    for nudge in (1e-7, -1e-7):
+        if r.status is not SupportStatus.FAILED:
+            return r
+        c, s = math.cos(nudge), math.sin(nudge)
+        r = solver.query(np.array([c * direction[0] - s * direction[1], s * direction[0] + c * direction[1]]))
+    if r.status is SupportStatus.FAILED:
+        raise SolverFailure(
+            f"Clarabel failed on the support query in direction {direction.tolist()} after retries; "
+            "the stance may be badly conditioned (check for near-duplicate contacts or extreme mu)"
+        )
+    return r
+
+
+def _refine(
+    solver: SupportSolver, first: list[SupportResult], tol: float, max_solves: int
+) -> tuple[list[SupportResult], dict[int, SupportResult], float, FloatArray, bool]:
+    """Refine until every gap <= tol.
+
+    Returns the results in angle order, the exact intervals (position -> the query whose
+    supporting line carries that edge), the certified bound, the outer polygon's vertices
+    and whether the tolerance was reached.
+    """
+    res = sorted(first, key=lambda r: _angle(r.direction))
+    nodes = [_node(r) for r in res]
+    nxt = list(range(1, len(res))) + [0]
+    heap = [(-_gap(nodes[i], nodes[nxt[i]])[0], i, nxt[i]) for i in range(len(res))]
+    heapq.heapify(heap)
+    converged = True
+    while heap:
+        negg, a, b = heap[0]
+        if nxt[a] != b:
+            heapq.heappop(heap)
+            continue
+        if -negg <= tol:
+            break
+        if solver.solves >= max_solves:
+            converged = False
+            break
+        heapq.heappop(heap)
+        ta, _, _, _, pax, pay = nodes[a]
+        tb, _, _, _, pbx, pby = nodes[b]
+        span = (tb - ta) % _TWO_PI
+        theta = ta + span / 2
+        ex, ey = pbx - pax, pby - pay
+        if math.hypot(ex, ey) > 1e-12 * solver.scale:
+            cand = math.atan2(-ex, ey) % _TWO_PI  # outward normal of the CCW edge
+            if 1e-9 < (cand - ta) % _TWO_PI < span - 1e-9:
+                theta = cand
+        d = np.array([math.cos(theta), math.sin(theta)])
+        r = _query_checked(solver, d)
+        if r.status is not SupportStatus.OPTIMAL:  # boundedness was settled by the first pass
+            raise SolverFailure(f"support query in direction {d.tolist()} returned {r.status.value} during refinement")
+        m = len(res)
+        res.append(r)
+        nodes.append(_node(r))
+        nxt.append(b)
+        nxt[a] = m
+        heapq.heappush(heap, (-_gap(nodes[a], nodes[m])[0], a, m))
+        heapq.heappush(heap, (-_gap(nodes[m], nodes[b])[0], m, b))
+    order, i = [0], nxt[0]
+    while i != 0:
+        order.append(i)
+        i = nxt[i]
+    ring = [res[i] for i in order]
+    ring_nodes = [nodes[i] for i in order]
+    exact: dict[int, SupportResult] = {}
+    outer, bound = [], 0.0
+    etol = EXACT_TOL * solver.scale
+    for pos in range(len(ring)):
+        na, nb = ring_nodes[pos], ring_nodes[(pos + 1) % len(ring)]
+        g, qx, qy = _gap(na, nb)
+        if math.isfinite(qx):
+            outer.append((qx, qy))
+        # The edge lies on a supporting line when the other end point does: then it is boundary.
+        if na[3] - (na[1] * nb[4] + na[2] * nb[5]) <= etol:
+            exact[pos], g = ring[pos], 0.0
+        elif nb[3] - (nb[1] * na[4] + nb[2] * na[5]) <= etol:
+            exact[pos], g = ring[(pos + 1) % len(ring)], 0.0
+        bound = max(bound, g)
+    return ring, exact, bound, np.array(outer).reshape(-1, 2), converged
+
+
+def support_region(
+    stance: Stance, tolerance: float | None = None, directions: int | None = None, max_solves: int = MAX_SOLVES
+) -> SocpRegion:
+    """Compute :math:`\\tilde{\\mathcal R}` by support queries (the SOCP method).
+
+    Parameters
+    ----------
+    stance
+        The stance.
+    tolerance
+        Target Hausdorff bound in metres (default ``1e-4`` times the stance diameter).
+    directions
+        If given, query exactly this many uniform directions (no refinement); the bound is
+        then whatever those directions certify.
+    max_solves
+        Safety cap on the number of queries; if reached, ``converged`` is false.
+
+    Returns
+    -------
+    SocpRegion
+
+    Examples
+    --------
+    >>> st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, 0.5)
+    >>> reg = support_region(st)
+    >>> reg.status, round(reg.area, 6), reg.hausdorff_bound <= 1e-4
+    ('bounded', 0.5, True)
+    """
+    t0 = time.perf_counter()
+    tol = 1e-4 * stance.diameter if tolerance is None else float(tolerance)
+    if not tol > 0 or not math.isfinite(tol):
+        raise StanceError(f"tolerance must be a positive number of metres, got {tolerance}", "/tolerance")
+    n0 = INITIAL_DIRECTIONS if directions is None else int(directions)
+    if n0 < 3:
+        raise StanceError(f"directions must be at least 3, got {directions}", "/directions")
+    cap = max_solves if directions is None else n0
+    angles = 2 * math.pi * np.arange(n0) / n0
+    dirs = np.column_stack([np.cos(angles), np.sin(angles)])
+    solver = SupportSolver(stance)
+    first = [_query_checked(solver, dirs[0])]
+    if first[0].status is SupportStatus.INFEASIBLE:
+        return SocpRegion("empty", solves=solver.solves, tolerance=tol, seconds=time.perf_counter() - t0)
+    first += [_query_checked(solver, d) for d in dirs[1:]]
+    rays = [r.ray for r in first if r.status is SupportStatus.UNBOUNDED and r.ray is not None]
+    unbounded = any(r.status is SupportStatus.UNBOUNDED for r in first)
+    solves = 0
+    box = None
+    if unbounded:
+        solves = solver.solves
+        half = CLIP_DIAMETERS * stance.diameter
+        c = stance.centroid
+        box = (float(c[0] - half), float(c[1] - half), float(c[0] + half), float(c[1] + half))
+        solver = SupportSolver(stance, box=half)
+        first = [_query_checked(solver, d) for d in dirs]
+    ring, exact, bound, outer, converged = _refine(solver, first, tol, cap - solves if directions is None else 0)
+    polygon = canonical_polygon(np.array([r.point for r in ring]))
+    region = SocpRegion(
+        "unbounded" if unbounded else "bounded",
+        results=ring,
+        exact=exact,
+        polygon=polygon,
+        outer_polygon=canonical_polygon(outer) if len(outer) >= 3 else outer,
+        hausdorff_bound=bound,
+        tolerance=tol,
+        converged=converged and (directions is not None or bound <= tol),
+        recession_directions=_dedupe_rays(rays),
+        clip_box=box,
+        solves=solves + solver.solves,
+    )
+    if not unbounded and _width(polygon) <= tol:
+        region.status = "degenerate"
+    region.seconds = time.perf_counter() - t0
+    return region
+
+
+def _dedupe_rays(rays: list[FloatArray]) -> list[FloatArray]:
+    out: list[FloatArray] = []
+    for r in sorted(rays, key=_angle):
+        if not out or abs(((_angle(r) - _angle(out[-1]) + math.pi) % (2 * math.pi)) - math.pi) > 1e-6:
+            out.append(r)
+    return out
+
+
+def _dimension(socp: SocpRegion) -> int | None:
+    if socp.status == "empty":
+        return None
+    width = _width(socp.polygon)
+    if width > socp.tolerance:
+        return 2
+    p = socp.polygon
+    extent = float(np.max(np.linalg.norm(p - p[0], axis=1))) if len(p) else 0.0
+    return 1 if extent > socp.tolerance else 0
+
+
+def compute_region(
+    stance: Stance | Mapping[str, Any],
+    tolerance: float | None = None,
+    directions: int | None = None,
+    method: str | None = None,
+) -> Region:
+    """Compute the feasible COM region :math:`\\tilde{\\mathcal R}` of a stance.
+
+    Parameters
+    ----------
+    stance
+        A :class:`~solver.stance.Stance`, or the request's JSON object (its ``tolerance``,
+        ``directions`` and ``method`` are used when the arguments are not given).
+    tolerance
+        Target certified Hausdorff bound in metres (default ``1e-4`` x the stance diameter).
+    directions
+        Sample this many uniform directions instead of refining adaptively.
+    method
+        ``"both"`` (default where the analytic method applies), ``"socp"`` or ``"analytic"``.
+
+    Returns
+    -------
+    Region
+        Never ``None``: an empty, unbounded or degenerate region is a valid answer.
+
+    Raises
+    ------
+    StanceError
+        Invalid stance or options.
+    SolverFailure
+        Clarabel could not answer some direction even after a retry.
+
+    Examples
+    --------
+    >>> reg = compute_region({"contacts": [{"position": [x, y, 0.0], "normal": [0, 0, 1]}
+    ...                                    for x, y in [(0, 0), (1, 0), (0, 1)]], "mu": 0.5}, method="socp")
+    >>> reg.status, reg.dimension, reg.polygon.round(6).tolist()
+    ('bounded', 2, [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    """
+    t0 = time.perf_counter()
+    if not isinstance(stance, Stance):
+        if tolerance is None and stance.get("tolerance") is not None:
+            tolerance = stance["tolerance"]
+        if directions is None and stance.get("directions") is not None:
+            directions = stance["directions"]
+        if method is None and stance.get("method") is not None:
+            method = stance["method"]
+        stance = Stance.from_dict(stance)
+    if method is None:
+        method = "both"
+    if method not in METHODS:
+        raise StanceError(f"method must be one of {list(METHODS)}, got {method!r}", "/method")
+    if directions is not None and (isinstance(directions, bool) or not isinstance(directions, int)):
+        raise StanceError(f"directions must be an integer, got {directions!r}", "/directions")
+    if tolerance is not None and (isinstance(tolerance, bool) or not isinstance(tolerance, (int, float))):
+        raise StanceError(f"tolerance must be a number of metres, got {tolerance!r}", "/tolerance")
+    socp = None
+    if method in ("both", "socp"):
+        socp = support_region(stance, tolerance, directions)
+    analytic = crosscheck = None
+    if method in ("both", "analytic"):
+        analytic, crosscheck = _analytic_blocks(stance, socp, method)
+    if socp is not None:
+        status, dim = socp.status, _dimension(socp)
+    else:
+        assert analytic is not None
+        status = analytic.get("status", "not_applicable")
+        dim = 2 if status == "bounded" else None
+        if status == "not_applicable":
+            raise StanceError(f"the analytic method does not apply: {analytic.get('reason')}", "/method")
+    return Region(status, dim, stance, socp, analytic, crosscheck, time.perf_counter() - t0)
+
+
+def _analytic_blocks(
+    stance: Stance, socp: SocpRegion | None, method: str
+) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
+    try:
+        from solver import analytic as _analytic  # noqa: F401  (optional until it lands)
+    except ImportError:
+        return {"status": "not_applicable", "reason": "the analytic method is not available"}, None
+    return None, None

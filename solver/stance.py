@@ -1,0 +1,401 @@
+r"""The stance: frictional point contacts under gravity, validated once, and its classification.
+
+A stance is :math:`k \ge 1` point contacts :math:`x_i \in \mathbb{R}^3` with outward unit
+normals :math:`n_i` and friction coefficients :math:`\mu_i \ge 0`. The reaction force at
+contact *i* lies in the Coulomb cone (Or & Rimon, section II, eq. (2))
+
+.. math::
+
+    \mathcal{C}_i = \{ f : \| f - (f \cdot n_i) n_i \| \le \mu_i \, f \cdot n_i \}.
+
+Gravity is :math:`f_g = (0, 0, -w)` with the body weight *w* (default 1, so that forces come
+out as fractions of the weight).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import ConvexHull, QhullError
+
+from solver.errors import StanceError
+
+__all__ = [
+    "MAX_CONTACTS",
+    "MAX_COORDINATE",
+    "MAX_MU",
+    "MAX_WEIGHT",
+    "Stance",
+    "tangent_frames",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Largest number of contacts a stance may have.
+MAX_CONTACTS = 64
+#: Largest coordinate magnitude (m); beyond it double precision cannot resolve millimetres.
+MAX_COORDINATE = 1.0e6
+#: Largest friction coefficient; beyond it the cone is numerically a half-space.
+MAX_MU = 1.0e3
+#: Largest body weight (N).
+MAX_WEIGHT = 1.0e9
+#: Relative tolerance for geometric classification (collinearity, cone/plane tests).
+GEOMETRY_TOL = 1e-9
+
+_REQUEST_KEYS = {"contacts", "mu", "weight", "method", "tolerance", "directions", "com"}
+_CONTACT_KEYS = {"position", "normal", "mu"}
+
+
+def _finite_vector(value: Any, where: str, what: str) -> FloatArray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise StanceError(f"{where}: {what} must be 3 numbers, got {value!r}", where) from exc
+    if arr.shape != (3,):
+        raise StanceError(f"{where}: {what} must be 3 numbers [x, y, z], got shape {arr.shape}", where)
+    if not np.all(np.isfinite(arr)):
+        raise StanceError(f"{where}: {what} must be finite, got {arr.tolist()}", where)
+    return arr
+
+
+def _finite_scalar(value: Any, where: str, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise StanceError(f"{where}: {what} must be a number, got {value!r}", where)
+    v = float(value)
+    if not math.isfinite(v):
+        raise StanceError(f"{where}: {what} must be finite, got {v}", where)
+    return v
+
+
+def tangent_frames(normals: FloatArray) -> tuple[FloatArray, FloatArray]:
+    r"""Unit tangents :math:`s_i, t_i` such that :math:`(s_i, t_i, n_i)` is right-handed.
+
+    Parameters
+    ----------
+    normals
+        Unit normals, shape ``(k, 3)``.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(s, t)``, each of shape ``(k, 3)``; the choice is deterministic.
+
+    Examples
+    --------
+    >>> s, t = tangent_frames(np.array([[0.0, 0.0, 1.0]]))
+    >>> np.cross(s, t).round(12).tolist()
+    [[0.0, 0.0, 1.0]]
+    """
+    n = np.asarray(normals, dtype=np.float64)
+    ref = np.where((np.abs(n[:, 0]) < 0.9)[:, None], [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    s = ref - np.sum(ref * n, axis=1, keepdims=True) * n
+    s /= np.linalg.norm(s, axis=1, keepdims=True)
+    t = np.cross(n, s)
+    return s, t
+
+
+@dataclass(frozen=True, eq=False, init=False)
+class Stance:
+    r"""A validated stance of *k* frictional point contacts.
+
+    Parameters
+    ----------
+    positions
+        Contact points :math:`x_i` in metres, shape ``(k, 3)``.
+    normals
+        Outward contact normals, shape ``(k, 3)``; any non-zero length, stored normalised.
+    mu
+        Friction coefficients, shape ``(k,)`` or one number for all contacts.
+    weight
+        Body weight *w* > 0 (default 1: forces are fractions of the weight).
+
+    Raises
+    ------
+    StanceError
+        On non-finite numbers, zero normals, negative or huge mu, too many contacts, bad
+        shapes; the message names the contact and field.
+
+    Examples
+    --------
+    >>> st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, 0.5)
+    >>> st.k, st.quasi_flat, st.tame
+    (3, True, True)
+    """
+
+    positions: FloatArray
+    normals: FloatArray
+    mu: FloatArray
+    weight: float = 1.0
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def __init__(self, positions: Any, normals: Any, mu: Any = 0.5, weight: float = 1.0) -> None:
+        try:
+            pos = np.array(positions, dtype=np.float64)
+            nrm = np.array(normals, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise StanceError(f"positions and normals must be arrays of numbers: {exc}", "/contacts") from exc
+        if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] < 1:
+            raise StanceError(f"positions must have shape (k, 3) with k >= 1, got {pos.shape}", "/contacts")
+        k = pos.shape[0]
+        if k > MAX_CONTACTS:
+            raise StanceError(f"a stance has at most {MAX_CONTACTS} contacts, got {k}; split it", "/contacts")
+        if nrm.shape != pos.shape:
+            raise StanceError(f"normals must have shape {pos.shape}, got {nrm.shape}", "/contacts")
+        for i in range(k):
+            where = f"/contacts/{i}"
+            if not np.all(np.isfinite(pos[i])):
+                raise StanceError(f"contact {i}: position must be finite, got {pos[i].tolist()}", where + "/position")
+            if np.max(np.abs(pos[i])) > MAX_COORDINATE:
+                raise StanceError(
+                    f"contact {i}: position {pos[i].tolist()} exceeds {MAX_COORDINATE:g} m; use a local frame",
+                    where + "/position",
+                )
+            if not np.all(np.isfinite(nrm[i])):
+                raise StanceError(f"contact {i}: normal must be finite, got {nrm[i].tolist()}", where + "/normal")
+            length = float(np.linalg.norm(nrm[i]))
+            if not length > 1e-12 * max(1.0, float(np.max(np.abs(nrm[i])))) or length < 1e-300:
+                raise StanceError(f"contact {i}: normal {nrm[i].tolist()} has zero length", where + "/normal")
+            nrm[i] /= length
+        mu_arr = np.array(np.broadcast_to(np.asarray(mu, dtype=np.float64), (k,)))
+        for i in range(k):
+            m = float(mu_arr[i])
+            where = f"/contacts/{i}/mu"
+            if not math.isfinite(m):
+                raise StanceError(f"contact {i}: mu must be finite, got {m}", where)
+            if m < 0:
+                raise StanceError(f"contact {i}: mu must be >= 0, got {m}", where)
+            if m > MAX_MU:
+                raise StanceError(f"contact {i}: mu {m:g} exceeds {MAX_MU:g}", where)
+        w = _finite_scalar(weight, "/weight", "weight")
+        if not 0 < w <= MAX_WEIGHT:
+            raise StanceError(f"weight must be in (0, {MAX_WEIGHT:g}] N, got {w}", "/weight")
+        for arr in (pos, nrm, mu_arr):
+            arr.setflags(write=False)
+        object.__setattr__(self, "positions", pos)
+        object.__setattr__(self, "normals", nrm)
+        object.__setattr__(self, "mu", mu_arr)
+        object.__setattr__(self, "weight", w)
+        object.__setattr__(self, "_cache", {})
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Stance:
+        """Build a stance from the request's JSON object.
+
+        Parameters
+        ----------
+        data
+            ``{"contacts": [{"position": [x, y, z], "normal": [nx, ny, nz], "mu": m}, ...],
+            "mu": default, "weight": w}``; request options (``method``, ``tolerance``,
+            ``directions``, ``com``) are allowed and ignored here.
+
+        Returns
+        -------
+        Stance
+
+        Raises
+        ------
+        StanceError
+            On unknown keys, missing fields or invalid values.
+
+        Examples
+        --------
+        >>> Stance.from_dict({"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 2]}]}).normals.tolist()
+        [[0.0, 0.0, 1.0]]
+        """
+        if not isinstance(data, Mapping):
+            raise StanceError(f"a stance must be a JSON object, got {type(data).__name__}", "")
+        unknown = set(data) - _REQUEST_KEYS
+        if unknown:
+            raise StanceError(f"unknown field(s) {sorted(unknown)}; allowed: {sorted(_REQUEST_KEYS)}", f"/{sorted(unknown)[0]}")
+        contacts = data.get("contacts")
+        if not isinstance(contacts, list) or not contacts:
+            raise StanceError("'contacts' must be a non-empty list of contacts", "/contacts")
+        if len(contacts) > MAX_CONTACTS:
+            raise StanceError(f"a stance has at most {MAX_CONTACTS} contacts, got {len(contacts)}", "/contacts")
+        default_mu = _finite_scalar(data.get("mu", 0.5), "/mu", "mu")
+        if default_mu < 0:
+            raise StanceError(f"mu must be >= 0, got {default_mu}", "/mu")
+        pos, nrm, mus = [], [], []
+        for i, c in enumerate(contacts):
+            where = f"/contacts/{i}"
+            if not isinstance(c, Mapping):
+                raise StanceError(f"contact {i} must be an object with position and normal", where)
+            extra = set(c) - _CONTACT_KEYS
+            if extra:
+                raise StanceError(f"contact {i}: unknown field(s) {sorted(extra)}", f"{where}/{sorted(extra)[0]}")
+            for key in ("position", "normal"):
+                if key not in c:
+                    raise StanceError(f"contact {i}: missing '{key}'", f"{where}/{key}")
+            pos.append(_finite_vector(c["position"], f"{where}/position", f"contact {i}: position"))
+            nrm.append(_finite_vector(c["normal"], f"{where}/normal", f"contact {i}: normal"))
+            mus.append(_finite_scalar(c["mu"], f"{where}/mu", f"contact {i}: mu") if c.get("mu") is not None else default_mu)
+        return cls(pos, nrm, mus, data.get("weight", 1.0) if data.get("weight") is not None else 1.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The stance as the request's JSON object (round-trips through :meth:`from_dict`)."""
+        return {
+            "contacts": [
+                {"position": p.tolist(), "normal": n.tolist(), "mu": float(m)}
+                for p, n, m in zip(self.positions, self.normals, self.mu, strict=True)
+            ],
+            "weight": self.weight,
+        }
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def k(self) -> int:
+        """Number of contacts."""
+        return int(self.positions.shape[0])
+
+    @property
+    def tangents(self) -> tuple[FloatArray, FloatArray]:
+        """Unit tangents ``(s, t)`` of each contact, see :func:`tangent_frames`."""
+        if "tangents" not in self._cache:
+            self._cache["tangents"] = tangent_frames(self.normals)
+        result: tuple[FloatArray, FloatArray] = self._cache["tangents"]
+        return result
+
+    @property
+    def centroid(self) -> FloatArray:
+        """Mean of the contact points (m)."""
+        return np.asarray(self.positions.mean(axis=0))
+
+    @property
+    def scale(self) -> float:
+        """Spread of the contacts: the largest distance from the centroid (1 if all coincide)."""
+        r = float(np.max(np.linalg.norm(self.positions - self.centroid, axis=1)))
+        return r if r > 1e-9 * max(1.0, float(np.max(np.abs(self.positions)))) else 1.0
+
+    @property
+    def diameter(self) -> float:
+        """Largest horizontal distance between two contacts, or :attr:`scale` when that is 0."""
+        p = self.positions[:, :2]
+        d = float(np.max(np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)))
+        return d if d > 0 else self.scale
+
+    def normalised(self) -> FloatArray:
+        r"""Contact points in the solver frame :math:`(x_i - \bar x) / L` (centroid, :attr:`scale`)."""
+        return np.asarray((self.positions - self.centroid) / self.scale)
+
+    # ------------------------------------------------------------------ classification
+    @property
+    def quasi_flat_contacts(self) -> NDArray[np.bool_]:
+        r"""Contact *i* is quasi-flat when :math:`e = (0,0,1) \in \mathcal{C}_i` (section III):
+        :math:`n_{i,z} \ge 1/\sqrt{1+\mu_i^2}`."""
+        return np.asarray(self.normals[:, 2] >= 1.0 / np.sqrt(1.0 + self.mu**2) - GEOMETRY_TOL)
+
+    @property
+    def quasi_flat(self) -> bool:
+        """All contacts quasi-flat (section III)."""
+        return bool(np.all(self.quasi_flat_contacts))
+
+    @property
+    def base_plane(self) -> tuple[FloatArray, FloatArray] | None:
+        r"""For *k* = 3: ``(point, n_o)``, the plane through the contacts with
+        :math:`e \cdot n_o \ge 0` (section III); ``None`` if the contacts are collinear or k != 3."""
+        if self.k != 3:
+            return None
+        x = self.positions
+        n = np.cross(x[1] - x[0], x[2] - x[0])
+        length = float(np.linalg.norm(n))
+        if length <= GEOMETRY_TOL * self.scale**2:
+            return None
+        n = n / length
+        if n[2] < 0:
+            n = -n
+        return self.centroid, n
+
+    def _cone_strictly_positive(self, i: int, w: FloatArray) -> bool:
+        r"""Every non-zero :math:`f \in \mathcal{C}_i` has :math:`f \cdot w > 0`."""
+        wn = w / np.linalg.norm(w)
+        return bool(self.normals[i] @ wn > self.mu[i] / math.sqrt(1.0 + self.mu[i] ** 2) + GEOMETRY_TOL)
+
+    @property
+    def tame(self) -> bool:
+        r"""Tameness (section III for *k* = 3, its generalisation of section VI for *k* > 3).
+
+        For every edge :math:`\tilde x_i - \tilde x_j` of the support polygon, every contact off
+        the line :math:`x_i x_j` must produce torques about that line of one sign only, the sign of
+        an upward force inside the polygon. For *k* = 3 this is the paper's condition
+        :math:`e \cdot n_o > 0` and :math:`f \cdot n_o > 0` for all :math:`f \in \mathcal{C}_i`.
+        Stances whose support polygon has no interior are not tame.
+        """
+        if "tame" not in self._cache:
+            self._cache["tame"] = self._compute_tame()
+        result: bool = self._cache["tame"]
+        return result
+
+    def _compute_tame(self) -> bool:
+        hull = self._hull_indices()
+        if hull is None:
+            return False
+        x = self.positions
+        inside = self.positions[hull, :2].mean(axis=0)
+        e = np.array([0.0, 0.0, 1.0])
+        for a, b in zip(hull, np.roll(hull, -1), strict=True):
+            axis = x[b] - x[a]
+            # Sign of the torque of an upward force inside the polygon about the edge.
+            h = np.array([inside[0], inside[1], x[a, 2]]) - x[a]
+            sigma = float(np.sign(axis @ np.cross(h, e)))
+            if sigma == 0:
+                return False
+            for m in range(self.k):
+                w = np.cross(axis, x[m] - x[a])
+                if np.linalg.norm(w) <= GEOMETRY_TOL * self.scale**2:
+                    continue  # on the edge's line: no torque about it
+                if not self._cone_strictly_positive(m, sigma * w):
+                    return False
+        return True
+
+    def _hull_indices(self) -> NDArray[np.intp] | None:
+        """Indices of the support polygon's vertices, counter-clockwise; None if it has no interior."""
+        if self.k < 3:
+            return None
+        p = (self.positions[:, :2] - self.centroid[:2]) / self.scale
+        try:
+            hull = ConvexHull(p)
+        except QhullError:
+            return None
+        if hull.volume <= GEOMETRY_TOL:  # 2-D hull: .volume is the area
+            return None
+        return np.asarray(hull.vertices, dtype=np.intp)
+
+    @property
+    def support_polygon(self) -> FloatArray:
+        r"""The support polygon :math:`\tilde\Pi`: hull of the projected contacts, CCW, shape ``(m, 2)``.
+
+        With fewer than three non-collinear projections it is the extreme points (a point or
+        a segment's two end points).
+        """
+        idx = self._hull_indices()
+        p = self.positions[:, :2]
+        if idx is not None:
+            return np.asarray(p[idx])
+        d = p - p.mean(axis=0)
+        if np.max(np.abs(d)) <= 1e-12 * max(1.0, float(np.max(np.abs(p)))):
+            return np.asarray(p[:1])
+        u = np.linalg.svd(d, full_matrices=False)[2][0]
+        proj = d @ u
+        return np.asarray(p[[int(np.argmin(proj)), int(np.argmax(proj))]])
+
+    def classification(self) -> dict[str, Any]:
+        """The stance's classification as JSON (the ``stance`` field of a region)."""
+        plane = self.base_plane
+        return {
+            "contacts": self.k,
+            "weight": self.weight,
+            "quasi_flat": self.quasi_flat,
+            "quasi_flat_contacts": [bool(v) for v in self.quasi_flat_contacts],
+            "tame": self.tame,
+            "base_plane": None
+            if plane is None
+            else {"point": [float(v) for v in plane[0]], "normal": [float(v) for v in plane[1]]},
+            "support_polygon": [[float(a), float(b)] for a, b in self.support_polygon],
+            "diameter": self.diameter,
+        }
