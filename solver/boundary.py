@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from solver.socp import ContactState, SupportResult
+from solver.util import round_sig
 
 __all__ = ["boundary_type", "boundary_pieces"]
 
@@ -60,6 +61,7 @@ def boundary_pieces(
     exact: dict[int, SupportResult],
     clip_box: tuple[float, float, float, float] | None,
     scale: float,
+    min_length: float = 0.0,
 ) -> list[dict[str, Any]]:
     """Labelled pieces along the inner polygon, counter-clockwise.
 
@@ -75,16 +77,23 @@ def boundary_pieces(
         The clip box of an unbounded region; edges along it are labelled ``"clip"``.
     scale
         Length scale for coincidence tests (m).
+    min_length
+        Untyped edges shorter than this (corner slivers within the tolerance, where the
+        interior-point answer at a vertex is only accurate to about the square root of its
+        tolerance along the face) join the piece before them instead of standing alone.
 
     Returns
     -------
     list of dict
         ``{"type": 1 | 2 | 3 | "clip" | None, "contact_states": [...] | None, "points": [...],
         "exact": bool}``. A sampled edge between two points of the same type and states takes
-        that label; an edge between points of different types (a corner transition) is ``None``.
+        that label, so does an edge from a corner point (no type) to a typed point; an edge
+        between points of two different types (a transition inside the tolerance) is ``None``.
     """
-    eps = 1e-9 * scale
+    eps = 1e-7 * scale
     n = len(ring)
+    types = [boundary_type(r.states) for r in ring]
+    names = [tuple(s.value for s in r.states) for r in ring]
     edges: list[tuple[Any, Any, bool, list[float], list[float]]] = []
     for i in range(n):
         a, b = ring[i], ring[(i + 1) % n]
@@ -98,19 +107,36 @@ def boundary_pieces(
             r = exact[i]
             label = (boundary_type(r.states), tuple(s.value for s in r.states), True)
         else:
-            ta, tb = boundary_type(a.states), boundary_type(b.states)
-            if ta == tb and a.states == b.states:
-                label = (ta, tuple(s.value for s in a.states), False)
+            j = (i + 1) % n
+            ta, tb = types[i], types[j]
+            if ta == tb and names[i] == names[j]:
+                label = (ta, names[i], False)
+            elif ta is None and tb is not None:  # from a corner: the chord follows the curve it meets
+                label = (tb, names[j], False)
+            elif tb is None and ta is not None:
+                label = (ta, names[i], False)
             else:
                 label = (None, None, False)
         edges.append((*label, [float(pa[0]), float(pa[1])], [float(pb[0]), float(pb[1])]))
     pieces: list[dict[str, Any]] = []
+    carry: list[float] | None = None
     for t, states, ex, pa, pb in edges:
+        short = t is None and float(np.hypot(pb[0] - pa[0], pb[1] - pa[1])) <= min_length
+        if short:
+            if pieces:
+                pieces[-1]["points"].append(pb)
+            elif carry is None:
+                carry = pa
+            continue
+        if carry is not None:
+            pa, carry = carry, None
         if pieces and (pieces[-1]["type"], pieces[-1]["_states"], pieces[-1]["exact"]) == (t, states, ex) and (
-            np.hypot(pieces[-1]["points"][-1][0] - pa[0], pieces[-1]["points"][-1][1] - pa[1]) <= eps
+            np.hypot(pieces[-1]["points"][-1][0] - pa[0], pieces[-1]["points"][-1][1] - pa[1]) <= max(eps, min_length)
         ):
             pieces[-1]["points"].append(pb)
             continue
+        if pieces and pieces[-1]["points"][-1] != pa:
+            pa = pieces[-1]["points"][-1]  # keep the chain connected across absorbed slivers
         pieces.append({"type": t, "_states": states, "exact": ex, "points": [pa, pb]})
     if len(pieces) > 1:
         first, last = pieces[0], pieces[-1]
@@ -122,7 +148,7 @@ def boundary_pieces(
             "type": p["type"],
             "contact_states": list(p["_states"]) if p["_states"] is not None else None,
             "exact": p["exact"],
-            "points": [[float(f"{v:.12g}") for v in q] for q in p["points"]],
+            "points": round_sig(p["points"]),
         }
         for p in pieces
     ]

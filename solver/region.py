@@ -26,6 +26,7 @@ from solver.boundary import boundary_pieces, boundary_type
 from solver.errors import SolverFailure, StanceError
 from solver.socp import SupportResult, SupportSolver, SupportStatus
 from solver.stance import Stance
+from solver.util import _r, round_sig
 
 __all__ = ["Region", "SocpRegion", "compute_region", "support_region", "canonical_polygon"]
 
@@ -41,11 +42,6 @@ MAX_SOLVES = 4000
 #: confirms that edge as an exact boundary piece (well above Clarabel's ~1e-9 accuracy).
 EXACT_TOL = 1e-7
 METHODS = ("both", "socp", "analytic")
-
-
-def _r(v: float) -> float:
-    """Fixed float formatting for JSON: 12 significant digits."""
-    return float(f"{v:.12g}")
 
 
 def _pt(p: Any) -> list[float]:
@@ -71,9 +67,7 @@ def canonical_polygon(points: FloatArray) -> FloatArray:
         try:
             hull = ConvexHull(pts)
             if hull.volume > 1e-14 * span**2:
-                v = pts[hull.vertices]
-                start = int(np.lexsort((v[:, 1], v[:, 0]))[0])
-                return np.asarray(np.roll(v, -start, axis=0))
+                return _start_lexicographic(pts[hull.vertices], 1e-12 * max(span, 1e-300))
         except QhullError:
             pass
     if len(pts) == 1:
@@ -83,6 +77,39 @@ def canonical_polygon(points: FloatArray) -> FloatArray:
     proj = d @ u
     ends = pts[[int(np.argmin(proj)), int(np.argmax(proj))]]
     return np.asarray(ends[np.lexsort((ends[:, 1], ends[:, 0]))])
+
+
+def _ring_polygon(points: FloatArray, eps: float) -> FloatArray:
+    """Support points in direction order are already a convex CCW ring: drop repeats, rotate.
+
+    Falls back to :func:`canonical_polygon` when fewer than three distinct points remain.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(p) == 0:
+        return p
+    step = np.abs(np.roll(p, -1, axis=0) - p).sum(axis=1)
+    p = p[step > eps] if np.any(step > eps) else p[:1]
+    while len(p) >= 3:  # drop points on the segment between their neighbours
+        prev, nxt = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
+        e = nxt - prev
+        rel = p - prev
+        cross = np.abs(e[:, 0] * rel[:, 1] - e[:, 1] * rel[:, 0])
+        ee = np.einsum("ij,ij->i", e, e)
+        along = np.einsum("ij,ij->i", rel, e)
+        flat = (cross <= eps * np.sqrt(ee)) & (along > 0) & (along < ee)
+        if not flat.any():
+            break
+        p = np.delete(p, int(np.argmax(flat)), axis=0)
+    if len(p) < 3:
+        return canonical_polygon(p)
+    return _start_lexicographic(p, eps)
+
+
+def _start_lexicographic(p: FloatArray, eps: float) -> FloatArray:
+    """Rotate a ring to start at its lexicographically smallest vertex, ties within eps."""
+    key_x = np.round(p[:, 0] / eps) if eps > 0 else p[:, 0]
+    start = int(np.lexsort((p[:, 1], key_x))[0])
+    return np.asarray(np.roll(p, -start, axis=0))
 
 
 def _width(poly: FloatArray) -> float:
@@ -126,44 +153,43 @@ class SocpRegion:
 
     def halfplanes(self) -> list[list[float]]:
         """Supporting half-planes ``[a, b, c]`` meaning ``a x + b y <= c``, by direction angle."""
-        return [
-            [_r(r.direction[0]), _r(r.direction[1]), _r(r.value)]
-            for r in self.results
-            if r.status is SupportStatus.OPTIMAL
-        ]
+        rows = [(r.direction[0], r.direction[1], r.value) for r in self.results if r.status is SupportStatus.OPTIMAL]
+        result: list[list[float]] = round_sig(np.array(rows).reshape(-1, 3))
+        return result
 
     def to_dict(self, stance: Stance) -> dict[str, Any]:
         """JSON of the SOCP region."""
         out: dict[str, Any] = {"status": self.status}
         if self.status in ("bounded", "unbounded", "degenerate"):
-            vertices = []
-            seen: list[FloatArray] = []
-            eps = 1e-9 * stance.scale
+            keep: list[SupportResult] = []
+            eps = EXACT_TOL * stance.scale
             for r in self.results:
                 assert r.point is not None
-                if seen and np.linalg.norm(seen[-1] - r.point) <= eps:
+                if keep and abs(keep[-1].point[0] - r.point[0]) + abs(keep[-1].point[1] - r.point[1]) <= eps:  # type: ignore[index]
                     continue
-                seen.append(r.point)
-                f = r.forces
-                assert f is not None
-                vertices.append(
-                    {
-                        "point": _pt(r.point),
-                        "direction": _pt(r.direction),
-                        "forces": [[_r(v) for v in row] for row in f],
-                        "contact_states": [s.value for s in r.states],
-                        "type": boundary_type(r.states),
-                    }
-                )
+                keep.append(r)
+            points = round_sig([r.point for r in keep])
+            dirs = round_sig([r.direction for r in keep])
+            forces = round_sig([r.forces for r in keep])
+            vertices = [
+                {
+                    "point": p,
+                    "direction": d,
+                    "forces": f,
+                    "contact_states": [s.value for s in r.states],
+                    "type": boundary_type(r.states),
+                }
+                for p, d, f, r in zip(points, dirs, forces, keep, strict=True)
+            ]
             out.update(
-                polygon=[_pt(p) for p in self.polygon],
-                outer_polygon=[_pt(p) for p in self.outer_polygon],
+                polygon=round_sig(self.polygon.reshape(-1, 2)),
+                outer_polygon=round_sig(self.outer_polygon.reshape(-1, 2)),
                 halfplanes=self.halfplanes(),
                 hausdorff_bound=_r(self.hausdorff_bound),
                 tolerance=_r(self.tolerance),
                 converged=self.converged,
                 area=_r(self.area),
-                boundary=boundary_pieces(self.results, self.exact, self.clip_box, stance.scale),
+                boundary=boundary_pieces(self.results, self.exact, self.clip_box, stance.scale, self.tolerance),
                 vertices=vertices,
             )
         if self.status == "unbounded":
@@ -401,22 +427,30 @@ def support_region(
         solver = SupportSolver(stance, box=half)
         first = [_query_checked(solver, d) for d in dirs]
     ring, exact, bound, outer, converged = _refine(solver, first, tol, cap - solves if directions is None else 0)
-    polygon = canonical_polygon(np.array([r.point for r in ring]))
+    eps = EXACT_TOL * stance.scale
+    polygon = _ring_polygon(np.array([r.point for r in ring]), eps)
     region = SocpRegion(
         "unbounded" if unbounded else "bounded",
         results=ring,
         exact=exact,
         polygon=polygon,
-        outer_polygon=canonical_polygon(outer) if len(outer) >= 3 else outer,
+        outer_polygon=_ring_polygon(outer, eps),
         hausdorff_bound=bound,
         tolerance=tol,
-        converged=converged and (directions is not None or bound <= tol),
+        converged=bound <= tol,
         recession_directions=_dedupe_rays(rays),
         clip_box=box,
         solves=solves + solver.solves,
     )
     if not unbounded and _width(polygon) <= tol:
+        # No interior at this tolerance: report the point or the segment, not a sliver.
         region.status = "degenerate"
+        ends = canonical_polygon(polygon)
+        if len(ends) > 2:
+            ends = canonical_polygon(ends[[0, int(np.argmax(np.linalg.norm(ends - ends[0], axis=1)))]])
+        if len(ends) == 2 and np.linalg.norm(ends[1] - ends[0]) <= tol:
+            ends = ends.mean(axis=0, keepdims=True)
+        region.polygon = np.asarray(ends)
     region.seconds = time.perf_counter() - t0
     return region
 

@@ -1,0 +1,41 @@
+"""``POST /v1/equilibrium``: does the body balance with its COM here, and how far from the edge."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Body
+from fastapi.responses import Response
+
+from app.deps import ServiceDep
+from app.routers.common import problem_responses
+from app.schemas import PAPER_STANCE, EquilibriumRequest, EquilibriumResponse
+from app.service import dumps
+
+router = APIRouter(prefix="/v1", tags=["equilibrium"])
+
+_EXAMPLES: dict[str, Any] = {
+    "paper": {
+        "summary": "The paper's stance with the COM above the centroid of the contacts",
+        "value": {**PAPER_STANCE, "com": [0.08, 0.04]},
+    }
+}
+
+
+@router.post(
+    "/equilibrium",
+    summary="Equilibrium test at a centre-of-mass position",
+    response_model=EquilibriumResponse,
+    responses=problem_responses(400, 413, 422, 503, 504),
+)
+async def post_equilibrium(
+    body: Annotated[EquilibriumRequest, Body(openapi_examples=_EXAMPLES)], service: ServiceDep
+) -> Response:
+    """Whether contact forces in the friction cones balance gravity with the COM at ``com`` (one conic solve; the forces are one such set), and the signed distance from ``com`` to the region's boundary.
+
+    The margin comes from the stance's SOCP region (cached per process): it is the signed
+    distance to the inner polygon, and the true boundary lies within ``margin_bound`` of it.
+    So ``margin > 0`` implies ``holds`` and ``margin < -margin_bound`` implies not.
+    """
+    out = await service.run(service.equilibrium, body.model_dump(exclude_none=True))
+    return Response(dumps(out), media_type="application/json")

@@ -1,0 +1,324 @@
+"""The SOCP region: closed forms, invariances, monotonicity, Theorem 1, certificates, statuses."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import Point, Polygon
+
+from solver import Stance, compute_region, support_region
+from solver.boundary import boundary_type
+from solver.socp import SupportSolver, SupportStatus
+from tests.stances import PAPER, check_certificate, random_stance
+
+
+def poly(points):
+    p = np.asarray(points, dtype=float)
+    return Polygon(p) if len(p) >= 3 else shapely.geometry.LineString(p) if len(p) == 2 else Point(p[0])
+
+
+def region(data, **kw):
+    return compute_region(data, method="socp", **kw)
+
+
+def flat_triangle(offset=(0.0, 0.0), height=0.0, mu=0.5):
+    tri = np.array([[0.0, 0.0], [0.4, 0.05], [0.1, 0.3]]) + np.asarray(offset)
+    return {"contacts": [{"position": [x, y, height], "normal": [0, 0, 1]} for x, y in tri], "mu": mu}, tri
+
+
+# ---------------------------------------------------------------- closed forms
+@pytest.mark.parametrize("offset, height", [((0, 0), 0.0), ((1000.0, -2500.0), 30.0), ((-3.2, 7.7), -1.5)])
+def test_flat_ground_region_is_the_triangle(offset, height):
+    data, tri = flat_triangle(offset, height)
+    reg = region(data)
+    assert reg.status == "bounded" and reg.dimension == 2
+    got = poly(reg.polygon)
+    truth = Polygon(tri)
+    bound = reg.socp.hausdorff_bound
+    assert shapely.hausdorff_distance(got, truth) <= bound + 1e-7
+    assert got.area == pytest.approx(truth.area, rel=1e-6)
+    # The reported vertices are the contacts, in canonical order from the smallest.
+    np.testing.assert_allclose(reg.polygon, tri[[0, 1, 2]], atol=1e-6)
+    # Only type 1 on flat ground: every edge is tipping about two contacts.
+    types = {p["type"] for p in reg.to_dict()["socp"]["boundary"]}
+    assert types == {1}
+
+
+def test_com_mapping_sign_off_origin():
+    # One vertical contact far from the origin: R~ is exactly its projection, not its mirror.
+    reg = region({"contacts": [{"position": [3.0, -2.0, 1.0], "normal": [0, 0, 1]}]})
+    assert reg.status == "degenerate" and reg.dimension == 0
+    np.testing.assert_allclose(reg.polygon, [[3.0, -2.0]], atol=1e-7)
+    r = SupportSolver(Stance.from_dict({"contacts": [{"position": [3.0, -2.0, 1.0], "normal": [0, 0, 1]}]})).query(
+        np.array([1.0, 0.0])
+    )
+    np.testing.assert_allclose(r.forces, [[0, 0, 1.0]], atol=1e-7)
+
+
+def test_two_contacts_give_the_segment():
+    data = {"contacts": [{"position": [1, 1, 0], "normal": [0, 0, 1]}, {"position": [3, 2, 0.5], "normal": [0, 0, 1]}]}
+    reg = region(data)
+    assert reg.status == "degenerate" and reg.dimension == 1
+    np.testing.assert_allclose(reg.polygon, [[1, 1], [3, 2]], atol=1e-6)
+
+
+def test_corner_foot_two_normals_at_one_point():
+    data = {"contacts": [{"position": [0.2, 0.1, 0], "normal": [1, 0, 1]}, {"position": [0.2, 0.1, 0], "normal": [-1, 0, 1]}],
+            "mu": 0.05}
+    reg = region(data)
+    assert reg.status == "degenerate" and reg.dimension == 0
+    np.testing.assert_allclose(reg.polygon, [[0.2, 0.1]], atol=1e-6)
+
+
+def test_single_steep_contact_is_empty():
+    reg = region({"contacts": [{"position": [0, 0, 0], "normal": [1, 0, 0.5]}], "mu": 0.3})
+    assert reg.status == "empty" and reg.dimension is None
+    out = reg.to_dict()
+    assert out["socp"]["status"] == "empty" and "polygon" not in out["socp"]
+
+
+def test_tame_stance_can_be_empty():
+    # Every cone leans towards +x: no combination of the forces is vertical.
+    data = {"contacts": [{"position": p, "normal": [1, 0, 0.3]} for p in ([0, 0, 0], [1, 0, 0], [0.5, 1, 0])], "mu": 0.1}
+    assert Stance.from_dict(data).tame
+    assert region(data).status == "empty"
+
+
+def test_frictionless_flat_ground_is_still_the_triangle():
+    data, tri = flat_triangle(mu=0.0)
+    reg = region(data)
+    assert reg.status == "bounded"
+    assert shapely.hausdorff_distance(poly(reg.polygon), Polygon(tri)) <= reg.socp.hausdorff_bound + 1e-7
+    for v in reg.to_dict()["socp"]["vertices"]:
+        assert all(s in ("lifted", "sliding") for s in v["contact_states"])  # mu = 0: no sticking
+
+
+def test_frictionless_tilted_contacts():
+    # With mu = 0 each force is along its normal; the cvxpy model must agree on the answer.
+    from solver.reference import support_reference
+
+    data = {"contacts": [{"position": p, "normal": n} for p, n in
+                         [([0, 0, 0], [0.1, 0, 1]), ([1, 0, 0], [-0.1, 0, 1]), ([0, 1, 0], [0, -0.1, 1])]], "mu": 0.0}
+    st = Stance.from_dict(data)
+    solver = SupportSolver(st)
+    for th in np.linspace(0, 2 * np.pi, 7, endpoint=False):
+        d = np.array([np.cos(th), np.sin(th)])
+        a, b = solver.query(d), support_reference(st, d)
+        assert a.status is SupportStatus.OPTIMAL and b["status"] == "optimal"
+        assert a.value == pytest.approx(b["value"], abs=1e-6)
+
+
+def chimney():
+    return {"contacts": [
+        {"position": [-0.5, -0.3, 0.0], "normal": [1, 0, 0]}, {"position": [-0.5, 0.3, 0.0], "normal": [1, 0, 0]},
+        {"position": [0.5, -0.3, 0.4], "normal": [-1, 0, 0]}, {"position": [0.5, 0.3, 0.4], "normal": [-1, 0, 0]},
+    ], "mu": 1.0}
+
+
+def test_chimney_is_unbounded_with_recession_rays_and_clip_edges():
+    reg = region(chimney())
+    out = reg.to_dict()
+    assert out["status"] == "unbounded" and reg.dimension == 2
+    s = out["socp"]
+    assert s["recession_directions"]
+    xmin, ymin, xmax, ymax = s["clip_box"]
+    st = Stance.from_dict(chimney())
+    assert xmax - xmin == pytest.approx(20 * st.diameter)
+    assert any(p["type"] == "clip" for p in s["boundary"])
+    # A recession ray r is a certificate: from any feasible COM, COM + t r is feasible.
+    base = np.asarray(s["vertices"][0]["point"])
+    for r in s["recession_directions"][:3]:
+        far = base + 5.0 * np.asarray(r)
+        hold = SupportSolver(st, com=far).hold()
+        assert hold.status is SupportStatus.OPTIMAL
+        check_certificate(st, far, hold.forces)
+
+
+def test_ceiling_contact_clamps_and_region_is_unbounded():
+    data = {"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 1]}, {"position": [1, 0, 0], "normal": [0, 0, 1]},
+                         {"position": [0, 1, 0], "normal": [0, 0, 1]}, {"position": [0.3, 0.3, 1.0], "normal": [0, 0, -1]}],
+            "mu": 0.5}
+    reg = region(data)
+    assert reg.status == "unbounded"
+
+
+def test_thin_region_is_two_dimensional_not_degenerate():
+    # Nearly collinear contacts: the decision comes from the region's width, not the layout.
+    data = {"contacts": [{"position": p, "normal": [0, 0, 1]} for p in ([0, 0, 0], [1, 0, 0], [0.5, 2e-3, 0])], "mu": 0.5}
+    reg = region(data)
+    assert reg.status == "bounded" and reg.dimension == 2
+    assert reg.socp.area == pytest.approx(1e-3, rel=1e-4)
+    coarse = region(data, tolerance=1e-2)  # thinner than the tolerance: no interior at that resolution
+    assert coarse.status == "degenerate" and coarse.dimension == 1
+
+
+# ---------------------------------------------------------------- certificates
+def test_every_vertex_force_is_a_certificate():
+    rng = np.random.default_rng(7)
+    for _ in range(15):
+        data = random_stance(rng, k=int(rng.integers(3, 7)))
+        reg = region(data)
+        if reg.status in ("empty", "unbounded"):
+            continue
+        st = Stance.from_dict(data)
+        for v in reg.to_dict()["socp"]["vertices"]:
+            check_certificate(st, v["point"], v["forces"], tol=1e-6)
+
+
+def test_paper_forces_and_states():
+    reg = region(PAPER)
+    st = Stance.from_dict(PAPER)
+    out = reg.to_dict()
+    for v in out["socp"]["vertices"]:
+        check_certificate(st, v["point"], v["forces"])
+        f = np.asarray(v["forces"])
+        for state, fi, n, mu in zip(v["contact_states"], f, st.normals, st.mu):
+            fn = fi @ n
+            ft = np.linalg.norm(fi - fn * n)
+            if state == "lifted":
+                assert np.linalg.norm(fi) <= 1e-5
+            elif state == "sliding":
+                assert mu * fn - ft <= 1e-4 * np.linalg.norm(fi)
+            else:
+                assert mu * fn - ft > 1e-6
+    types = {p["type"] for p in out["socp"]["boundary"]}
+    assert {1, 2, 3} <= types
+    assert reg.socp.hausdorff_bound <= 1e-4 * st.diameter
+
+
+# ---------------------------------------------------------------- invariances
+def _transform(data, angle, shift):
+    c, s = math.cos(angle), math.sin(angle)
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    out = json.loads(json.dumps(data))
+    for ct in out["contacts"]:
+        ct["position"] = (rot @ np.asarray(ct["position"]) + np.asarray(shift)).tolist()
+        ct["normal"] = (rot @ np.asarray(ct["normal"])).tolist()
+    return out, rot[:2, :2], np.asarray(shift[:2])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_translation_and_yaw_move_the_region_the_same_way(seed):
+    rng = np.random.default_rng(100 + seed)
+    data = random_stance(rng, k=3 + seed % 3, max_tilt_deg=30)
+    base = region(data)
+    if base.status != "bounded":
+        pytest.skip(f"seed {seed} gives a {base.status} region; the invariance is tested on bounded ones")
+    angle = rng.uniform(0, 2 * np.pi)
+    shift = [rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-3, 3)]
+    moved_data, rot2, t2 = _transform(data, angle, shift)
+    moved = region(moved_data)
+    assert moved.status == "bounded"
+    expected = base.polygon @ rot2.T + t2
+    tol = base.socp.hausdorff_bound + moved.socp.hausdorff_bound + 1e-6
+    assert shapely.hausdorff_distance(poly(moved.polygon), poly(expected)) <= tol
+
+
+# ---------------------------------------------------------------- monotonicity
+@pytest.mark.parametrize("seed", range(8))
+def test_larger_mu_never_shrinks_the_region(seed):
+    rng = np.random.default_rng(200 + seed)
+    data = random_stance(rng, k=3 + seed % 2, max_tilt_deg=35, mu=(0.1, 0.6))
+    lo = region(data)
+    i = int(rng.integers(len(data["contacts"])))
+    data_hi = json.loads(json.dumps(data))
+    data_hi["contacts"][i]["mu"] *= 1.5
+    hi = region(data_hi)
+    if lo.status == "empty":
+        return
+    assert hi.status != "empty"
+    if lo.status == "bounded" and hi.status == "bounded":
+        outer = Polygon(hi.socp.outer_polygon).buffer(1e-7)
+        assert outer.contains(poly(lo.polygon))
+        slack = lo.socp.hausdorff_bound * 4 * st_diameter(data) + 1e-7 * lo.socp.area
+        assert hi.socp.area >= lo.socp.area - slack
+
+
+def st_diameter(data):
+    return Stance.from_dict(data).diameter
+
+
+# ---------------------------------------------------------------- Theorem 1
+def test_theorem_1_on_random_three_contact_stances():
+    rng = np.random.default_rng(11)
+    quasi_flat_checked = tame_checked = 0
+    for _ in range(60):
+        data = random_stance(rng, k=3, max_tilt_deg=45, mu=(0.1, 1.0))
+        st = Stance.from_dict(data)
+        reg = region(data)
+        sp = Polygon(st.support_polygon)
+        if st.quasi_flat:  # Pi inside R: each projected contact is within the bound of the inner polygon
+            assert reg.status == "bounded"
+            inner = Polygon(reg.polygon)
+            for p in st.support_polygon:
+                assert inner.distance(Point(p)) <= reg.socp.hausdorff_bound + 1e-7
+            quasi_flat_checked += 1
+        if st.tame and reg.status in ("bounded", "degenerate"):  # R inside Pi
+            assert sp.buffer(1e-7).contains(poly(reg.polygon))
+            tame_checked += 1
+        if st.tame:
+            assert reg.status != "unbounded"
+    assert quasi_flat_checked >= 5 and tame_checked >= 20
+
+
+def test_theorem_1_generalised_to_k_contacts():
+    rng = np.random.default_rng(12)
+    checked = 0
+    for _ in range(60):
+        data = random_stance(rng, k=int(rng.integers(4, 7)), max_tilt_deg=20)
+        st = Stance.from_dict(data)
+        if not st.tame:
+            continue
+        reg = region(data)
+        assert reg.status in ("bounded", "empty", "degenerate")
+        if reg.status != "empty":
+            assert Polygon(st.support_polygon).buffer(1e-7).contains(poly(reg.polygon))
+            checked += 1
+    assert checked >= 10
+
+
+# ---------------------------------------------------------------- certified bound
+def test_adaptive_bound_is_certified_against_a_dense_sampling():
+    reg = region(PAPER)
+    dense = support_region(Stance.from_dict(PAPER), directions=2000)
+    # The dense inner polygon is (almost) the true region: the adaptive one is within its bound.
+    d = shapely.hausdorff_distance(poly(reg.polygon), poly(dense.polygon))
+    assert d <= reg.socp.hausdorff_bound + dense.hausdorff_bound + 1e-9
+    assert Polygon(reg.socp.outer_polygon).buffer(1e-7).contains(poly(dense.polygon))
+
+
+def test_tolerance_option_is_respected():
+    tight = region(PAPER, tolerance=1e-6)
+    loose = region(PAPER, tolerance=1e-3)
+    assert tight.socp.hausdorff_bound <= 1e-6 and loose.socp.hausdorff_bound <= 1e-3
+    assert tight.socp.solves > loose.socp.solves
+
+
+def test_fixed_directions_are_reproducible():
+    a = region(PAPER, directions=48).to_dict()
+    b = region(PAPER, directions=48).to_dict()
+    for out in (a, b):
+        out.pop("seconds")
+        out["socp"].pop("seconds")
+    assert a == b
+    assert a["socp"]["solves"] == 48
+
+
+def test_boundary_type_counts_for_many_contacts():
+    from solver.socp import ContactState as C
+
+    assert boundary_type([C.SLIDING] * 4) is None
+    assert boundary_type([C.LIFTED, C.LIFTED, C.STICKING, C.SLIDING]) == 1
+    assert boundary_type([C.LIFTED, C.SLIDING, C.SLIDING, C.SLIDING]) == 3
+
+
+def test_dict_input_options_and_bad_options():
+    from solver import StanceError
+
+    reg = compute_region(dict(PAPER, method="socp", directions=12))
+    assert reg.socp.solves == 12
+    for bad in ({"method": "magic"}, {"tolerance": -1.0}, {"directions": 2}, {"directions": 2.5}):
+        with pytest.raises(StanceError):
+            compute_region(dict(PAPER, **bad))

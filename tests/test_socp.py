@@ -1,0 +1,105 @@
+"""The hand-built Clarabel data against the cvxpy reference, the status map, the contact states."""
+
+import math
+
+import clarabel
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hs
+
+from solver import Stance
+from solver.socp import ContactState, SupportSolver, SupportStatus, contact_states, map_status
+from tests.stances import check_certificate, random_stance
+
+cp = pytest.importorskip("cvxpy", reason="the cvxpy reference model is in the [reference] extra")
+from solver.reference import support_reference  # noqa: E402
+
+
+def test_every_clarabel_status_is_mapped_and_inaccurate_is_never_a_solution():
+    names = [n for n in dir(clarabel.SolverStatus) if not n.startswith("_")]
+    assert "Solved" in names and "AlmostSolved" in names
+    from solver.socp import _STATUS_MAP
+
+    assert set(names) <= set(_STATUS_MAP), f"unmapped Clarabel statuses: {set(names) - set(_STATUS_MAP)}"
+    assert map_status("Solved") is SupportStatus.OPTIMAL
+    assert map_status("PrimalInfeasible") is SupportStatus.INFEASIBLE
+    assert map_status("DualInfeasible") is SupportStatus.UNBOUNDED
+    for name in ("AlmostSolved", "MaxIterations", "NumericalError", "InsufficientProgress", "MaxTime"):
+        assert map_status(name) is SupportStatus.RETRY
+        assert map_status(name, retried=True) is SupportStatus.FAILED
+    assert map_status("SomethingNew") is SupportStatus.FAILED
+
+
+def test_hand_built_data_matches_cvxpy_on_120_random_stances():
+    rng = np.random.default_rng(2024)
+    compared = optimal = 0
+    for trial in range(120):
+        k = int(rng.integers(1, 7))
+        data = random_stance(rng, k=k, max_tilt_deg=float(rng.choice([15, 40, 70, 100])), mu=(0.0, 1.2))
+        if trial % 10 == 0:
+            for c in data["contacts"]:
+                c["mu"] = 0.0  # frictionless contacts use their own rows
+        st = Stance.from_dict(data)
+        solver = SupportSolver(st)
+        th = rng.uniform(0, 2 * np.pi)
+        d = np.array([math.cos(th), math.sin(th)])
+        ours, ref = solver.query(d), support_reference(st, d)
+        expected = {"optimal": SupportStatus.OPTIMAL, "infeasible": SupportStatus.INFEASIBLE,
+                    "unbounded": SupportStatus.UNBOUNDED}.get(ref["status"])
+        if expected is None:  # cvxpy could not decide (inaccurate): nothing to compare
+            continue
+        compared += 1
+        assert ours.status is expected, f"trial {trial}: {ours.status} vs cvxpy {ref['status']}"
+        if expected is SupportStatus.OPTIMAL:
+            optimal += 1
+            scale = max(1.0, abs(ref["value"]))
+            assert ours.value == pytest.approx(ref["value"], rel=1e-7, abs=1e-7 * scale), f"trial {trial}"
+            check_certificate(st, ours.point, ours.forces, tol=1e-6)
+    assert compared >= 100 and optimal >= 40, (compared, optimal)
+
+
+def test_conic_data_rows_have_the_documented_shape():
+    st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, [0.5, 0.0, 0.5])
+    A, b, cones = SupportSolver(st).conic_data
+    # 6 balance rows + 2 tangential rows (frictionless) | 1 normal row | 2 SOCs of size 3
+    assert A.shape == (6 + 2 + 1 + 6, 11)
+    assert b.tolist()[:3] == [0.0, 0.0, 1.0]
+    assert len(cones) == 4
+
+
+def test_unbounded_certificate_and_infeasible_status():
+    chimney = Stance([[-0.5, -0.3, 0], [-0.5, 0.3, 0], [0.5, -0.3, 0.4], [0.5, 0.3, 0.4]],
+                     [[1, 0, 0], [1, 0, 0], [-1, 0, 0], [-1, 0, 0]], 1.0)
+    r = SupportSolver(chimney).query(np.array([1.0, 0.0]))
+    assert r.status is SupportStatus.UNBOUNDED and r.value == math.inf
+    assert r.ray is not None and r.ray @ np.array([1.0, 0.0]) > 0
+    steep = Stance([[0, 0, 0]], [[1, 0, 0.2]], 0.3)
+    r = SupportSolver(steep).query(np.array([0.0, 1.0]))
+    assert r.status is SupportStatus.INFEASIBLE and math.isnan(r.value) and r.point is None and r.states == ()
+
+
+def test_clip_box_bounds_the_queries():
+    chimney = Stance([[-0.5, -0.3, 0], [-0.5, 0.3, 0], [0.5, -0.3, 0.4], [0.5, 0.3, 0.4]],
+                     [[1, 0, 0], [1, 0, 0], [-1, 0, 0], [-1, 0, 0]], 1.0)
+    r = SupportSolver(chimney, box=5.0).query(np.array([1.0, 0.0]))
+    assert r.status is SupportStatus.OPTIMAL
+    assert r.point[0] == pytest.approx(chimney.centroid[0] + 5.0, abs=1e-6)
+
+
+def test_contact_state_tolerances():
+    n = np.array([[0, 0, 1.0]] * 4)
+    mu = np.array([0.5, 0.5, 0.5, 0.0])
+    f = np.array([[0, 0, 1e-8], [0.5 - 1e-7, 0, 1.0], [0.4, 0, 1.0], [0, 0, 1.0]])
+    assert contact_states(f, n, mu) == [ContactState.LIFTED, ContactState.SLIDING, ContactState.STICKING,
+                                        ContactState.SLIDING]
+
+
+@settings(max_examples=25, deadline=None)
+@given(mu=hs.floats(0.05, 2.0), x=hs.floats(-100, 100), y=hs.floats(-100, 100), z=hs.floats(-10, 10))
+def test_flat_triangle_support_is_its_vertex(mu, x, y, z):
+    st = Stance([[x, y, z], [x + 1, y, z], [x, y + 1, z]], [[0, 0, 1]] * 3, mu)
+    r = SupportSolver(st).query(np.array([1.0, 0.2]))
+    assert r.status is SupportStatus.OPTIMAL
+    np.testing.assert_allclose(r.point, [x + 1, y], atol=1e-6 * max(1, abs(x), abs(y)))
+    assert r.states == (ContactState.LIFTED, ContactState.STICKING, ContactState.LIFTED)
