@@ -15,13 +15,12 @@ For *k* > 3 contacts the same types are read off the count of non-zero and slidi
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
 from solver.socp import ContactState, SupportResult
-from solver.util import round_sig
+from solver.util import round_fixed
 
 __all__ = ["boundary_type", "boundary_pieces"]
 
@@ -35,8 +34,9 @@ def boundary_type(states: Sequence[ContactState]) -> int | None:
     >>> boundary_type([L, T, T]), boundary_type([S, S, T]), boundary_type([S, S, S]), boundary_type([L, L, T])
     (1, 2, 3, None)
     """
-    nonzero = sum(s is not ContactState.LIFTED for s in states)
-    sliding = sum(s is ContactState.SLIDING for s in states)
+    states = tuple(states)
+    nonzero = len(states) - states.count(ContactState.LIFTED)
+    sliding = states.count(ContactState.SLIDING)
     if nonzero == 2:
         return 1
     if nonzero == 3 and sliding == 2:
@@ -48,7 +48,7 @@ def boundary_type(states: Sequence[ContactState]) -> int | None:
 
 def _on_box_side(p: Any, q: Any, box: tuple[float, float, float, float], eps: float) -> bool:
     xmin, ymin, xmax, ymax = box
-    return (
+    return bool(
         (abs(p[0] - xmin) <= eps and abs(q[0] - xmin) <= eps)
         or (abs(p[0] - xmax) <= eps and abs(q[0] - xmax) <= eps)
         or (abs(p[1] - ymin) <= eps and abs(q[1] - ymin) <= eps)
@@ -95,11 +95,14 @@ def boundary_pieces(
     types = [boundary_type(r.states) for r in ring]
     names = [tuple(s.value for s in r.states) for r in ring]
     edges: list[tuple[Any, Any, bool, list[float], list[float]]] = []
+    pa: Any
+    pb: Any
     for i in range(n):
         a, b = ring[i], ring[(i + 1) % n]
-        pa, pb = a.point, b.point
-        assert pa is not None and pb is not None
-        if float(np.hypot(*(pb - pa))) <= eps:
+        assert a.point is not None and b.point is not None
+        pa = (float(a.point[0]), float(a.point[1]))
+        pb = (float(b.point[0]), float(b.point[1]))
+        if math.hypot(pb[0] - pa[0], pb[1] - pa[1]) <= eps:
             continue
         if clip_box is not None and _on_box_side(pa, pb, clip_box, 1e-9 * max(1.0, abs(clip_box[2] - clip_box[0]))):
             label: tuple[Any, Any, bool] = ("clip", None, True)
@@ -117,11 +120,12 @@ def boundary_pieces(
                 label = (ta, names[i], False)
             else:
                 label = (None, None, False)
-        edges.append((*label, [float(pa[0]), float(pa[1])], [float(pb[0]), float(pb[1])]))
+        edges.append((*label, [pa[0], pa[1]], [pb[0], pb[1]]))
     pieces: list[dict[str, Any]] = []
     carry: list[float] | None = None
-    for t, states, ex, pa, pb in edges:
-        short = t is None and float(np.hypot(pb[0] - pa[0], pb[1] - pa[1])) <= min_length
+    for t, states, ex, start, end in edges:
+        pa, pb = list(start), list(end)
+        short = t is None and math.hypot(pb[0] - pa[0], pb[1] - pa[1]) <= min_length
         if short:
             if pieces:
                 pieces[-1]["points"].append(pb)
@@ -131,7 +135,7 @@ def boundary_pieces(
         if carry is not None:
             pa, carry = carry, None
         if pieces and (pieces[-1]["type"], pieces[-1]["_states"], pieces[-1]["exact"]) == (t, states, ex) and (
-            np.hypot(pieces[-1]["points"][-1][0] - pa[0], pieces[-1]["points"][-1][1] - pa[1]) <= max(eps, min_length)
+            math.hypot(pieces[-1]["points"][-1][0] - pa[0], pieces[-1]["points"][-1][1] - pa[1]) <= max(eps, min_length)
         ):
             pieces[-1]["points"].append(pb)
             continue
@@ -148,7 +152,7 @@ def boundary_pieces(
             "type": p["type"],
             "contact_states": list(p["_states"]) if p["_states"] is not None else None,
             "exact": p["exact"],
-            "points": round_sig(p["points"]),
+            "points": round_fixed(p["points"], scale),
         }
         for p in pieces
     ]

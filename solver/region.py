@@ -26,7 +26,7 @@ from solver.boundary import boundary_pieces, boundary_type
 from solver.errors import SolverFailure, StanceError
 from solver.socp import SupportResult, SupportSolver, SupportStatus
 from solver.stance import Stance
-from solver.util import _r, round_sig
+from solver.util import _r, round_fixed
 
 __all__ = ["Region", "SocpRegion", "compute_region", "support_region", "canonical_polygon"]
 
@@ -151,11 +151,12 @@ class SocpRegion:
         x, y = p[:, 0], p[:, 1]
         return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
-    def halfplanes(self) -> list[list[float]]:
+    def halfplanes(self, unit: float = 1.0) -> list[list[float]]:
         """Supporting half-planes ``[a, b, c]`` meaning ``a x + b y <= c``, by direction angle."""
-        rows = [(r.direction[0], r.direction[1], r.value) for r in self.results if r.status is SupportStatus.OPTIMAL]
-        result: list[list[float]] = round_sig(np.array(rows).reshape(-1, 3))
-        return result
+        rows = np.array([(r.direction[0], r.direction[1], r.value) for r in self.results]).reshape(-1, 3)
+        ab: list[list[float]] = round_fixed(rows[:, :2])
+        c: list[float] = round_fixed(rows[:, 2], unit)
+        return [[a, b, cc] for (a, b), cc in zip(ab, c, strict=True)]
 
     def to_dict(self, stance: Stance) -> dict[str, Any]:
         """JSON of the SOCP region."""
@@ -168,9 +169,10 @@ class SocpRegion:
                 if keep and abs(keep[-1].point[0] - r.point[0]) + abs(keep[-1].point[1] - r.point[1]) <= eps:  # type: ignore[index]
                     continue
                 keep.append(r)
-            points = round_sig([r.point for r in keep])
-            dirs = round_sig([r.direction for r in keep])
-            forces = round_sig([r.forces for r in keep])
+            unit = stance.scale
+            points = round_fixed([r.point for r in keep], unit)
+            dirs = round_fixed([r.direction for r in keep])
+            forces = round_fixed([r.forces for r in keep], stance.weight)
             vertices = [
                 {
                     "point": p,
@@ -182,9 +184,9 @@ class SocpRegion:
                 for p, d, f, r in zip(points, dirs, forces, keep, strict=True)
             ]
             out.update(
-                polygon=round_sig(self.polygon.reshape(-1, 2)),
-                outer_polygon=round_sig(self.outer_polygon.reshape(-1, 2)),
-                halfplanes=self.halfplanes(),
+                polygon=round_fixed(self.polygon.reshape(-1, 2), unit),
+                outer_polygon=round_fixed(self.outer_polygon.reshape(-1, 2), unit),
+                halfplanes=self.halfplanes(unit),
                 hausdorff_bound=_r(self.hausdorff_bound),
                 tolerance=_r(self.tolerance),
                 converged=self.converged,
@@ -375,7 +377,7 @@ def _refine(
 def support_region(
     stance: Stance, tolerance: float | None = None, directions: int | None = None, max_solves: int = MAX_SOLVES
 ) -> SocpRegion:
-    """Compute :math:`\\tilde{\\mathcal R}` by support queries (the SOCP method).
+    r"""Compute :math:`\\tilde{\\mathcal R}` by support queries (the SOCP method).
 
     Parameters
     ----------
@@ -480,7 +482,7 @@ def compute_region(
     directions: int | None = None,
     method: str | None = None,
 ) -> Region:
-    """Compute the feasible COM region :math:`\\tilde{\\mathcal R}` of a stance.
+    r"""Compute the feasible COM region :math:`\\tilde{\\mathcal R}` of a stance.
 
     Parameters
     ----------

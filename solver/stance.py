@@ -212,7 +212,9 @@ class Stance:
             raise StanceError(f"a stance must be a JSON object, got {type(data).__name__}", "")
         unknown = set(data) - _REQUEST_KEYS
         if unknown:
-            raise StanceError(f"unknown field(s) {sorted(unknown)}; allowed: {sorted(_REQUEST_KEYS)}", f"/{sorted(unknown)[0]}")
+            raise StanceError(
+                f"unknown field(s) {sorted(unknown)}; allowed: {sorted(_REQUEST_KEYS)}", f"/{sorted(unknown)[0]}"
+            )
         contacts = data.get("contacts")
         if not isinstance(contacts, list) or not contacts:
             raise StanceError("'contacts' must be a non-empty list of contacts", "/contacts")
@@ -234,7 +236,8 @@ class Stance:
                     raise StanceError(f"contact {i}: missing '{key}'", f"{where}/{key}")
             pos.append(_finite_vector(c["position"], f"{where}/position", f"contact {i}: position"))
             nrm.append(_finite_vector(c["normal"], f"{where}/normal", f"contact {i}: normal"))
-            mus.append(_finite_scalar(c["mu"], f"{where}/mu", f"contact {i}: mu") if c.get("mu") is not None else default_mu)
+            given = c.get("mu")
+            mus.append(default_mu if given is None else _finite_scalar(given, f"{where}/mu", f"contact {i}: mu"))
         return cls(pos, nrm, mus, data.get("weight", 1.0) if data.get("weight") is not None else 1.0)
 
     def to_dict(self) -> dict[str, Any]:
@@ -286,8 +289,10 @@ class Stance:
     # ------------------------------------------------------------------ classification
     @property
     def quasi_flat_contacts(self) -> NDArray[np.bool_]:
-        r"""Contact *i* is quasi-flat when :math:`e = (0,0,1) \in \mathcal{C}_i` (section III):
-        :math:`n_{i,z} \ge 1/\sqrt{1+\mu_i^2}`."""
+        r"""Per contact: quasi-flat, i.e. :math:`e = (0,0,1) \in \mathcal{C}_i` (section III).
+
+        Equivalently :math:`n_{i,z} \ge 1/\sqrt{1+\mu_i^2}`.
+        """
         return np.asarray(self.normals[:, 2] >= 1.0 / np.sqrt(1.0 + self.mu**2) - GEOMETRY_TOL)
 
     @property
@@ -297,8 +302,11 @@ class Stance:
 
     @property
     def base_plane(self) -> tuple[FloatArray, FloatArray] | None:
-        r"""For *k* = 3: ``(point, n_o)``, the plane through the contacts with
-        :math:`e \cdot n_o \ge 0` (section III); ``None`` if the contacts are collinear or k != 3."""
+        r"""The base plane ``(point, n_o)`` of a 3-contact stance (section III).
+
+        The plane through the contacts, with :math:`e \cdot n_o \ge 0`; ``None`` if the
+        contacts are collinear or k != 3.
+        """
         if self.k != 3:
             return None
         x = self.positions
@@ -386,6 +394,11 @@ class Stance:
 
     def classification(self) -> dict[str, Any]:
         """The stance's classification as JSON (the ``stance`` field of a region)."""
+        if "classification" not in self._cache:
+            self._cache["classification"] = self._classification()
+        return dict(self._cache["classification"])
+
+    def _classification(self) -> dict[str, Any]:
         plane = self.base_plane
         return {
             "contacts": self.k,

@@ -2,27 +2,37 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
-__all__ = ["round_sig"]
+__all__ = ["round_fixed"]
+
+#: Significant digits kept relative to a quantity's natural unit (stance scale, weight).
+DIGITS = 12
 
 
 def _r(v: float) -> float:
-    """Fixed float formatting for JSON: 12 significant digits."""
+    """One number to 12 significant digits."""
     return float(f"{v:.12g}")
 
 
-def round_sig(values: Any) -> Any:
-    """Round an array to 12 significant digits, vectorised, and return nested lists.
+def round_fixed(values: Any, unit: float = 1.0) -> Any:
+    """Round to ``DIGITS`` decimals below ``unit`` and return nested lists, vectorised.
+
+    Rounding at a fixed absolute resolution (picometres for a stance of metres) drops the
+    solver's noise digits so the JSON is the same across runs and BLAS builds; powers of ten
+    up to 1e22 are exact in binary, so the results print as short decimals.
 
     Examples
     --------
-    >>> round_sig(np.array([[1 / 3, 2e-20], [123456.7890123456, 0.0]]))
-    [[0.333333333333, 2e-20], [123456.789012, 0.0]]
+    >>> round_fixed(np.array([[1 / 3, 2e-20], [123456.7890123456, 0.1]]))
+    [[0.333333333333, 0.0], [123456.7890123456, 0.1]]
+    >>> round_fixed([1234.5678], unit=1e3)
+    [1234.5678]
     """
     a = np.asarray(values, dtype=np.float64)
-    flat = [float(f"{v:.12g}") for v in a.ravel().tolist()]
-    result: Any = np.array(flat, dtype=np.float64).reshape(a.shape).tolist()
+    decimals = int(np.clip(DIGITS - math.floor(math.log10(unit)) if unit > 0 else DIGITS, -22, 22))
+    result: Any = np.round(a, decimals).tolist()
     return result

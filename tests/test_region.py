@@ -174,7 +174,7 @@ def test_paper_forces_and_states():
     for v in out["socp"]["vertices"]:
         check_certificate(st, v["point"], v["forces"])
         f = np.asarray(v["forces"])
-        for state, fi, n, mu in zip(v["contact_states"], f, st.normals, st.mu):
+        for state, fi, n, mu in zip(v["contact_states"], f, st.normals, st.mu, strict=False):
             fn = fi @ n
             ft = np.linalg.norm(fi - fn * n)
             if state == "lifted":
@@ -322,3 +322,29 @@ def test_dict_input_options_and_bad_options():
     for bad in ({"method": "magic"}, {"tolerance": -1.0}, {"directions": 2}, {"directions": 2.5}):
         with pytest.raises(StanceError):
             compute_region(dict(PAPER, **bad))
+
+
+# ---------------------------------------------------------------- properties (hypothesis)
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as hs  # noqa: E402
+
+
+@settings(max_examples=15, deadline=None)
+@given(dx=hs.floats(-1e3, 1e3), dy=hs.floats(-1e3, 1e3), dz=hs.floats(-10, 10), yaw=hs.floats(0, 2 * math.pi))
+def test_paper_region_moves_with_the_stance(dx, dy, dz, yaw):
+    base = region(PAPER)
+    moved_data, rot2, t2 = _transform(PAPER, yaw, [dx, dy, dz])
+    moved = region(moved_data)
+    assert moved.status == "bounded"
+    expected = base.polygon @ rot2.T + t2
+    tol = base.socp.hausdorff_bound + moved.socp.hausdorff_bound + 1e-6
+    assert shapely.hausdorff_distance(poly(moved.polygon), poly(expected)) <= tol
+    assert moved.socp.area == pytest.approx(base.socp.area, rel=1e-3)
+
+
+@settings(max_examples=10, deadline=None)
+@given(mu=hs.floats(0.15, 0.6), factor=hs.floats(1.01, 2.0))
+def test_paper_region_grows_with_mu(mu, factor):
+    lo = region(dict(PAPER, mu=mu))
+    hi = region(dict(PAPER, mu=mu * factor))
+    assert Polygon(hi.socp.outer_polygon).buffer(1e-7).contains(poly(lo.polygon))
