@@ -41,6 +41,8 @@ MAX_SOLVES = 4000
 #: A query whose support point lies within this many stance scales of the edge it was aimed at
 #: confirms that edge as an exact boundary piece (well above Clarabel's ~1e-9 accuracy).
 EXACT_TOL = 1e-7
+#: Accuracy of a support value, in stance scales (Clarabel's tolerances are 1e-8).
+NOISE = 1e-8
 METHODS = ("both", "socp", "analytic")
 
 
@@ -260,24 +262,32 @@ def _angle(d: FloatArray) -> float:
     return math.atan2(float(d[1]), float(d[0])) % (2 * math.pi)
 
 
-def _gap(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float]:
+def _gap(a: tuple[float, ...], b: tuple[float, ...], noise: float = 0.0) -> tuple[float, float, float]:
     """Gap of the interval between nodes ``(angle, dx, dy, h, px, py)``, and the outer vertex.
 
     The gap is the distance from the supporting lines' intersection to the segment between
     the two support points: an upper bound on how far the true boundary can be from it.
+    ``noise`` is the accuracy of the support values (m).
     """
     ta, dax, day, ha, pax, pay = a
     tb, dbx, dby, hb, pbx, pby = b
     span = (tb - ta) % _TWO_PI
-    if span >= math.pi - 1e-12 or span == 0.0:
+    if span >= math.pi - 1e-12:
         return math.inf, math.nan, math.nan
+    ex, ey = pbx - pax, pby - pay
+    if span <= 1e-12:  # one direction twice: both points lie on its line
+        return 0.0, pbx, pby
     det = dax * dby - day * dbx
     qx = (ha * dby - hb * day) / det
     qy = (dax * hb - dbx * ha) / det
-    ex, ey = pbx - pax, pby - pay
     ee = ex * ex + ey * ey
     t = 0.0 if ee == 0.0 else min(1.0, max(0.0, ((qx - pax) * ex + (qy - pay) * ey) / ee))
-    return math.hypot(qx - pax - t * ex, qy - pay - t * ey), qx, qy
+    gap = math.hypot(qx - pax - t * ex, qy - pay - t * ey)
+    # The triangle over the edge has base |e| and base angles summing to the span, so its height
+    # is at most |e| tan(span / 2) / 2; for nearly parallel lines this caps the solver's noise
+    # divided by sin(span), which the intersection above would otherwise amplify.
+    cap = math.sqrt(ee) * math.tan(span / 2) / 2 + noise
+    return min(gap, cap), qx, qy
 
 
 _TWO_PI = 2 * math.pi
@@ -317,7 +327,8 @@ def _refine(
     res = sorted(first, key=lambda r: _angle(r.direction))
     nodes = [_node(r) for r in res]
     nxt = list(range(1, len(res))) + [0]
-    heap = [(-_gap(nodes[i], nodes[nxt[i]])[0], i, nxt[i]) for i in range(len(res))]
+    noise = NOISE * solver.scale
+    heap = [(-_gap(nodes[i], nodes[nxt[i]], noise)[0], i, nxt[i]) for i in range(len(res))]
     heapq.heapify(heap)
     converged = True
     while heap:
@@ -349,8 +360,8 @@ def _refine(
         nodes.append(_node(r))
         nxt.append(b)
         nxt[a] = m
-        heapq.heappush(heap, (-_gap(nodes[a], nodes[m])[0], a, m))
-        heapq.heappush(heap, (-_gap(nodes[m], nodes[b])[0], m, b))
+        heapq.heappush(heap, (-_gap(nodes[a], nodes[m], noise)[0], a, m))
+        heapq.heappush(heap, (-_gap(nodes[m], nodes[b], noise)[0], m, b))
     order, i = [0], nxt[0]
     while i != 0:
         order.append(i)
@@ -362,7 +373,7 @@ def _refine(
     etol = EXACT_TOL * solver.scale
     for pos in range(len(ring)):
         na, nb = ring_nodes[pos], ring_nodes[(pos + 1) % len(ring)]
-        g, qx, qy = _gap(na, nb)
+        g, qx, qy = _gap(na, nb, noise)
         if math.isfinite(qx):
             outer.append((qx, qy))
         # The edge lies on a supporting line when the other end point does: then it is boundary.
