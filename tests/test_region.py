@@ -348,3 +348,15 @@ def test_paper_region_grows_with_mu(mu, factor):
     lo = region(dict(PAPER, mu=mu))
     hi = region(dict(PAPER, mu=mu * factor))
     assert Polygon(hi.socp.outer_polygon).buffer(1e-7).contains(poly(lo.polygon))
+
+
+def test_nearly_parallel_supporting_lines_do_not_stall_refinement():
+    # Found by a random sweep: solver noise divided by a tiny angle between two supporting lines
+    # once made the gap look infinite and the loop spent its whole budget on one corner.
+    from pathlib import Path
+
+    data = json.loads((Path(__file__).parent / "cases" / "runaway_unbounded.json").read_text())
+    reg = region(data)
+    assert reg.status == "unbounded"
+    assert reg.socp.converged and reg.socp.hausdorff_bound <= reg.socp.tolerance
+    assert reg.socp.solves < 1000
