@@ -1,4 +1,4 @@
-"""Pure ASGI middleware: the request body size limit (413), by Content-Length and as streamed."""
+"""Pure ASGI middleware: JSON bodies only (415) and the body size limit (413), by Content-Length and as streamed."""
 
 from __future__ import annotations
 
@@ -33,7 +33,14 @@ class BodyLimitMiddleware:
             return
         limit = self.max_bytes
         for name, value in scope.get("headers", ()):
-            if name == b"content-length":
+            if name == b"content-type":
+                media = value.split(b";")[0].strip().lower()
+                if media != b"application/json" and not media.endswith(b"+json"):
+                    await self._reply(
+                        scope, receive, send, 415, f"send the body as application/json, not {media.decode('latin-1')}"
+                    )
+                    return
+            elif name == b"content-length":
                 try:
                     declared = int(value)
                 except ValueError:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import io
 import math
+import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -55,6 +56,8 @@ CONE_COLOUR = "#9467bd"
 COM_COLOUR = "#e377c2"
 _TYPE_ORDER: list[Any] = [1, 2, 3, "clip", None]
 _SVG_SALT = "stance-region"
+#: rc_context changes matplotlib's global rcParams: renders in server threads take turns.
+_RENDER_LOCK = threading.Lock()
 
 
 # ---------------------------------------------------------------------- geometry helpers
@@ -98,12 +101,13 @@ def projected_cone(normal: Sequence[float], mu: float) -> tuple[float, float] | 
     return math.atan2(float(n[1]), float(n[0])), beta
 
 
-def com_margin(polygon: Sequence[Sequence[float]], com: Sequence[float]) -> float:
+def com_margin(polygon: Any, com: Any) -> float:
     """Signed distance (m) from a COM to the boundary of a convex polygon: positive inside.
 
     Examples
     --------
-    >>> com_margin([[0, 0], [1, 0], [1, 1], [0, 1]], [0.25, 0.5]), com_margin([[0, 0], [1, 0], [1, 1], [0, 1]], [2, 0.5])
+    >>> square = [[0, 0], [1, 0], [1, 1], [0, 1]]
+    >>> com_margin(square, [0.25, 0.5]), com_margin(square, [2, 0.5])
     (0.25, -1.0)
     """
     from shapely.geometry import Point, Polygon
@@ -241,7 +245,9 @@ def plot_region(
     if len(sp):
         xs.append(sp)
         closed = np.vstack([sp, sp[:1]])
-        (line,) = ax.plot(closed[:, 0], closed[:, 1], ls="--", lw=1.0, color=SUPPORT_COLOUR, zorder=2, label="support polygon")
+        (line,) = ax.plot(
+            closed[:, 0], closed[:, 1], ls="--", lw=1.0, color=SUPPORT_COLOUR, zorder=2, label="support polygon"
+        )
         line.set_gid("support-polygon")
         out["support"] = line
         handles.append(line)
@@ -315,6 +321,7 @@ def plot_region(
         for i in range(len(pos)):
             x, y = float(pos[i, 0]), float(pos[i, 1])
             cone = projected_cone(st["normals"][i], float(st["mu"][i]))
+            art: Any
             if cone is None:
                 art = Circle((x, y), r, fill=False, ec=CONE_COLOUR, lw=0.6, ls=":", zorder=0.5,
                              label=None if plane_noted else "projected cone = whole plane (quasi-flat)")
@@ -322,9 +329,9 @@ def plot_region(
                     handles.append(art)
                 plane_noted = True
             else:
-                c, b = cone
-                art = Wedge((x, y), r, math.degrees(c - b), math.degrees(c + b), fc=CONE_COLOUR, ec=CONE_COLOUR,
-                            alpha=0.18, lw=0.6, zorder=0.5)
+                centre, half = cone
+                degs = math.degrees(centre - half), math.degrees(centre + half)
+                art = Wedge((x, y), r, *degs, fc=CONE_COLOUR, ec=CONE_COLOUR, alpha=0.18, lw=0.6, zorder=0.5)
             art.set_gid(f"cone-{i + 1}")
             ax.add_patch(art)
             out["cones"].append(art)
@@ -332,7 +339,8 @@ def plot_region(
             if math.hypot(float(nh[0]), float(nh[1])) > 1e-9:
                 ann = ax.annotate("", xy=(x + r * float(nh[0]), y + r * float(nh[1])), xytext=(x, y),
                                   arrowprops={"arrowstyle": "->", "color": CONE_COLOUR, "lw": 1.2}, zorder=4)
-                ann.set_gid(f"normal-{i + 1}")
+                if ann.arrow_patch is not None:
+                    ann.arrow_patch.set_gid(f"normal-{i + 1}")
                 out["normals"].append(ann)
             (dot,) = ax.plot([x], [y], "o", color="#000000", ms=5, zorder=5)
             dot.set_gid(f"contact-{i + 1}")
@@ -379,9 +387,11 @@ def plot_region(
             title = "empty: no COM balances"
         else:
             area = block.get("area") if block is not None else None
-            title = f"R~: {status}" + (f", area {float(area):.5g} m²" if area is not None else "")
+            title = f"R~: {status}"
             if unbounded:
                 title += " (drawn clipped)"
+            elif area is not None:
+                title += f", area {float(area):.5g} m²"
             cc = reg.get("crosscheck")
             if isinstance(cc, Mapping) and "agree" in cc:
                 title += f"; cross-check {'agrees' if cc['agree'] else 'DISAGREES'}"
@@ -402,7 +412,8 @@ def plot_region(
 def _render(region: Any, fmt: str, stance: Any = None, com: Any = None, dpi: int = 100) -> bytes:
     import matplotlib
 
-    with matplotlib.rc_context({"svg.hashsalt": _SVG_SALT, "svg.fonttype": "none", "path.simplify": False}):
+    rc: Any = {"svg.hashsalt": _SVG_SALT, "svg.fonttype": "none", "path.simplify": False}
+    with _RENDER_LOCK, matplotlib.rc_context(rc):
         artists = plot_region(region, stance=stance, com=com)
         fig = artists["figure"]
         buf = io.BytesIO()
@@ -426,7 +437,8 @@ def region_svg(region: Any, stance: Any = None, com: Any = None) -> str:
 
     Examples
     --------
-    >>> svg = region_svg({"status": "empty", "dimension": None, "stance": {"support_polygon": [[0, 0], [1, 0], [0, 1]]}})
+    >>> empty = {"status": "empty", "dimension": None, "stance": {"support_polygon": [[0, 0], [1, 0], [0, 1]]}}
+    >>> svg = region_svg(empty)
     >>> svg.startswith("<?xml") and "empty: no COM balances" in svg
     True
     """

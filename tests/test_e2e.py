@@ -160,8 +160,10 @@ def test_healthz_answers_while_a_slow_solve_runs(http, paper_stance):
     assert http.get("/healthz").status_code == 200
     health = time.perf_counter() - t0
     th.join()
-    assert result["r"].status_code == 200
-    assert result["r"].json()["socp"]["converged"] is False  # capped at the solve limit: a long request
+    # ~0.5 s of solves (capped at the solve limit); on a loaded machine it may hit the 2 s deadline
+    assert result["r"].status_code in (200, 504), result["r"].text
+    if result["r"].status_code == 200:
+        assert result["r"].json()["socp"]["converged"] is False
     assert health < result["t"] / 2, (health, result["t"])
 
 

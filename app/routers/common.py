@@ -13,6 +13,7 @@ _DESCRIPTIONS = {
     400: "Malformed JSON or a missing body.",
     406: "The Accept header asks for a representation the service cannot produce.",
     413: "The body is larger than the configured limit (default 1 MiB).",
+    415: "The body is not application/json.",
     422: "Invalid stance: errors[] holds a JSON pointer per invalid field; also solver failures.",
     503: "Too many computations in progress in this process; retry after Retry-After seconds.",
     504: "The computation exceeded its deadline (default 2 s).",

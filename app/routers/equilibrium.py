@@ -26,7 +26,7 @@ _EXAMPLES: dict[str, Any] = {
     "/equilibrium",
     summary="Equilibrium test at a centre-of-mass position",
     response_model=EquilibriumResponse,
-    responses=problem_responses(400, 413, 422, 503, 504),
+    responses=problem_responses(400, 413, 415, 422, 503, 504),
 )
 async def post_equilibrium(
     body: Annotated[EquilibriumRequest, Body(openapi_examples=_EXAMPLES)], service: ServiceDep

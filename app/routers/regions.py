@@ -60,7 +60,7 @@ def _svg(service: RegionService, request: dict[str, Any], cancelled: threading.E
             "description": "The region as JSON, or as an SVG drawing when Accept prefers image/svg+xml.",
             "content": {"image/svg+xml": {"schema": {"type": "string", "description": "An SVG document."}}},
         },
-        **problem_responses(400, 406, 413, 422, 503, 504),
+        **problem_responses(400, 406, 413, 415, 422, 503, 504),
     },
 )
 async def post_region(
@@ -98,7 +98,7 @@ async def post_region(
     "/regions/batch",
     summary="Regions of many stances",
     response_model=BatchResponse,
-    responses=problem_responses(400, 413, 422, 503, 504),
+    responses=problem_responses(400, 413, 415, 422, 503, 504),
 )
 async def post_batch(body: BatchRequest, service: ServiceDep, settings: SettingsDep) -> Response:
     """One result per stance, in order; an invalid stance gets a problem object (status 422) in its place."""

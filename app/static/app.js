@@ -74,7 +74,7 @@ function formatStance(st) {
   // JSON with each contact on one line: readable and easy to edit.
   const lines = ["{", '  "contacts": ['];
   (st.contacts || []).forEach((c, i, arr) => {
-    lines.push("    " + JSON.stringify(c).replace(/,"/g, ', "').replace(/":/g, '": ') + (i < arr.length - 1 ? "," : ""));
+    lines.push("    " + JSON.stringify(c).replace(/,/g, ", ").replace(/":/g, '": ') + (i < arr.length - 1 ? "," : ""));
   });
   lines.push("  ]");
   for (const [k, v] of Object.entries(st)) {
@@ -193,6 +193,7 @@ function stanceChanged({ table = true, json = true, delay = 0 } = {}) {
 
 function schedule(delay) {
   clearTimeout(state.timer);
+  document.body.dataset.state = "pending";
   state.timer = setTimeout(computeRegion, delay);
 }
 
@@ -257,6 +258,8 @@ async function computeRegion() {
   if (!res.ok) {
     state.region = null;
     showProblem(res.status, res.data);
+    for (const id of ["area", "bound", "solves", "verdict"]) $(id).textContent = "\u2013";
+    delete $("verdict").dataset.agree;
     $("status").textContent = "error";
     document.body.dataset.state = "error";
     draw();
@@ -273,6 +276,8 @@ async function computeRegion() {
 
 async function queryEquilibrium(x, y) {
   const seq = state.seq;
+  $("eq-result").dataset.holds = "pending";
+  $("eq-result").textContent = `testing COM (${fmt(x, 4)}, ${fmt(y, 4)})\u2026`;
   const res = await postJSON("/v1/equilibrium", Object.assign({}, state.stance, { com: [x, y] }));
   if (seq !== state.seq) return;
   const out = $("eq-result");
