@@ -143,6 +143,29 @@ class SocpRegion:
     clip_box: tuple[float, float, float, float] | None = None
     solves: int = 0
     seconds: float = 0.0
+    _json: dict[str, Any] | None = field(default=None, repr=False, compare=False)
+    _solver: SupportSolver | None = field(default=None, repr=False, compare=False)
+
+    def add_directions(self, directions: list[FloatArray]) -> None:
+        """Query more directions and fold them into the region (the bound can only shrink).
+
+        Used to settle the label of a boundary piece that a sampled chord may hide: the query
+        along the piece's normal answers with that face and its contact states.
+        """
+        if self._solver is None or self.status not in ("bounded", "unbounded") or not directions:
+            return
+        before = self._solver.solves
+        new = [_query_checked(self._solver, np.asarray(d, dtype=np.float64)) for d in directions]
+        ring = sorted(self.results + [r for r in new if r.status is SupportStatus.OPTIMAL],
+                      key=lambda r: _angle(r.direction))
+        self.results = ring
+        self.exact, self.hausdorff_bound, outer = _certify(ring, self._solver.scale)
+        eps = EXACT_TOL * self._solver.scale
+        self.polygon = _ring_polygon(np.array([r.point for r in ring]), eps)
+        self.outer_polygon = _ring_polygon(outer, eps)
+        self.converged = self.hausdorff_bound <= self.tolerance
+        self.solves += self._solver.solves - before
+        self._json = None
 
     @property
     def area(self) -> float:
@@ -161,7 +184,12 @@ class SocpRegion:
         return [[a, b, cc] for (a, b), cc in zip(ab, c, strict=True)]
 
     def to_dict(self, stance: Stance) -> dict[str, Any]:
-        """JSON of the SOCP region."""
+        """JSON of the SOCP region (computed once: the region is not changed after it is built)."""
+        if self._json is None:
+            self._json = self._to_dict(stance)
+        return self._json
+
+    def _to_dict(self, stance: Stance) -> dict[str, Any]:
         out: dict[str, Any] = {"status": self.status}
         if self.status in ("bounded", "unbounded", "degenerate"):
             keep: list[SupportResult] = []
@@ -367,12 +395,19 @@ def _refine(
         order.append(i)
         i = nxt[i]
     ring = [res[i] for i in order]
-    ring_nodes = [nodes[i] for i in order]
+    exact, bound, outer = _certify(ring, solver.scale)
+    return ring, exact, bound, outer, converged
+
+
+def _certify(ring: list[SupportResult], scale: float) -> tuple[dict[int, SupportResult], float, FloatArray]:
+    """Exact edges, the certified bound and the outer polygon of a ring of support results."""
+    nodes = [_node(r) for r in ring]
+    noise = NOISE * scale
     exact: dict[int, SupportResult] = {}
     outer, bound = [], 0.0
-    etol = EXACT_TOL * solver.scale
+    etol = EXACT_TOL * scale
     for pos in range(len(ring)):
-        na, nb = ring_nodes[pos], ring_nodes[(pos + 1) % len(ring)]
+        na, nb = nodes[pos], nodes[(pos + 1) % len(ring)]
         g, qx, qy = _gap(na, nb, noise)
         if math.isfinite(qx):
             outer.append((qx, qy))
@@ -382,7 +417,7 @@ def _refine(
         elif nb[3] - (nb[1] * na[4] + nb[2] * na[5]) <= etol:
             exact[pos], g = ring[(pos + 1) % len(ring)], 0.0
         bound = max(bound, g)
-    return ring, exact, bound, np.array(outer).reshape(-1, 2), converged
+    return exact, bound, np.array(outer).reshape(-1, 2)
 
 
 def support_region(
@@ -454,6 +489,7 @@ def support_region(
         recession_directions=_dedupe_rays(rays),
         clip_box=box,
         solves=solves + solver.solves,
+        _solver=solver,
     )
     if not unbounded and _width(polygon) <= tol:
         # No interior at this tolerance: report the point or the segment, not a sliver.
@@ -554,17 +590,52 @@ def compute_region(
     else:
         assert analytic is not None
         status = analytic.get("status", "not_applicable")
-        dim = 2 if status == "bounded" else None
         if status == "not_applicable":
             raise StanceError(f"the analytic method does not apply: {analytic.get('reason')}", "/method")
+        poly = np.asarray(analytic.get("polygon", []), dtype=np.float64).reshape(-1, 2)
+        dim = None if status == "empty" else 2 if len(poly) >= 3 else max(len(poly) - 1, 0)
     return Region(status, dim, stance, socp, analytic, crosscheck, time.perf_counter() - t0)
 
 
 def _analytic_blocks(
     stance: Stance, socp: SocpRegion | None, method: str
-) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
-    try:
-        from solver import analytic as _analytic  # noqa: F401  (optional until it lands)
-    except ImportError:
-        return {"status": "not_applicable", "reason": "the analytic method is not available"}, None
-    return None, None
+) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """The ``analytic`` block and, beside an SOCP region, the ``crosscheck`` block."""
+    from solver.analytic import analytic_region
+    from solver.crosscheck import crosscheck
+
+    analytic = analytic_region(stance).to_dict()
+    if socp is None:
+        return analytic, None
+    check = crosscheck(socp.to_dict(stance), analytic, socp.tolerance)
+    mismatches = check.get("label_mismatches") or []
+    if mismatches:
+        # A sampled SOCP chord takes its end points' label and can hide a short straight piece.
+        # Ask the SOCP itself along the analytic piece's normal there; its answer decides.
+        socp.add_directions(_normals_near(analytic, [m["point"] for m in mismatches]))
+        check = crosscheck(socp.to_dict(stance), analytic, socp.tolerance)
+        check["resolved_by_queries"] = len(mismatches)
+    return analytic, check
+
+
+def _normals_near(block: dict[str, Any], points: list[list[float]]) -> list[FloatArray]:
+    """Outward normals of a CCW boundary's segments nearest to each point (deduplicated)."""
+    segs = [
+        (np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+        for piece in block.get("boundary", [])
+        for a, b in zip(piece["points"][:-1], piece["points"][1:], strict=True)
+        if a != b
+    ]
+    out: list[FloatArray] = []
+    for p in points:
+        q = np.asarray(p, dtype=np.float64)
+        best, normal = math.inf, None
+        for a, b in segs:
+            e = b - a
+            t = min(1.0, max(0.0, float((q - a) @ e / (e @ e))))
+            dist = float(np.linalg.norm(q - a - t * e))
+            if dist < best:
+                best, normal = dist, np.array([e[1], -e[0]]) / math.hypot(e[0], e[1])
+        if normal is not None and all(abs(_angle(normal) - _angle(o)) > 1e-9 for o in out):
+            out.append(normal)
+    return out

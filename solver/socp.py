@@ -48,9 +48,14 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 #: A contact is ``lifted`` when its force is at most this fraction of the weight.
-LIFT_TOL = 1e-6
-#: A contact is ``sliding`` when :math:`\mu f\cdot n - \|f_t\| \le` SLIDE_TOL :math:`\|f\|`.
-SLIDE_TOL = 1e-5
+LIFT_TOL = 1e-5
+#: A contact is ``sliding`` when :math:`\mu f\cdot n - \|f_t\| \le \max(` SLIDE_TOL
+#: :math:`\|f\|,` SLIDE_ABS :math:`)`, forces in fractions of the weight. The absolute floor is
+#: the interior-point method's accuracy. With Clarabel's default tolerances (1e-8) a support
+#: point is only pinned to ~sqrt(1e-8) along a curved boundary, and a force on its cone boundary
+#: comes back with a relative margin up to ~1e-5: hence 1e-4, not the solver tolerance.
+SLIDE_TOL = 1e-4
+SLIDE_ABS = 1e-6
 #: Friction coefficients below this are treated as frictionless (the cone is the normal ray).
 FRICTIONLESS_MU = 1e-9
 
@@ -121,8 +126,9 @@ def contact_states(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> l
     r"""Classify normalised contact forces (fractions of the weight).
 
     ``lifted``: :math:`\|f\| \le` :data:`LIFT_TOL`; ``sliding``: on the cone boundary,
-    :math:`\mu\, f\cdot n - \|f_t\| \le` :data:`SLIDE_TOL` :math:`\|f\|` (a frictionless
-    contact with a non-zero force always slides); ``sticking``: strictly inside the cone.
+    :math:`\mu\, f\cdot n - \|f_t\| \le \max(` :data:`SLIDE_TOL` :math:`\|f\|,`
+    :data:`SLIDE_ABS` :math:`)` (a frictionless contact with a non-zero force always slides);
+    ``sticking``: strictly inside the cone.
 
     Examples
     --------
@@ -135,7 +141,7 @@ def contact_states(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> l
     norm = np.sqrt(np.einsum("ij,ij->i", forces, forces))
     ft = np.sqrt(np.maximum(norm**2 - fn**2, 0.0))
     lifted = norm <= LIFT_TOL
-    sliding = mu * fn - ft <= SLIDE_TOL * norm
+    sliding = mu * fn - ft <= np.maximum(SLIDE_TOL * norm, SLIDE_ABS)
     return [
         ContactState.LIFTED if lf else ContactState.SLIDING if sl else ContactState.STICKING
         for lf, sl in zip(lifted.tolist(), sliding.tolist(), strict=True)
@@ -216,6 +222,19 @@ class SupportResult:
 
     def __repr__(self) -> str:
         return f"SupportResult(direction={self.direction.tolist()}, status={self.status.value}, value={self.value!r})"
+
+
+def _dense_to_csc(dense: FloatArray) -> Any:
+    """CSC of a small dense matrix, built directly (scipy's dense path costs more than the solve)."""
+    nz = dense.T != 0
+    indptr = np.zeros(dense.shape[1] + 1, dtype=np.int64)
+    np.cumsum(nz.sum(axis=1), out=indptr[1:])
+    return sp.csc_matrix((dense.T[nz], np.nonzero(nz)[1], indptr), shape=dense.shape)
+
+
+def _zero_csc(n: int) -> Any:
+    """The empty ``n x n`` objective matrix (the support query is linear)."""
+    return sp.csc_matrix((np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(n + 1, dtype=np.int64)), shape=(n, n))
 
 
 def _settings(retry: bool) -> Any:
@@ -309,6 +328,7 @@ class SupportSolver:
             zero_rows += [per_contact(s, fl), per_contact(t, fl)]
             b_zero += [np.zeros(len(fl)), np.zeros(len(fl))]
         if self.com is not None:
+            self._pin_rows = sum(len(r) for r in zero_rows[:2]) + 2 * len(fl)
             pin = np.zeros((2, nv))
             pin[0, -2] = pin[1, -1] = 1.0
             zero_rows.append(pin)
@@ -342,9 +362,7 @@ class SupportSolver:
             b_parts.append(np.zeros(3 * len(fr)))
             cones += [clarabel.SecondOrderConeT(3) for _ in fr]
 
-        A = sp.csc_matrix(np.vstack(blocks))
-        P = sp.csc_matrix((nv, nv))
-        return P, A, np.concatenate(b_parts), cones
+        return _zero_csc(nv), _dense_to_csc(np.vstack(blocks)), np.concatenate(b_parts), cones
 
     @property
     def conic_data(self) -> tuple[Any, FloatArray, list[Any]]:
@@ -392,14 +410,27 @@ class SupportSolver:
         q[-2], q[-1] = -dx, -dy
         return self._run(q, dx, dy)
 
-    def hold(self) -> SupportResult:
+    def hold(self, com: FloatArray | None = None) -> SupportResult:
         """For a solver built with ``com``: whether that COM balances, and one set of forces.
 
+        Parameters
+        ----------
+        com
+            Optionally a new COM (m) for the same stance: only ``b`` changes, so one solver
+            serves many COM queries.
+
+        Notes
+        -----
         The objective is zero, so the interior-point method returns forces central in the
         feasible set (well inside the cones where it can).
         """
         if self.com is None:
             raise ValueError("hold() needs a SupportSolver built with com=")
+        if com is not None:
+            self.com = np.asarray(com, dtype=np.float64)
+            self._b[self._pin_rows : self._pin_rows + 2] = (self.com - self.origin) / self.scale
+            for solver in self._solvers.values():
+                solver.update(b=self._b)
         return self._run(np.zeros(self.n_vars), 0.0, 0.0)
 
     def _run(self, q: FloatArray, dx: float, dy: float) -> SupportResult:

@@ -72,6 +72,31 @@ def _finite_scalar(value: Any, where: str, what: str) -> float:
     return v
 
 
+def _raise_first_invalid(pos: FloatArray, nrm: FloatArray, mu: FloatArray) -> None:
+    for i in range(pos.shape[0]):
+        where = f"/contacts/{i}"
+        if not np.all(np.isfinite(pos[i])):
+            raise StanceError(f"contact {i}: position must be finite, got {pos[i].tolist()}", where + "/position")
+        if np.max(np.abs(pos[i])) > MAX_COORDINATE:
+            raise StanceError(
+                f"contact {i}: position {pos[i].tolist()} exceeds {MAX_COORDINATE:g} m; use a local frame",
+                where + "/position",
+            )
+        if not np.all(np.isfinite(nrm[i])):
+            raise StanceError(f"contact {i}: normal must be finite, got {nrm[i].tolist()}", where + "/normal")
+        length = float(np.linalg.norm(nrm[i]))
+        if not length > 1e-12 * max(1.0, float(np.max(np.abs(nrm[i])))) or length < 1e-300:
+            raise StanceError(f"contact {i}: normal {nrm[i].tolist()} has zero length", where + "/normal")
+        m = float(mu[i])
+        if not math.isfinite(m):
+            raise StanceError(f"contact {i}: mu must be finite, got {m}", where + "/mu")
+        if m < 0:
+            raise StanceError(f"contact {i}: mu must be >= 0, got {m}", where + "/mu")
+        if m > MAX_MU:
+            raise StanceError(f"contact {i}: mu {m:g} exceeds {MAX_MU:g}", where + "/mu")
+    raise StanceError("invalid stance", "/contacts")  # unreachable: the vector check failed somewhere
+
+
 def tangent_frames(normals: FloatArray) -> tuple[FloatArray, FloatArray]:
     r"""Unit tangents :math:`s_i, t_i` such that :math:`(s_i, t_i, n_i)` is right-handed.
 
@@ -146,31 +171,21 @@ class Stance:
             raise StanceError(f"a stance has at most {MAX_CONTACTS} contacts, got {k}; split it", "/contacts")
         if nrm.shape != pos.shape:
             raise StanceError(f"normals must have shape {pos.shape}, got {nrm.shape}", "/contacts")
-        for i in range(k):
-            where = f"/contacts/{i}"
-            if not np.all(np.isfinite(pos[i])):
-                raise StanceError(f"contact {i}: position must be finite, got {pos[i].tolist()}", where + "/position")
-            if np.max(np.abs(pos[i])) > MAX_COORDINATE:
-                raise StanceError(
-                    f"contact {i}: position {pos[i].tolist()} exceeds {MAX_COORDINATE:g} m; use a local frame",
-                    where + "/position",
-                )
-            if not np.all(np.isfinite(nrm[i])):
-                raise StanceError(f"contact {i}: normal must be finite, got {nrm[i].tolist()}", where + "/normal")
-            length = float(np.linalg.norm(nrm[i]))
-            if not length > 1e-12 * max(1.0, float(np.max(np.abs(nrm[i])))) or length < 1e-300:
-                raise StanceError(f"contact {i}: normal {nrm[i].tolist()} has zero length", where + "/normal")
-            nrm[i] /= length
+        lengths = np.linalg.norm(nrm, axis=1)
         mu_arr = np.array(np.broadcast_to(np.asarray(mu, dtype=np.float64), (k,)))
-        for i in range(k):
-            m = float(mu_arr[i])
-            where = f"/contacts/{i}/mu"
-            if not math.isfinite(m):
-                raise StanceError(f"contact {i}: mu must be finite, got {m}", where)
-            if m < 0:
-                raise StanceError(f"contact {i}: mu must be >= 0, got {m}", where)
-            if m > MAX_MU:
-                raise StanceError(f"contact {i}: mu {m:g} exceeds {MAX_MU:g}", where)
+        ok = (
+            np.isfinite(pos).all()
+            and np.abs(pos).max() <= MAX_COORDINATE
+            and np.isfinite(nrm).all()
+            and (lengths > 1e-12 * np.maximum(1.0, np.abs(nrm).max(axis=1))).all()
+            and (lengths > 1e-300).all()
+            and np.isfinite(mu_arr).all()
+            and (mu_arr >= 0).all()
+            and (mu_arr <= MAX_MU).all()
+        )
+        if not ok:  # find the first offending contact and say what is wrong with it
+            _raise_first_invalid(pos, nrm, mu_arr)
+        nrm /= lengths[:, None]
         w = _finite_scalar(weight, "/weight", "weight")
         if not 0 < w <= MAX_WEIGHT:
             raise StanceError(f"weight must be in (0, {MAX_WEIGHT:g}] N, got {w}", "/weight")
@@ -224,6 +239,16 @@ class Stance:
         if default_mu < 0:
             raise StanceError(f"mu must be >= 0, got {default_mu}", "/mu")
         pos, nrm, mus = [], [], []
+        try:  # fast path for well-formed input; anything odd falls through to the careful one
+            if all(isinstance(c, Mapping) and c.keys() <= _CONTACT_KEYS for c in contacts):
+                pos = [[float(v) for v in c["position"]] for c in contacts]
+                nrm = [[float(v) for v in c["normal"]] for c in contacts]
+                mus = [default_mu if c.get("mu") is None else _finite_scalar(c["mu"], "", "mu") for c in contacts]
+                if all(len(p) == 3 for p in pos) and all(len(n) == 3 for n in nrm):
+                    return cls(pos, nrm, mus, data.get("weight", 1.0) if data.get("weight") is not None else 1.0)
+        except (KeyError, TypeError, ValueError, StanceError):
+            pass
+        pos, nrm, mus = [], [], []
         for i, c in enumerate(contacts):
             where = f"/contacts/{i}"
             if not isinstance(c, Mapping):
@@ -267,20 +292,31 @@ class Stance:
     @property
     def centroid(self) -> FloatArray:
         """Mean of the contact points (m)."""
-        return np.asarray(self.positions.mean(axis=0))
+        if "centroid" not in self._cache:
+            c = self.positions.mean(axis=0)
+            c.setflags(write=False)
+            self._cache["centroid"] = c
+        result: FloatArray = self._cache["centroid"]
+        return result
 
     @property
     def scale(self) -> float:
         """Spread of the contacts: the largest distance from the centroid (1 if all coincide)."""
-        r = float(np.max(np.linalg.norm(self.positions - self.centroid, axis=1)))
-        return r if r > 1e-9 * max(1.0, float(np.max(np.abs(self.positions)))) else 1.0
+        if "scale" not in self._cache:
+            r = float(np.max(np.linalg.norm(self.positions - self.centroid, axis=1)))
+            self._cache["scale"] = r if r > 1e-9 * max(1.0, float(np.max(np.abs(self.positions)))) else 1.0
+        result: float = self._cache["scale"]
+        return result
 
     @property
     def diameter(self) -> float:
         """Largest horizontal distance between two contacts, or :attr:`scale` when that is 0."""
-        p = self.positions[:, :2]
-        d = float(np.max(np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)))
-        return d if d > 0 else self.scale
+        if "diameter" not in self._cache:
+            p = self.positions[:, :2]
+            d = float(np.max(np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)))
+            self._cache["diameter"] = d if d > 0 else self.scale
+        result: float = self._cache["diameter"]
+        return result
 
     def normalised(self) -> FloatArray:
         r"""Contact points in the solver frame :math:`(x_i - \bar x) / L` (centroid, :attr:`scale`)."""

@@ -10,7 +10,7 @@ from shapely.geometry import Point, Polygon
 
 from solver import Stance, compute_region, support_region
 from solver.boundary import boundary_type
-from solver.socp import SupportSolver, SupportStatus
+from solver.socp import LIFT_TOL, SLIDE_ABS, SLIDE_TOL, SupportSolver, SupportStatus
 from tests.stances import PAPER, check_certificate, random_stance
 
 
@@ -178,11 +178,11 @@ def test_paper_forces_and_states():
             fn = fi @ n
             ft = np.linalg.norm(fi - fn * n)
             if state == "lifted":
-                assert np.linalg.norm(fi) <= 1e-5
+                assert np.linalg.norm(fi) <= LIFT_TOL
             elif state == "sliding":
-                assert mu * fn - ft <= 1e-4 * np.linalg.norm(fi)
+                assert mu * fn - ft <= max(SLIDE_TOL * np.linalg.norm(fi), SLIDE_ABS)
             else:
-                assert mu * fn - ft > 1e-6
+                assert mu * fn - ft > max(SLIDE_TOL * np.linalg.norm(fi), SLIDE_ABS)
     types = {p["type"] for p in out["socp"]["boundary"]}
     assert {1, 2, 3} <= types
     assert reg.socp.hausdorff_bound <= 1e-4 * st.diameter
