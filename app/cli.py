@@ -132,7 +132,7 @@ def region(
         except ImportError as exc:
             _fail(f"--plot needs the plot extra (pip install 'stance-region[plot]'): {exc}")
         try:
-            save_plot(out, plot)
+            save_plot(out, plot, stance=data)
         except OSError as exc:
             _fail(f"cannot write {plot}: {exc.strerror or exc}")
     typer.echo(json.dumps(out, indent=2))

@@ -97,6 +97,25 @@ class RegionEntry:
     body: bytes
     hit: bool = False
     svg: str | None = field(default=None, repr=False)
+    _shape: list[Any] = field(default_factory=list, repr=False)  # shared by the cache's copies
+
+    def margin(self, com: Sequence[float]) -> float:
+        """Signed distance (m) from ``com`` to the SOCP polygon's boundary, positive inside."""
+        polygon = self.region["socp"]["polygon"]
+        if len(polygon) < 3:
+            return signed_margin(polygon, com)
+        if not self._shape:
+            from shapely import prepared
+            from shapely.geometry import Polygon
+
+            poly = Polygon(polygon)
+            self._shape.append((poly.exterior, prepared.prep(poly)))
+        from shapely.geometry import Point
+
+        ring, prep = self._shape[0]
+        p = Point(float(com[0]), float(com[1]))
+        d = float(ring.distance(p))
+        return d if prep.covers(p) else -d
 
 
 class _LRU:
@@ -136,6 +155,7 @@ class RegionService:
         self._lock = threading.Lock()
         self.in_flight = 0
         self._limiter: anyio.CapacityLimiter | None = None
+        self._holders: OrderedDict[Any, tuple[threading.Lock, SupportSolver]] = OrderedDict()
         self.ready = False
         self.solves = Counter("stance_region_solves", "Conic solves (support queries and equilibrium tests).", registry=registry)
         self.failures = Counter("stance_region_solver_failures", "Solver failures answered as problems.", registry=registry)
@@ -214,19 +234,21 @@ class RegionService:
                     self._leave()
 
     # ------------------------------------------------------------------ computations (threads)
-    def region_entry(self, request: Mapping[str, Any], method: str | None = None) -> RegionEntry:
+    def region_entry(
+        self, request: Mapping[str, Any], method: str | None = None, stance: Stance | None = None
+    ) -> RegionEntry:
         """The region of a validated request (dict), from the cache when possible."""
-        stance = Stance.from_dict(request)
-        tol = request.get("tolerance")
-        dirs = request.get("directions")
-        meth = method or request.get("method") or "both"
-        key = (json.dumps(stance.to_dict(), sort_keys=True), tol, dirs, meth)
+        if stance is None:
+            stance = Stance.from_dict(request)
+        key = self._key(stance, request, method)
         hit = self.cache.get(key)
         if hit is not None:
             self.cache_hits.inc()
-            return RegionEntry(hit.region, hit.body, True, hit.svg)
+            return RegionEntry(hit.region, hit.body, True, hit.svg, hit._shape)
         try:
-            region = compute_region(stance, tolerance=tol, directions=dirs, method=meth)
+            region = compute_region(
+                stance, tolerance=request.get("tolerance"), directions=request.get("directions"), method=key[-1]
+            )
         except SolverFailure:
             self.failures.inc()
             raise
@@ -238,6 +260,26 @@ class RegionService:
         self.cache.put(key, entry)
         return entry
 
+    @staticmethod
+    def _key(stance: Stance, request: Mapping[str, Any], method: str | None) -> tuple[Any, ...]:
+        """The canonical stance (normalised normals, per-contact mu) and the options that matter."""
+        canon = stance.canonical_key()
+        return (canon, request.get("tolerance"), request.get("directions"), method or request.get("method") or "both")
+
+    def _holder(self, stance: Stance, key: tuple[Any, ...], com: Any) -> tuple[threading.Lock, SupportSolver]:
+        """One equilibrium solver per cached stance: a new COM only changes ``b``."""
+        with self._lock:
+            holder = self._holders.get(key)
+            if holder is not None:
+                self._holders.move_to_end(key)
+                return holder
+        holder = (threading.Lock(), SupportSolver(stance, com=com))
+        with self._lock:
+            self._holders[key] = holder
+            while len(self._holders) > max(self.settings.cache_size, 1):
+                self._holders.popitem(last=False)
+        return holder
+
     def region(self, request: Mapping[str, Any], cancelled: threading.Event | None = None) -> RegionEntry:
         return self.region_entry(request)
 
@@ -245,13 +287,15 @@ class RegionService:
         """Whether the COM holds (one solve) and its margin (from the cached SOCP region)."""
         stance = Stance.from_dict(request)
         com = np.asarray(request["com"], dtype=np.float64)
-        res = SupportSolver(stance, com=com).hold()
+        lock, solver = self._holder(stance, self._key(stance, request, "socp"), com)
+        with lock:  # a Clarabel solver is not shared between threads at once
+            res = solver.hold(com)
         self.solves.inc()
         if res.status is SupportStatus.FAILED:
             self.failures.inc()
             raise SolverFailure("Clarabel could not decide whether this centre of mass balances (after a retry)")
         holds = res.status is SupportStatus.OPTIMAL
-        entry = self.region_entry(request, method="socp")
+        entry = self.region_entry(request, method="socp", stance=stance)
         socp = entry.region["socp"]
         status = entry.region["status"]
         out: dict[str, Any] = {
@@ -266,7 +310,7 @@ class RegionService:
         if status == "empty":
             out["margin_note"] = "the region is empty: no centre of mass balances this stance"
             return out
-        out["margin"] = _r(signed_margin(socp["polygon"], com))
+        out["margin"] = _r(entry.margin(com))
         if status == "unbounded":
             out["margin_note"] = (
                 "the region is unbounded: the margin is relative to the region clipped to the box "

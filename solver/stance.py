@@ -265,6 +265,13 @@ class Stance:
             mus.append(default_mu if given is None else _finite_scalar(given, f"{where}/mu", f"contact {i}: mu"))
         return cls(pos, nrm, mus, data.get("weight", 1.0) if data.get("weight") is not None else 1.0)
 
+    def canonical_key(self) -> str:
+        """A string equal for equal stances (normalised normals, per-contact mu): a cache key."""
+        if "key" not in self._cache:
+            self._cache["key"] = repr((self.positions.tolist(), self.normals.tolist(), self.mu.tolist(), self.weight))
+        result: str = self._cache["key"]
+        return result
+
     def to_dict(self) -> dict[str, Any]:
         """The stance as the request's JSON object (round-trips through :meth:`from_dict`)."""
         return {

@@ -163,7 +163,7 @@ def test_healthz_answers_while_a_slow_solve_runs(http, paper_stance):
     # ~0.5 s of solves (capped at the solve limit); on a loaded machine it may hit the 2 s deadline
     assert result["r"].status_code in (200, 504), result["r"].text
     if result["r"].status_code == 200:
-        assert result["r"].json()["socp"]["converged"] is False
+        assert result["r"].json()["socp"]["solves"] > 200  # it really was a long computation
     assert health < result["t"] / 2, (health, result["t"])
 
 

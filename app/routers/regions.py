@@ -47,7 +47,7 @@ def _svg(service: RegionService, request: dict[str, Any], cancelled: threading.E
             from solver.plot import region_svg
         except ImportError as exc:
             raise _PlotMissing(str(exc)) from exc
-        entry.svg = region_svg(entry.region)
+        entry.svg = region_svg(entry.region, request)  # the request draws contacts, normals and cones
     return entry.svg
 
 
