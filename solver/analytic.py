@@ -5,7 +5,9 @@ candidate curve of Corollary IV.3 (:mod:`solver.analytic_curves`):
 
 * type 1 (tipping, Lemma IV.1.2): one force zero, exact segments on the edges;
 * type 2 (two contacts sliding, rolling about the third, equation (6)): exact segments;
-* type 3 (all three sliding, equations (3) and (7)): sampled curves.
+* type 3 (all three sliding, equations (3) and (7)): sampled curves, refined where the hull
+  chords are long (new points projected onto the curve until the chordal error estimate is
+  below ``tol``).
 
 Every candidate kept is *feasible* (its forces are in the cones and balance gravity), so
 :math:`\tilde{\mathcal R}` = conv(candidates) up to the sampling of type-3 curves. For
@@ -29,14 +31,22 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
-from solver.analytic_curves import Candidate, type1_candidates, type2_candidates, type3_candidates
+from solver.analytic_curves import Candidate, Type3Curve, type1_candidates, type2_candidates
 from solver.stance import Stance
 
-__all__ = ["AnalyticRegion", "analytic_region", "DEFAULT_SAMPLES"]
+__all__ = ["AnalyticRegion", "analytic_region", "DEFAULT_SAMPLES", "DEFAULT_TOL"]
 
 FloatArray = NDArray[np.float64]
-#: Samples of each type-3 parametrisation (three parametrisations are used).
-DEFAULT_SAMPLES = 96
+#: Samples of each type-3 parametrisation (three parametrisations are used) before refinement.
+DEFAULT_SAMPLES = 64
+#: Target chordal error of the type-3 chords, relative to the stance scale (see ``tol``).
+DEFAULT_TOL = 1e-4
+#: Refinement rounds (each: hull, split the chords whose error estimate exceeds ``tol``).
+_REFINE_ROUNDS = 3
+#: Chords are split into ``_OVERSPLIT * sqrt(err / tol)`` pieces (the error falls as length^2).
+_OVERSPLIT = 1.5
+#: Most new points per chord and round.
+_MAX_SPLIT = 24
 _FRICTIONLESS = 1e-6
 
 
@@ -116,25 +126,86 @@ def _frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     return so, np.cross(no, so), no
 
 
+@dataclass
+class _Curves:
+    """Type-3 curves of the triplets, for refinement: the curve, its triplet and its curve id."""
+
+    items: list[tuple[Type3Curve, tuple[int, int, int], int]] = field(default_factory=list)
+
+
 def _triplet(st: Stance, idx: tuple[int, int, int], origin: FloatArray, scale: float,
-             samples: int, curve0: int) -> list[tuple[Candidate, tuple[int, int, int]]]:
+             samples: int, curve0: int, curves: _Curves) -> list[tuple[Candidate, tuple[int, int, int]]]:
     """All candidates of the sub-stance ``idx`` (normalised frame of the whole stance)."""
     x = (st.positions[list(idx)] - origin) / scale
     n = st.normals[list(idx)]
     s, t = st.tangents[0][list(idx)], st.tangents[1][list(idx)]
     mu = st.mu[list(idx)]
-    cands = type1_candidates(x, n, mu, curve0) + type2_candidates(x, n, s, t, mu, curve0 + 10)
-    c3 = type3_candidates(x, n, s, t, mu, _frame(x), samples)
+    cands = type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10)
+    cur = Type3Curve(x, n, s, t, mu, _frame(x))
+    curves.items.append((cur, idx, curve0 + 99))
+    c3 = cur.candidate(cur.sample(samples))
     if c3 is not None:
-        cands.append(Candidate(3, curve0 + 99, c3.points, c3.forces, c3.states))
+        cands.append(Candidate(3, curve0 + 99, c3.points, c3.forces, c3.states, c3.phi))
     return [(c, idx) for c in cands]
+
+
+def _refine(cands: list[tuple[Candidate, tuple[int, ...]]], curves: _Curves, tol: float) -> None:
+    r"""Add type-3 points where hull chords of type-3 curves have an error estimate above ``tol``.
+
+    Each round takes the hull of all candidates; for every edge whose ends carry angles from
+    the same triplet (type-3 samples, type-2 end points) and that is not an exact segment, it
+    estimates the chordal error (:func:`_chord_errors`) and splits the chord into
+    :math:`p = \lceil 1.5\sqrt{\text{err}/\text{tol}}\rceil` pieces (sagitta ~ length^2): the
+    angles are interpolated and projected onto the curve (:meth:`Type3Curve.project`). New
+    points are feasible by construction, so the hull can only grow towards the region.
+    """
+    owner = {idx: m for m, (_, idx, _) in enumerate(curves.items)}
+    tried: set[tuple[int, int]] = set()
+    for _ in range(_REFINE_ROUNDS if cands and curves.items else 0):
+        pts = np.concatenate([c.points for c, _ in cands])
+        if len(pts) < 3:
+            return
+        phi = np.concatenate([c.phi if c.phi is not None else np.full((len(c.points), 3), np.nan) for c, _ in cands])
+        trip = np.concatenate([np.full(len(c.points), owner.get(tuple(idx), -1)) for c, idx in cands])  # type: ignore[arg-type]
+        exact = np.concatenate([np.full(len(c.points), c.curve if c.kind in (1, 2) else -1) for c, _ in cands])
+        try:
+            verts = np.asarray(ConvexHull(pts).vertices)
+        except QhullError:
+            return
+        v0, v1 = verts, np.roll(verts, -1)
+        err = _chord_errors(pts[verts], np.zeros(len(verts), bool))
+        a, b = phi[v0], phi[v1]
+        a, b = np.where(np.isnan(a), b, a), np.where(np.isnan(b), a, b)  # a lifted contact: the other end
+        ok = ((trip[v0] == trip[v1]) & (trip[v0] >= 0) & np.all(np.isfinite(a) & np.isfinite(b), axis=1)
+              & ~((exact[v0] == exact[v1]) & (exact[v0] >= 0)) & (err > tol))
+        e = [j for j in np.flatnonzero(ok).tolist() if (int(v0[j]), int(v1[j])) not in tried]
+        if not e:
+            return
+        tried.update((int(v0[j]), int(v1[j])) for j in e)
+        pieces = np.minimum(np.ceil(_OVERSPLIT * np.sqrt(err[e] / tol)), _MAX_SPLIT).astype(int)
+        pieces = np.maximum(pieces, 2)
+        rep = np.repeat(np.arange(len(e)), pieces - 1)
+        frac = (np.arange(len(rep)) - np.repeat(np.cumsum(pieces - 1) - (pieces - 1), pieces - 1) + 1) / pieces[rep]
+        a, b = a[e][rep], b[e][rep]
+        guess = a + frac[:, None] * ((b - a + np.pi) % (2 * np.pi) - np.pi)
+        which = trip[v0[e]][rep]
+        added = False
+        for m in np.unique(which):
+            cur, idx, curve = curves.items[int(m)]
+            new_phi, conv = cur.project(guess[which == m])
+            c3 = cur.candidate(new_phi[conv])
+            if c3 is not None:
+                cands.append((Candidate(3, curve, c3.points, c3.forces, c3.states, c3.phi), idx))
+                added = True
+        if not added:
+            return
 
 
 def _not_applicable(reason: str, t0: float) -> AnalyticRegion:
     return AnalyticRegion("not_applicable", reason, seconds=time.perf_counter() - t0)
 
 
-def analytic_region(stance: Stance, samples: int = DEFAULT_SAMPLES) -> AnalyticRegion:
+def analytic_region(stance: Stance, samples: int = DEFAULT_SAMPLES, tol: float = DEFAULT_TOL) -> AnalyticRegion:
     r"""The analytic feasible COM region :math:`\tilde{\mathcal R}` (Or & Rimon, Corollary IV.3).
 
     Parameters
@@ -144,7 +215,11 @@ def analytic_region(stance: Stance, samples: int = DEFAULT_SAMPLES) -> AnalyticR
         give the hull of the tame triplets' regions plus the two-contact segments and the
         quasi-flat contacts' own points (section VI; an inner bound).
     samples
-        Samples of each of the three parametrisations of the type-3 curves.
+        Samples of each of the three parametrisations of the type-3 curves (before refinement).
+    tol
+        Target chordal error of the type-3 chords relative to :attr:`Stance.scale`: chords
+        whose error estimate exceeds it are split by projecting new points onto the curve
+        (a few rounds; ``sampling_error`` reports what is left).
 
     Returns
     -------
@@ -182,8 +257,9 @@ def analytic_region(stance: Stance, samples: int = DEFAULT_SAMPLES) -> AnalyticR
     origin, scale = stance.centroid, stance.scale
     cands: list[tuple[Candidate, tuple[int, ...]]] = []
     skipped: list[tuple[int, int, int]] = []
+    curves = _Curves()
     if k == 3:
-        cands = list(_triplet(stance, (0, 1, 2), origin, scale, samples, 0))
+        cands = list(_triplet(stance, (0, 1, 2), origin, scale, samples, 0, curves))
     else:
         for m, idx in enumerate(itertools.combinations(range(k), 3)):
             sub = Stance(stance.positions[list(idx)], stance.normals[list(idx)], stance.mu[list(idx)])
@@ -193,12 +269,15 @@ def analytic_region(stance: Stance, samples: int = DEFAULT_SAMPLES) -> AnalyticR
                 x = (stance.positions[list(idx)] - origin) / scale
                 cands += [(c, idx) for c in type1_candidates(x, sub.normals, sub.mu, 1000 * m)]
                 continue
-            cands += _triplet(stance, idx, origin, scale, samples, 1000 * m)
-        for i in np.flatnonzero(stance.quasi_flat_contacts):
-            f = np.zeros((1, 3, 3))
-            f[0, 0, 2] = 1.0
-            x0 = (stance.positions[i, :2] - origin[:2]) / scale
-            cands.append((Candidate(1, -10 - int(i), x0[None, :], f, ("sticking", "lifted", "lifted")), (int(i), -1, -1)))
+            cands += _triplet(stance, idx, origin, scale, samples, 1000 * m, curves)
+    # A quasi-flat contact holds the body alone: its own projection is feasible.
+    for i in np.flatnonzero(stance.quasi_flat_contacts):
+        f = np.zeros((1, 3, 3))
+        f[0, 0, 2] = 1.0
+        x0 = (stance.positions[i, :2] - origin[:2]) / scale
+        cands.append((Candidate(1, -10 - int(i), x0[None, :], f, ("sticking", "lifted", "lifted")),
+                      (int(i), -1, -1)))
+    _refine(cands, curves, tol)
     return _assemble(stance, cands, origin, scale, skipped, t0)
 
 
@@ -206,7 +285,8 @@ def _assemble(st: Stance, cands: list[tuple[Candidate, tuple[int, ...]]], origin
               skipped: list[tuple[int, int, int]], t0: float) -> AnalyticRegion:
     k = st.k
     if not cands:
-        return AnalyticRegion("empty", seconds=time.perf_counter() - t0, inner_bound_only=k > 3, skipped_triplets=skipped)
+        return AnalyticRegion("empty", seconds=time.perf_counter() - t0, inner_bound_only=k > 3,
+                              skipped_triplets=skipped)
     pts = np.concatenate([c.points for c, _ in cands])
     kinds = np.concatenate([np.full(len(c.points), c.kind) for c, _ in cands])
     curves = np.concatenate([np.full(len(c.points), c.curve) for c, _ in cands])
@@ -222,7 +302,7 @@ def _assemble(st: Stance, cands: list[tuple[Candidate, tuple[int, ...]]], origin
         states += [st_k] * len(c.points)
         row += len(c.points)
     world = origin[:2] + scale * pts
-    common = dict(candidate_points=world, candidate_forces=forces * st.weight, candidate_types=kinds,
+    common: dict[str, Any] = dict(candidate_points=world, candidate_forces=forces * st.weight, candidate_types=kinds,
                   inner_bound_only=k > 3, skipped_triplets=skipped)
     try:
         hull = ConvexHull(pts)
@@ -236,26 +316,28 @@ def _assemble(st: Stance, cands: list[tuple[Candidate, tuple[int, ...]]], origin
         return AnalyticRegion("degenerate", polygon=world[ext], seconds=time.perf_counter() - t0, **common)
     # Merge hull vertices closer than eps (the parametrisations and double roots repeat points).
     eps = 1e-7
-    keep = [int(verts[0])]
-    for v in verts[1:]:
-        if math.hypot(*(pts[v] - pts[keep[-1]])) > eps:
-            keep.append(int(v))
-    if len(keep) > 1 and math.hypot(*(pts[keep[0]] - pts[keep[-1]])) <= eps:
+    vp = pts[verts].tolist()
+    keep = [0]
+    for j in range(1, len(vp)):
+        if math.hypot(vp[j][0] - vp[keep[-1]][0], vp[j][1] - vp[keep[-1]][1]) > eps:
+            keep.append(j)
+    if len(keep) > 1 and math.hypot(vp[keep[0]][0] - vp[keep[-1]][0], vp[keep[0]][1] - vp[keep[-1]][1]) <= eps:
         keep.pop()
-    verts = np.asarray(keep)
+    verts = verts[keep]
     start = int(np.lexsort((world[verts, 1], world[verts, 0]))[0])
     verts = np.roll(verts, -start)
-    member: list[set[tuple[int, int]]] = []
-    for v in verts:
-        near = np.flatnonzero(np.hypot(*(pts - pts[v]).T) <= eps)
-        member.append({(int(kinds[j]), int(curves[j])) for j in near})
     m = len(verts)
+    d = pts[verts][:, None, :] - pts[None, :, :]
+    vi, ci = np.nonzero(d[..., 0] ** 2 + d[..., 1] ** 2 <= eps * eps)
+    member: list[set[tuple[int, int]]] = [set() for _ in range(m)]
+    for a, kc in zip(vi.tolist(), zip(kinds[ci].tolist(), curves[ci].tolist(), strict=True), strict=True):
+        member[a].add(kc)
     edges: list[tuple[int | None, int, bool]] = []  # (type, curve, exact) per edge v_a -> v_{a+1}
     for a in range(m):
         common_ids = member[a] & member[(a + 1) % m]
-        exact = sorted(c for c in common_ids if c[0] in (1, 2) and c[1] > -10)
-        if exact:
-            edges.append((exact[0][0], exact[0][1], True))
+        exact_ids = sorted(c for c in common_ids if c[0] in (1, 2) and c[1] > -10)
+        if exact_ids:
+            edges.append((exact_ids[0][0], exact_ids[0][1], True))
         elif any(c[0] == 3 for c in member[a] | member[(a + 1) % m]):
             edges.append((3, -1, False))
         else:
@@ -283,26 +365,29 @@ def _assemble(st: Stance, cands: list[tuple[Candidate, tuple[int, ...]]], origin
                           seconds=time.perf_counter() - t0, sampling_error=err, **common)
 
 
+def _chord_errors(poly: FloatArray, exact: NDArray[np.bool_]) -> FloatArray:
+    """Per edge ``poly[a] -> poly[a+1]``: height of the triangle chord / neighbouring-edge extensions.
+
+    The fallback, when the extensions do not meet beyond the chord, is the chord length;
+    exact edges get 0.
+    """
+    p0, p1, p2, p3 = np.roll(poly, 1, axis=0), poly, np.roll(poly, -1, axis=0), np.roll(poly, -2, axis=0)
+    cx, cy = (p2 - p1).T
+    length = np.hypot(cx, cy)
+    d1x, d1y = (p1 - p0).T
+    d2x, d2y = (p2 - p3).T
+    det = d2x * d1y - d1x * d2y  # det [d1, -d2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sp = (d2x * cy - cx * d2y) / det
+        tp = (d1x * cy - d1y * cx) / det
+        height = np.abs(cx * d1y - cy * d1x) * sp / length
+    meet = (np.abs(det) > 1e-15) & (sp >= 0) & (tp >= 0)
+    out = np.where(meet, height, length)
+    return np.where(exact | (length == 0), 0.0, out)
+
+
 def _sampling_error(poly: FloatArray, exact: list[bool]) -> float:
     """Largest height of the triangles chord / neighbouring-edge extensions over non-exact edges."""
-    m = len(poly)
-    worst = 0.0
-    for a in range(m):
-        if exact[a]:
-            continue
-        p0, p1, p2, p3 = poly[a - 1], poly[a], poly[(a + 1) % m], poly[(a + 2) % m]
-        chord = p2 - p1
-        length = math.hypot(*chord)
-        if length == 0:
-            continue
-        d1, d2 = p1 - p0, p2 - p3
-        mat = np.array([[d1[0], -d2[0]], [d1[1], -d2[1]]])
-        det = float(np.linalg.det(mat))
-        height = length  # fallback when the extensions do not meet beyond the chord
-        if abs(det) > 1e-15:
-            s, t = np.linalg.solve(mat, chord)
-            if s >= 0 and t >= 0:
-                apex = p1 + s * d1
-                height = abs(float(np.cross(chord, apex - p1))) / length
-        worst = max(worst, height)
-    return worst
+    if len(poly) == 0:
+        return 0.0
+    return float(np.max(_chord_errors(poly, np.asarray(exact, bool)), initial=0.0))

@@ -11,7 +11,9 @@ are exact and carry their own id; all type-3 samples share id ``-1``).
 
 No conic solver is used: every step is closed form (trigonometric equations
 :math:`a\cos\phi + b\sin\phi = c`, quadratics) except the root finding along the type-3
-zero set, which is a vectorised bisection.
+zero set (grid brackets refined by safeguarded Newton, all at once) and the projection of
+new type-3 points onto it (:meth:`Type3Curve.project`, minimum-norm Newton). Small cross
+products are written out (:func:`_cross`): :func:`numpy.cross` costs more than the algebra.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ FloatArray = NDArray[np.float64]
 E_Z = np.array([0.0, 0.0, 1.0])
 #: Relative tolerance of the cone-membership test on candidate forces.
 CONE_TOL = 1e-9
+#: Largest vertical moment (normalised frame, w = 1) of a kept type-3 candidate.
+TAU_TOL = 1e-11
 
 
 @dataclass(frozen=True)
@@ -35,7 +39,8 @@ class Candidate:
     """Candidate COM points (normalised frame) on one curve, with their forces.
 
     ``points`` is ``(n, 2)``, ``forces`` ``(n, 3, 3)`` (contact, xyz) in weights.
-    ``states`` names each contact's state along the curve.
+    ``states`` names each contact's state along the curve. ``phi`` ``(n, 3)`` holds the
+    boundary angles of (5) for type-3 samples (None otherwise).
     """
 
     kind: int
@@ -43,12 +48,16 @@ class Candidate:
     points: FloatArray
     forces: FloatArray
     states: tuple[str, str, str]
+    phi: FloatArray | None = None
 
 
 def com_of(x: FloatArray, forces: FloatArray) -> FloatArray:
     r"""COM :math:`\tilde x = (-\tau_y, \tau_x)` of forces ``(..., 3, 3)`` at points ``x (3, 3)``."""
-    tau = np.cross(x, forces).sum(axis=-2)
-    return np.stack([-tau[..., 1], tau[..., 0]], axis=-1)
+    fx, fy, fz = forces[..., 0], forces[..., 1], forces[..., 2]
+    out = np.empty((*forces.shape[:-2], 2))
+    out[..., 0] = (fz * x[:, 0]).sum(axis=-1) - (fx * x[:, 2]).sum(axis=-1)  # -tau_y
+    out[..., 1] = (fz * x[:, 1]).sum(axis=-1) - (fy * x[:, 2]).sum(axis=-1)  # tau_x
+    return out
 
 
 def in_cone(f: FloatArray, n: FloatArray, mu: float, tol: float = CONE_TOL) -> bool:
@@ -58,7 +67,7 @@ def in_cone(f: FloatArray, n: FloatArray, mu: float, tol: float = CONE_TOL) -> b
     return mu * fn - ft >= -tol * max(float(np.linalg.norm(f)), 1e-300)
 
 
-def _wedge_angles(n: FloatArray, mu: float, h: FloatArray) -> tuple[float, float] | None:
+def _wedge_angles(n: list[float], mu: float, h: list[float]) -> tuple[float, float] | None:
     r"""Extreme rays of :math:`\mathcal C \cap \mathrm{span}(h, e)` as angles in the (h, e) plane.
 
     A direction :math:`u = \cos\theta\, h + \sin\theta\, e` is in the cone iff
@@ -66,7 +75,7 @@ def _wedge_angles(n: FloatArray, mu: float, h: FloatArray) -> tuple[float, float
     \sin\theta_n)` this is :math:`|\theta - \theta_n| \le \arccos(1/(\ell\sqrt{1+\mu^2}))`.
     ``None`` when the plane meets the cone only at 0.
     """
-    a, b = float(n @ h), float(n[2])
+    a, b = n[0] * h[0] + n[1] * h[1] + n[2] * h[2], n[2]
     ell = math.hypot(a, b)
     cos_alpha = 1.0 / math.sqrt(1.0 + mu * mu)
     if ell < cos_alpha * (1.0 - 1e-12):
@@ -76,7 +85,8 @@ def _wedge_angles(n: FloatArray, mu: float, h: FloatArray) -> tuple[float, float
     return theta - delta, theta + delta
 
 
-def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int = 0) -> list[Candidate]:
+def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int = 0,
+                     s: FloatArray | None = None, t: FloatArray | None = None) -> list[Candidate]:
     r"""Type-1 (tipping) segments: one force zero, Lemma IV.1.2 and Corollary IV.3.1.
 
     For the pair (i, j) with the third contact lifted, :math:`f_i + f_j = e` and
@@ -89,51 +99,56 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
     linear in :math:`f_j`. The feasible :math:`f_j` form the polygon
     :math:`W_j \cap (e - W_i)` of two planar wedges (:func:`_wedge_angles`), whose vertices are
     among 0, *e* and the crossings of their extreme rays; the extreme :math:`\sigma` are the
-    segment's exact end points.
+    segment's exact end points. With tangents ``s``, ``t`` the candidates carry the force
+    angles ``phi`` (NaN for the lifted contact), starting points for type-3 refinement.
     """
+    xl, nl, mul = x.tolist(), n.tolist(), [float(m) for m in mu]
     out: list[Candidate] = []
     for curve, (i, j) in enumerate(((0, 1), (1, 2), (2, 0)), start=curve0):
         lifted = 3 - i - j
-        r = x[j] - x[i]
+        r = [xl[j][d] - xl[i][d] for d in range(3)]
         rho = math.hypot(r[0], r[1])
         if rho <= 1e-12:
             continue
-        h = np.array([r[0] / rho, r[1] / rho, 0.0])
-        wi = _wedge_angles(n[i], float(mu[i]), h)
-        wj = _wedge_angles(n[j], float(mu[j]), h)
+        h = [r[0] / rho, r[1] / rho, 0.0]
+        wi = _wedge_angles(nl[i], mul[i], h)
+        wj = _wedge_angles(nl[j], mul[j], h)
         if wi is None or wj is None:
             continue
-        cands = [np.zeros(2), np.array([0.0, 1.0])]
+        cands = [(0.0, 0.0), (0.0, 1.0)]
         for ta in wj:
-            a = np.array([math.cos(ta), math.sin(ta)])
+            a0, a1 = math.cos(ta), math.sin(ta)
             for tb in wi:
-                b = np.array([math.cos(tb), math.sin(tb)])
+                b0, b1 = math.cos(tb), math.sin(tb)
                 # s a = (0, 1) - t b  ->  [a, b] (s, t) = (0, 1)
-                m = np.array([[a[0], b[0]], [a[1], b[1]]])
-                det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+                det = a0 * b1 - b0 * a1
                 if abs(det) < 1e-14:
                     continue
-                s = (0.0 * m[1, 1] - m[0, 1] * 1.0) / det
-                t = (m[0, 0] * 1.0 - m[1, 0] * 0.0) / det
-                if s >= -1e-12 and t >= -1e-12:
-                    cands.append(max(s, 0.0) * a)
+                sa, tb_ = -b0 / det, a0 / det
+                if sa >= -1e-12 and tb_ >= -1e-12:
+                    cands.append((max(sa, 0.0) * a0, max(sa, 0.0) * a1))
         feas = []
-        for pq in cands:
-            fj = pq[0] * h + pq[1] * E_Z
-            fi = E_Z - fj
-            if in_cone(fj, n[j], float(mu[j])) and in_cone(fi, n[i], float(mu[i])):
-                sigma = (rho * pq[1] - r[2] * pq[0]) / rho
+        for p, q in cands:
+            fj = [p * h[0], p * h[1], q]
+            fi = [-fj[0], -fj[1], 1.0 - q]
+            if _in_cone_l(fj, nl[j], mul[j]) and _in_cone_l(fi, nl[i], mul[i]):
+                sigma = (rho * q - r[2] * p) / rho
                 feas.append((sigma, fi, fj))
         if not feas:
             continue
         feas.sort(key=lambda v: v[0])
         ends = [feas[0], feas[-1]]
         forces = np.zeros((2, 3, 3))
+        phi = np.full((2, 3), np.nan)
         for row, (_, fi, fj) in enumerate(ends):
             forces[row, i], forces[row, j] = fi, fj
+            if s is not None and t is not None:
+                phi[row, i] = _angle(fi, s[i].tolist(), t[i].tolist())
+                phi[row, j] = _angle(fj, s[j].tolist(), t[j].tolist())
         states = ["sticking"] * 3
         states[lifted] = "lifted"
-        out.append(Candidate(1, curve, com_of(x, forces), forces, (states[0], states[1], states[2])))
+        out.append(Candidate(1, curve, com_of(x, forces), forces, (states[0], states[1], states[2]),
+                             phi if s is not None else None))
     return out
 
 
@@ -152,17 +167,35 @@ def _solve_trig(a: float, b: float, c: float) -> list[float]:
     return [base - d] if d < 1e-12 else [base - d, base + d]
 
 
-def _ray_in_cone(v: FloatArray, n: FloatArray, mu: float) -> tuple[float, float] | None:
+def _dot(a: list[float], b: list[float]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _in_cone_l(f: list[float], n: list[float], mu: float, tol: float = CONE_TOL) -> bool:
+    """:func:`in_cone` on plain lists (no numpy overhead)."""
+    fn = _dot(f, n)
+    ft = math.sqrt(max(_dot(f, f) - fn * fn, 0.0))
+    return mu * fn - ft >= -tol * max(math.sqrt(_dot(f, f)), 1e-300)
+
+
+def _angle(f: list[float], s: list[float], t: list[float]) -> float:
+    """Angle of the tangential part of *f* in the (s, t) basis (NaN for a zero force)."""
+    if abs(f[0]) + abs(f[1]) + abs(f[2]) <= 1e-12:
+        return math.nan
+    return math.atan2(_dot(f, t), _dot(f, s))
+
+
+def _ray_in_cone(v: list[float], n: list[float], mu: float) -> tuple[float, float] | None:
     r"""The interval of :math:`t \ge 0` with :math:`e - t v \in \mathcal C` (None if empty or unbounded).
 
     :math:`g(t) = e - t v` is in the cone iff :math:`g\cdot n \ge 0` and
     :math:`Q(t) = (1+\mu^2)(g\cdot n)^2 - |g|^2 \ge 0`, a quadratic in *t*; the set is an
     interval whose end points are among 0 and the roots.
     """
-    a0, a1 = float(n[2]), float(v @ n)
+    a0, a1 = n[2], _dot(v, n)
     k = 1.0 + mu * mu
-    q2 = k * a1 * a1 - float(v @ v)
-    q1 = -2.0 * k * a0 * a1 + 2.0 * float(v[2])
+    q2 = k * a1 * a1 - _dot(v, v)
+    q1 = -2.0 * k * a0 * a1 + 2.0 * v[2]
     q0 = k * a0 * a0 - 1.0
     pts = [0.0]
     if abs(q2) > 1e-14:
@@ -175,11 +208,15 @@ def _ray_in_cone(v: FloatArray, n: FloatArray, mu: float) -> tuple[float, float]
     if abs(a1) > 1e-14:
         pts.append(a0 / a1)
     pts = sorted(p for p in pts if p >= 0.0)
-    ok = [p for p in pts if in_cone(E_Z - p * v, n, mu)]
+
+    def g(tt: float) -> list[float]:
+        return [-tt * v[0], -tt * v[1], 1.0 - tt * v[2]]
+
+    ok = [p for p in pts if _in_cone_l(g(p), n, mu)]
     if not ok:
         return None
     lo, hi = ok[0], ok[-1]
-    if in_cone(E_Z - (hi + 1.0 + hi) * v, n, mu):
+    if _in_cone_l(g(hi + 1.0 + hi), n, mu):
         return None  # unbounded: not a tame stance
     return lo, hi
 
@@ -198,154 +235,337 @@ def type2_candidates(
     :math:`(c_i, c_j) \propto (|\alpha_j|, |\alpha_i|)` (needs opposite signs), so
     :math:`f_r = e - t\,v`, :math:`v = c_i u_i + c_j u_j`, and :math:`\tilde x` is affine in
     *t*: a straight segment, clipped to :math:`f_r \in \mathcal C_r` (:func:`_ray_in_cone`).
+    The candidates carry the angles of (5) of their forces (``phi``, NaN for a zero force).
+    Plain floats throughout: the problem is tiny.
     """
+    xl, nl, sl, tl, mul = x.tolist(), n.tolist(), s.tolist(), t.tolist(), [float(m) for m in mu]
     out: list[Candidate] = []
     curve = curve0
     for r in range(3):
         i, j = [m for m in range(3) if m != r]
-        sols = []
+        sols: list[list[tuple[float, list[float]]]] = []
         for m in (i, j):
-            q = x[r] - x[m]
-            phis = _solve_trig(float(s[m] @ q), float(t[m] @ q), float(mu[m] * (n[m] @ q)))
-            sols.append([_boundary_dirs(s[m], t[m], n[m], float(mu[m]), np.asarray(p)) for p in phis])
-        for ui in sols[0]:
-            for uj in sols[1]:
+            q = [xl[r][0] - xl[m][0], xl[r][1] - xl[m][1], xl[r][2] - xl[m][2]]
+            phis = _solve_trig(_dot(sl[m], q), _dot(tl[m], q), mul[m] * _dot(nl[m], q))
+            sols.append([(p, [mul[m] * math.cos(p) * sl[m][d] + mul[m] * math.sin(p) * tl[m][d] + nl[m][d]
+                              for d in range(3)]) for p in phis])
+        for pi, ui in sols[0]:
+            for pj, uj in sols[1]:
                 curve += 1
-                al_i = float(np.cross(x[i] - x[r], ui)[2])
-                al_j = float(np.cross(x[j] - x[r], uj)[2])
+                al_i = (xl[i][0] - xl[r][0]) * ui[1] - (xl[i][1] - xl[r][1]) * ui[0]
+                al_j = (xl[j][0] - xl[r][0]) * uj[1] - (xl[j][1] - xl[r][1]) * uj[0]
                 if not al_i * al_j < 0:
                     continue
                 ci, cj = abs(al_j), abs(al_i)
                 norm = ci + cj
                 ci, cj = ci / norm, cj / norm
-                v = ci * ui + cj * uj
-                rng = _ray_in_cone(v, n[r], float(mu[r]))
+                v = [ci * ui[d] + cj * uj[d] for d in range(3)]
+                rng = _ray_in_cone(v, nl[r], mul[r])
                 if rng is None:
                     continue
                 forces = np.zeros((2, 3, 3))
+                phi = np.zeros((2, 3))
                 for row, tt in enumerate(rng):
-                    forces[row, r] = E_Z - tt * v
-                    forces[row, i] = tt * ci * ui
-                    forces[row, j] = tt * cj * uj
+                    fr = [-tt * v[0], -tt * v[1], 1.0 - tt * v[2]]
+                    forces[row, r] = fr
+                    forces[row, i] = [tt * ci * c for c in ui]
+                    forces[row, j] = [tt * cj * c for c in uj]
+                    phi[row, r] = _angle(fr, sl[r], tl[r])
+                    phi[row, i], phi[row, j] = (pi, pj) if tt > 1e-12 else (math.nan, math.nan)
                 states = ["sliding"] * 3
                 states[r] = "sticking"
-                out.append(Candidate(2, curve, com_of(x, forces), forces, (states[0], states[1], states[2])))
+                out.append(Candidate(2, curve, com_of(x, forces), forces, (states[0], states[1], states[2]), phi))
     return out
 
 
-def _h_col(x: FloatArray, u: FloatArray) -> FloatArray:
-    r"""Equation (3): :math:`H_i u = (u_x, u_y, e\cdot(x_i\times u))`."""
-    return np.stack([u[..., 0], u[..., 1], x[0] * u[..., 1] - x[1] * u[..., 0]], axis=-1)
-
-
-def _e_col(x: FloatArray, frame: tuple[FloatArray, FloatArray, FloatArray], m: FloatArray) -> FloatArray:
-    r"""Equation (7): :math:`E_i l_i` with :math:`l_i = R_{90} E_o M_i u_i = n_o \times m_i`."""
-    so, to, no = frame
-    ell = np.cross(no, m)
-    return np.stack([ell @ so, ell @ to, np.cross(x, ell) @ no], axis=-1)
-
-
-def _lin_cols(x: FloatArray, s: FloatArray, t: FloatArray, n: FloatArray, mu: float,
-              frame: tuple[FloatArray, FloatArray, FloatArray]) -> tuple[FloatArray, FloatArray]:
-    r"""Matrices K, L with :math:`H_i u_i(\phi) = K P` and :math:`E_i l_i(\phi)/\mu_i = L P`,
-    :math:`P = (\cos\phi, \sin\phi, 1)` (both columns are linear in *P*)."""
-    k = np.stack([_h_col(x, mu * s), _h_col(x, mu * t), _h_col(x, n)], axis=1)
-    l_ = np.stack([_e_col(x, frame, s), _e_col(x, frame, t), _e_col(x, frame, -mu * n)], axis=1)
-    return k, l_
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a x b`` over the last axis (broadcasting), written out: no :func:`numpy.cross` overhead."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
 
 
 def _trig_vec(phi: FloatArray) -> FloatArray:
-    return np.stack([np.cos(phi), np.sin(phi), np.ones_like(phi)], axis=-1)
-
-
-def _curve_by(param: int, x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray,
-              frame: tuple[FloatArray, FloatArray, FloatArray], samples: int) -> FloatArray:
-    r"""Points :math:`(\phi_1, \phi_2, \phi_3)` of (3) and (7), parametrised by :math:`\phi_{param}`.
-
-    With :math:`\phi_a` fixed, both determinants are bilinear: :math:`D = P_b^T A P_c`,
-    :math:`G = P_b^T B P_c`. Hence :math:`P_c \propto q = (A^T P_b) \times (B^T P_b)`, which is of
-    the form :math:`(\cos, \sin, 1)` iff :math:`F(\phi_b) = q_1^2 + q_2^2 - q_3^2 = 0`, a
-    trigonometric polynomial of degree 4: its coefficients come from 9 samples by FFT, its
-    roots from the eigenvalues of an 8 x 8 companion matrix (:math:`z = e^{i\phi_b}`).
-    Finally :math:`\phi_c` is re-solved from (3) in closed form (so :math:`\tau_z = 0` to rounding).
-    """
-    a = param
-    b, c = (a + 1) % 3, (a + 2) % 3
-    ka, la = _lin_cols(x[a], s[a], t[a], n[a], float(mu[a]), frame)
-    kb, lb = _lin_cols(x[b], s[b], t[b], n[b], float(mu[b]), frame)
-    kc, lc = _lin_cols(x[c], s[c], t[c], n[c], float(mu[c]), frame)
-    phi_a = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
-    pa = _trig_vec(phi_a)
-    wa, va = pa @ ka.T, pa @ la.T  # (N, 3): H_a u_a and E_a l_a / mu_a
-    # A[n, j, k] = det[wa, K_b[:, j], K_c[:, k]]
-    A = np.einsum("ni,jki->njk", wa, np.cross(kb.T[:, None, :], kc.T[None, :, :]))
-    B = np.einsum("ni,jki->njk", va, np.cross(lb.T[:, None, :], lc.T[None, :, :]))
-    th = 2 * np.pi * np.arange(9) / 9
-    pb = _trig_vec(th)  # (9, 3)
-    qa = np.einsum("mj,njk->nmk", pb, A)
-    qb = np.einsum("mj,njk->nmk", pb, B)
-    q = np.cross(qa, qb)
-    f = q[..., 0] ** 2 + q[..., 1] ** 2 - q[..., 2] ** 2  # (N, 9)
-    ck = np.fft.fft(f, axis=1) / 9  # F(th) = sum_k ck[k] e^{i k th}, k = -4..4 (aliased)
-    coef = np.concatenate([ck[:, 5:], ck[:, :5]], axis=1)  # k = -4..4 -> z^0..z^8
-    lead = coef[:, 8]
-    scale = np.max(np.abs(coef), axis=1)
-    good = np.abs(lead) > 1e-10 * scale
-    comp = np.zeros((samples, 8, 8), complex)
-    comp[:, 1:, :-1] = np.eye(7)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        comp[:, :, -1] = -coef[:, :8] / np.where(good, lead, 1.0)[:, None]
-    z = np.linalg.eigvals(comp[good])
-    on = np.abs(np.abs(z) - 1.0) < 1e-5
-    rows = np.nonzero(on)[0]
-    phi_b = np.angle(z[on])
-    phi_a = phi_a[good][rows]
-    pbv = _trig_vec(phi_b)
-    gb = np.einsum("nj,njk->nk", pbv, B[good][rows])  # G = gb . P_c
-    # Re-solve (3) for phi_c in closed form (alpha cos + beta sin + gamma = 0) and keep the
-    # solutions that also satisfy (7); this also covers q = 0, where (3) and (7) coincide.
-    wab = np.cross(wa[good][rows], pbv @ kb.T)
-    al, be, ga = wab @ kc[:, 0], wab @ kc[:, 1], wab @ kc[:, 2]
-    r = np.hypot(al, be)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        d = np.arccos(-ga / r)
-    base = np.arctan2(be, al)
-    cand = np.stack([base - d, base + d], axis=1)  # (n, 2)
-    gval = np.einsum("nk,nmk->nm", gb, _trig_vec(cand))
-    ok2 = np.isfinite(cand) & (np.abs(gval) <= 1e-6 * np.linalg.norm(gb, axis=1)[:, None])
-    ok2[:, 1] &= d > 1e-9  # a double root once
-    ii, jj = np.nonzero(ok2)
-    phi_a, phi_b, phi_c = phi_a[ii], phi_b[ii], cand[ii, jj]
-    ok = np.ones(len(ii), bool)
-    out = np.zeros((int(ok.sum()), 3))
-    out[:, a], out[:, b], out[:, c] = phi_a[ok], phi_b[ok], phi_c[ok]
+    r""":math:`P = (\cos\phi, \sin\phi, 1)`, shape ``(..., 3)``."""
+    out = np.ones((*phi.shape, 3))
+    out[..., 0] = np.cos(phi)
+    out[..., 1] = np.sin(phi)
     return out
+
+
+def _fourier_basis(phi: FloatArray) -> FloatArray:
+    r"""Rows :math:`(1, \cos\phi, \sin\phi, \dots, \cos 4\phi, \sin 4\phi)`, shape ``(n, 9)``."""
+    kp = phi[:, None] * np.arange(1, 5)[None, :]
+    out = np.ones((len(phi), 9))
+    out[:, 1::2], out[:, 2::2] = np.cos(kp), np.sin(kp)
+    return out
+
+
+#: Grid of :math:`\phi_b` on which sign changes bracket the roots.
+_GRID = 64
+_PHI_GRID = 2 * np.pi * np.arange(_GRID) / _GRID
+_BASIS_GRID_T = _fourier_basis(_PHI_GRID).T
+#: 9 samples -> real Fourier coefficients: f = C @ basis(th).T, so C = f @ _FIT.
+_FIT = np.linalg.inv(_fourier_basis(2 * np.pi * np.arange(9) / 9).T)
+_P9 = _trig_vec(2 * np.pi * np.arange(9) / 9)
+_K14 = np.arange(1.0, 5.0)
+#: Relative size of :math:`F` at a local extremum accepted as a double root.
+_DOUBLE_ROOT_TOL = 1e-9
+
+
+#: Safeguarded Newton steps after the secant start in a grid cell (quadratic convergence).
+_NEWTON_STEPS = 4
+
+
+def _basis_rec(phi: FloatArray) -> FloatArray:
+    """:func:`_fourier_basis` transposed, ``(9, n)``, by the angle-addition recurrence."""
+    out = np.empty((9, len(phi)))
+    out[0] = 1.0
+    c1, s1 = np.cos(phi), np.sin(phi)
+    c2, s2 = c1 * c1 - s1 * s1, 2.0 * s1 * c1
+    out[1], out[2], out[3], out[4] = c1, s1, c2, s2
+    out[5], out[6] = c2 * c1 - s2 * s1, s2 * c1 + c2 * s1
+    out[7], out[8] = c2 * c2 - s2 * s2, 2.0 * s2 * c2
+    return out
+
+
+def _derivative(coef: FloatArray) -> FloatArray:
+    """Fourier coefficients ``(9, n)`` of the derivative (layout of :func:`_basis_rec`)."""
+    out = np.zeros_like(coef)
+    out[1::2] = coef[2::2] * _K14[:, None]
+    out[2::2] = -coef[1::2] * _K14[:, None]
+    return out
+
+
+def _brackets(values: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Row and grid cell of every sign change of ``values (N, grid)`` (cyclic)."""
+    pos = values > 0
+    rows, cols = np.nonzero(pos != np.roll(pos, -1, axis=1))
+    return rows, cols
+
+
+def _all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
+    r"""Roots of :math:`F(\phi) = c_0 + \sum_{k=1}^4 (c_{2k-1}\cos k\phi + c_{2k}\sin k\phi)`.
+
+    ``coef`` is ``(N, 9)``. Simple roots: grid cells of :data:`_PHI_GRID` where *F* changes
+    sign. Double roots: cells where *F'* changes sign and *F* is small at an end (by
+    Bernstein's inequality :math:`|F''| \le 16 \max|F|`, a double root is within
+    :math:`8h^2\max|F|` of a cell end), kept when :math:`|F| \le` ``_DOUBLE_ROOT_TOL``
+    :math:`\max|c|` at the extremum. Every bracket is refined by safeguarded Newton
+    (bisection when a step leaves the bracket), all at once. Returns the row of each root
+    and the root.
+    """
+    ct = coef.T
+    dct = _derivative(ct)
+    vals, dvals = coef @ _BASIS_GRID_T, dct.T @ _BASIS_GRID_T
+    r1, c1 = _brackets(vals)
+    r2, c2 = _brackets(dvals)
+    h = 2 * np.pi / _GRID
+    absv = np.abs(vals)
+    near = np.minimum(absv[r2, c2], absv[r2, (c2 + 1) % _GRID]) <= 8.0 * h * h * absv.max(axis=1)[r2]
+    r2, c2 = r2[near], c2[near]
+    n1 = len(r1)
+    rows, cols = np.concatenate([r1, r2]), np.concatenate([c1, c2])
+    fun = np.concatenate([ct[:, r1], dct[:, r2]], axis=1)  # (9, R): the function whose root we want
+    der = _derivative(fun)
+    both = np.concatenate([vals, dvals])
+    lo = _PHI_GRID[cols]
+    hi = lo + h
+    sel = np.concatenate([r1, r2 + len(vals)])
+    flo, fhi = both[sel, cols], both[sel, (cols + 1) % _GRID]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        phi = lo - flo * h / (fhi - flo)
+    phi = np.where((phi > lo) & (phi < hi), phi, lo + 0.5 * h)
+    for _ in range(_NEWTON_STEPS):
+        basis = _basis_rec(phi)
+        f, df = (fun * basis).sum(axis=0), (der * basis).sum(axis=0)
+        same = (f > 0) == (flo > 0)
+        lo, flo, hi = np.where(same, phi, lo), np.where(same, f, flo), np.where(same, hi, phi)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            step = phi - f / df
+        phi = np.where((step > lo) & (step < hi), step, 0.5 * (lo + hi))
+    val = (ct[:, r2] * _basis_rec(phi[n1:])).sum(axis=0)
+    dbl = np.abs(val) <= _DOUBLE_ROOT_TOL * np.abs(coef).max(axis=1)[r2]
+    keep = np.concatenate([np.ones(n1, bool), dbl])
+    return rows[keep], phi[keep]
+
+
+class Type3Curve:
+    r"""Equations (3) and (7) of one triplet: sampling, projection onto the curve, forces.
+
+    With :math:`P_i = (\cos\phi_i, \sin\phi_i, 1)` everything is linear in :math:`P_i`:
+    :math:`u_i = U_i P_i` (5), :math:`H_i u_i = K_i P_i` (3) and :math:`E_i l_i/\mu_i = L_i P_i`
+    (7), so :math:`D = \det[K_1P_1\ K_2P_2\ K_3P_3]` and :math:`G = \det[L_1P_1\ L_2P_2\ L_3P_3]`.
+
+    Parameters
+    ----------
+    x, n, s, t, mu
+        Normalised positions, normals, tangents (3, 3) and friction coefficients (3,).
+    frame
+        :math:`(s_o, t_o, n_o)` of the base plane.
+    """
+
+    def __init__(self, x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray,
+                 frame: tuple[FloatArray, FloatArray, FloatArray]) -> None:
+        so, to, no = frame
+        mu3 = np.asarray(mu, float)[:, None]
+        # U[i] columns (mu s, mu t, n); M[i] columns (s, t, -mu n): the tangent-plane normal.
+        self.x = np.asarray(x, float)
+        self.u_mat = np.stack([mu3 * s, mu3 * t, n], axis=2)
+        m_mat = np.stack([s, t, -mu3 * n], axis=2)
+        h = np.zeros((3, 3, 3))
+        h[:, 0, 0] = h[:, 1, 1] = 1.0
+        h[:, 2, 0], h[:, 2, 1] = -self.x[:, 1], self.x[:, 0]
+        self.k_mat = h @ self.u_mat
+        # E_i l = (l . s_o, l . t_o, l . (n_o x x_i)) and l = n_o x m.
+        e = np.stack([np.broadcast_to(so, (3, 3)), np.broadcast_to(to, (3, 3)), _cross(no, self.x)], axis=1)
+        ell = _cross(no, m_mat.transpose(0, 2, 1))  # (contact, column, xyz)
+        self.l_mat = e @ ell.transpose(0, 2, 1)
+
+    def sample(self, samples: int) -> FloatArray:
+        r"""Points :math:`(\phi_1, \phi_2, \phi_3)` of (3) and (7), shape ``(n, 3)``.
+
+        The curve is sampled three times, with each :math:`\phi_a` in turn fixed at
+        ``samples`` values (all three at once). With :math:`\phi_a` fixed (and *b*, *c* the
+        other two, cyclically), both determinants are bilinear: :math:`D = P_b^T A P_c`,
+        :math:`G = P_b^T B P_c`. Hence :math:`P_c \propto q = (A^T P_b) \times (B^T P_b)`, which
+        is of the form :math:`(\cos, \sin, 1)` iff :math:`F(\phi_b) = q_1^2 + q_2^2 - q_3^2 = 0`,
+        a trigonometric polynomial of degree 4: its coefficients come from 9 samples, its
+        roots from sign changes of :math:`F` and (double roots) of :math:`F'` on a grid,
+        refined by Newton (:func:`_all_roots`). Finally :math:`\phi_c` is re-solved from (3)
+        in closed form (so :math:`\tau_z = 0` to rounding) and kept where (7) holds.
+        """
+        nb, nc = [1, 2, 0], [2, 0, 1]
+        kb, kc, lb, lc = self.k_mat[nb], self.k_mat[nc], self.l_mat[nb], self.l_mat[nc]
+        phi_a = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
+        pa = _trig_vec(phi_a)
+        wa = (pa @ self.k_mat.transpose(0, 2, 1)).reshape(-1, 3)  # (3N, 3): H_a u_a, a-major
+        va = (pa @ self.l_mat.transpose(0, 2, 1)).reshape(-1, 3)
+        # A[n, j, k] = det[wa, K_b[:, j], K_c[:, k]] (and B likewise)
+        ck = _cross(kb.transpose(0, 2, 1)[:, :, None, :], kc.transpose(0, 2, 1)[:, None, :, :]).reshape(3, 9, 3)
+        cl = _cross(lb.transpose(0, 2, 1)[:, :, None, :], lc.transpose(0, 2, 1)[:, None, :, :]).reshape(3, 9, 3)
+        amat = (wa.reshape(3, samples, 3) @ ck.transpose(0, 2, 1)).reshape(-1, 3, 3)
+        bmat = (va.reshape(3, samples, 3) @ cl.transpose(0, 2, 1)).reshape(-1, 3, 3)
+        q = _cross(_P9 @ amat, _P9 @ bmat)  # (3N, 9, 3)
+        f = q[..., 0] ** 2 + q[..., 1] ** 2 - q[..., 2] ** 2
+        rows, phi_b = _all_roots(f @ _FIT)
+        ar = rows // samples
+        pbv = _trig_vec(phi_b)
+        gb = np.einsum("nj,njk->nk", pbv, bmat[rows])  # G = gb . P_c
+        # (3) in closed form: alpha cos + beta sin + gamma = 0; keep the solutions of (7).
+        abg = np.einsum("ni,nik->nk", _cross(wa[rows], np.einsum("nij,nj->ni", kb[ar], pbv)), kc[ar])
+        al, be, ga = abg[:, 0], abg[:, 1], abg[:, 2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d = np.arccos(-ga / np.hypot(al, be))
+        base = np.arctan2(be, al)
+        cand = np.stack([base - d, base + d], axis=1)  # (n, 2)
+        gval = np.einsum("nk,nmk->nm", gb, _trig_vec(cand))
+        ok2 = np.isfinite(cand) & (np.abs(gval) <= 1e-6 * np.sqrt(np.einsum("nk,nk->n", gb, gb))[:, None])
+        ok2[:, 1] &= d > 1e-9  # a double root once
+        ii, jj = np.nonzero(ok2)
+        a_i = ar[ii]
+        out = np.empty((len(ii), 3))
+        at = np.arange(len(ii))
+        out[at, a_i] = phi_a[rows[ii] % samples]
+        out[at, (a_i + 1) % 3] = phi_b[ii]
+        out[at, (a_i + 2) % 3] = cand[ii, jj]
+        return out
+
+    def project(self, phi: FloatArray, iterations: int = 3) -> tuple[FloatArray, NDArray[np.bool_]]:
+        r"""Nearest curve points to guesses ``phi (n, 3)``: minimum-norm Newton on (D, G) = 0.
+
+        Each step solves :math:`J\delta = -(D, G)` with :math:`\delta = J^T (J J^T)^{-1}(\dots)`
+        (2 x 2 by hand), until the step is below 1e-9 (quadratic convergence: the next one would
+        be ~1e-18; at most ``iterations`` steps).
+        Returns the points and a mask of those that converged.
+        """
+        phi = np.array(phi, float)
+        m0, m1, m2 = (np.stack([self.k_mat[..., j], self.l_mat[..., j]])[:, None] for j in range(3))
+        for it in range(iterations + 1):
+            cs, sn = np.cos(phi)[None, :, :, None], np.sin(phi)[None, :, :, None]
+            w = m0 * cs + m1 * sn + m2  # (2, n, contact, 3): K_i P_i and L_i P_i
+            dw = m1 * cs - m0 * sn
+            xs = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])  # w_{i+1} x w_{i+2}
+            res = (w[:, :, 0] * xs[:, :, 0]).sum(axis=2)  # (D, G)
+            grad = (dw * xs).sum(axis=3)  # (2, n, 3)
+            gd, gg = grad[0], grad[1]
+            m11, m12, m22 = (gd * gd).sum(axis=1), (gd * gg).sum(axis=1), (gg * gg).sum(axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                det = m11 * m22 - m12 * m12
+                y1 = (res[1] * m12 - res[0] * m22) / det
+                y2 = (res[0] * m12 - res[1] * m11) / det
+            if it == iterations:
+                break
+            step = y1[:, None] * gd + y2[:, None] * gg
+            phi = phi + step
+            if not np.any(np.abs(step) > 1e-9):  # NaN rows stop too: they fail the test below
+                break
+        scale = np.prod(np.sqrt((w * w).sum(axis=3)), axis=2)
+        with np.errstate(invalid="ignore"):
+            ok = ((np.abs(res[0]) <= 1e-12 * scale[0]) & (np.abs(res[1]) <= 1e-9 * scale[1])
+                  & np.all(np.isfinite(phi), axis=1))
+        return phi, ok
+
+    def forces(self, phi: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        r"""COM points ``(n, 2)``, forces ``(n, 3, 3)`` and feasibility ``c_i > 0`` of curve points.
+
+        :math:`f_i = c_i u_i(\phi_i)` with :math:`\sum c_i u_i = e` (Cramer's rule); feasible
+        also needs :math:`|\tau_z| \le` :data:`TAU_TOL` (degenerate solutions of (3) with all
+        :math:`u_{i,x} = 0`, say, have :math:`D = 0` but :math:`\tau_z \ne 0`).
+        """
+        u = np.einsum("ijk,nik->nij", self.u_mat, _trig_vec(phi))
+        u0, u1, u2 = u[:, 0], u[:, 1], u[:, 2]
+        x01 = _cross(u0, u1)
+        det = np.einsum("nk,nk->n", x01, u2)
+        c = np.stack([_cross(u1, u2)[:, 2], _cross(u2, u0)[:, 2], x01[:, 2]], axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            c /= det[:, None]
+        keep = np.all(c > 0, axis=1) & np.all(np.isfinite(c), axis=1)
+        f = np.where(keep[:, None], c, 0.0)[:, :, None] * u
+        # D = 0 implies tau_z = 0 only if the rows (u_x), (u_y) are independent: check it.
+        tau_z = (self.x[:, 0] * f[..., 1]).sum(axis=1) - (self.x[:, 1] * f[..., 0]).sum(axis=1)
+        keep &= np.abs(tau_z) <= TAU_TOL
+        return com_of(self.x, f), f, keep
+
+    def candidate(self, phi: FloatArray) -> Candidate | None:
+        """The feasible curve points of ``phi`` as a type-3 :class:`Candidate` (None if none)."""
+        pts, f, keep = self.forces(phi)
+        if not np.any(keep):
+            return None
+        return Candidate(3, -1, pts[keep], f[keep], ("sliding", "sliding", "sliding"), phi[keep])
 
 
 def type3_candidates(
     x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray,
-    frame: tuple[FloatArray, FloatArray, FloatArray], samples: int = 96,
+    frame: tuple[FloatArray, FloatArray, FloatArray], samples: int = 64,
 ) -> Candidate | None:
     r"""Samples of the type-3 curves: all three forces on their cone boundaries (Corollary IV.3.3).
 
     :math:`f_i = c_i u_i(\phi_i)` with (3) :math:`\det[H_1u_1\ H_2u_2\ H_3u_3] = 0` (zero vertical
     moment) and (7) :math:`\det[E_1l_1\ E_2l_2\ E_3l_3] = 0` (the lines :math:`l_{i0}` concurrent).
     The 1-D solution set is sampled three times, parametrised by each :math:`\phi_i` in turn
-    (``samples`` values each, :func:`_curve_by`), so that no branch is sampled only where it is
-    steep in its parameter. The :math:`c_i` come from :math:`\sum c_i u_i = e` (Cramer's rule);
-    only :math:`c_i > 0` is kept.
+    (``samples`` values each, :meth:`Type3Curve.sample_by`), so that no branch is sampled only
+    where it is steep in its parameter. The :math:`c_i` come from :math:`\sum c_i u_i = e`
+    (Cramer's rule); only :math:`c_i > 0` is kept. The candidate carries the angles ``phi``
+    so that callers can refine it (:meth:`Type3Curve.project`).
+
+    Examples
+    --------
+    >>> x = np.array([[-0.5, -0.3, 0.0], [0.5, -0.3, 0.0], [0.0, 0.6, 0.0]])
+    >>> n = np.array([[0.2, 0.0, 1.0], [-0.2, 0.0, 1.0], [0.0, -0.3, 1.0]])
+    >>> n /= np.linalg.norm(n, axis=1)[:, None]
+    >>> s = np.array([[n[i, 2], 0.0, -n[i, 0]] for i in range(3)])
+    >>> s /= np.linalg.norm(s, axis=1)[:, None]
+    >>> t = np.cross(n, s)
+    >>> frame = (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
+    >>> c = type3_candidates(x, n, s, t, np.full(3, 0.5), frame)
+    >>> c is not None and bool(np.allclose(c.forces.sum(axis=1), [0, 0, 1]))
+    True
     """
-    phi = np.concatenate([_curve_by(p, x, n, s, t, mu, frame, samples) for p in range(3)])
-    if phi.size == 0:
-        return None
-    u = np.stack([_boundary_dirs(s[m], t[m], n[m], float(mu[m]), phi[:, m]) for m in range(3)], axis=1)
-    # Cramer's rule for sum_i c_i u_i = e, rows of u are the u_i.
-    det = np.einsum("nk,nk->n", np.cross(u[:, 0], u[:, 1]), u[:, 2])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        c = np.stack([np.cross(u[:, 1], u[:, 2])[:, 2], np.cross(u[:, 2], u[:, 0])[:, 2],
-                      np.cross(u[:, 0], u[:, 1])[:, 2]], axis=1) / det[:, None]
-    keep = np.all(c > 0, axis=1) & np.all(np.isfinite(c), axis=1)
-    if not np.any(keep):
-        return None
-    forces = c[keep, :, None] * u[keep]
-    return Candidate(3, -1, com_of(x, forces), forces, ("sliding", "sliding", "sliding"))
+    cur = Type3Curve(x, n, s, t, mu, frame)
+    phi = cur.sample(samples)
+    return cur.candidate(phi) if phi.size else None

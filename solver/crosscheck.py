@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 from shapely.geometry import LineString, Point, Polygon
 
-from solver.socp import ContactState, SupportSolver, SupportStatus
+from solver.socp import SupportSolver, SupportStatus
 from solver.stance import Stance
 
 __all__ = ["crosscheck", "socp_reference_block", "state_type"]
@@ -56,7 +56,7 @@ def socp_reference_block(stance: Stance, directions: int = 360) -> dict[str, Any
     --------
     >>> st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, 0.5)
     >>> b = socp_reference_block(st, 36)
-    >>> b["status"], sorted({p["type"] for p in b["boundary"]})
+    >>> b["status"], sorted({p["type"] for p in b["boundary"]} - {None})
     ('bounded', [1])
     """
     solver = SupportSolver(stance)
@@ -87,23 +87,26 @@ def socp_reference_block(stance: Stance, directions: int = 360) -> dict[str, Any
     if len(order) > 1 and np.linalg.norm(pts[order[0]] - pts[order[-1]]) <= 1e-9 * stance.diameter:
         order.pop()
     scale = stance.diameter
-    edges: list[tuple[int | None, FloatArray, FloatArray]] = []
-    for a, b in zip(order, order[1:] + order[:1]):
+    boundary: list[dict[str, Any]] = []
+    for a, b in zip(order, order[1:] + order[:1], strict=True):
         p, q = pts[a], pts[b]
         typ = types[a] if types[a] == types[b] else None
         length = float(np.linalg.norm(q - p))
-        if length > 1e-3 * scale:
+        if length > 1e-3 * scale:  # one more query along the chord's normal: a point inside the arc
             nrm = np.array([q[1] - p[1], p[0] - q[0]]) / length
             r = solver.query(nrm)
-            if r.status is SupportStatus.OPTIMAL and abs(r.value - nrm @ p) <= 1e-7 * scale:
-                typ = state_type(r.states)  # a flat face: the interior states
-        edges.append((typ, p, q))
-    boundary: list[dict[str, Any]] = []
-    for typ, p, q in edges:
-        if boundary and boundary[-1]["type"] == typ:
+            typ = None  # a long chord: its end points' states say nothing about its middle
+            if r.status is SupportStatus.OPTIMAL and r.point is not None and state_type(r.states) is not None:
+                if abs(r.value - nrm @ p) <= 1e-7 * scale:
+                    typ = state_type(r.states)  # a flat face: the interior states
+                boundary.append({"type": state_type(r.states), "points": [r.point.tolist()], "probe": True})
+        if boundary and boundary[-1]["type"] == typ and len(boundary[-1]["points"]) > 1:
             boundary[-1]["points"].append(q.tolist())
         else:
             boundary.append({"type": typ, "points": [p.tolist(), q.tolist()]})
+    for a in order:  # every support point as a labelled point
+        if types[a] is not None:
+            boundary.append({"type": types[a], "points": [pts[a].tolist()], "probe": True})
     poly = np.asarray(inner.exterior.coords)[:-1]
     return {"status": "bounded", "polygon": poly.tolist(), "outer_polygon": outer_arr.tolist(),
             "hausdorff_bound": float(bound), "area": float(inner.area), "boundary": boundary,
@@ -116,27 +119,45 @@ def _pieces(block: dict[str, Any]) -> list[tuple[Any, LineString]]:
         pts = np.asarray(p["points"], dtype=float)
         if len(pts) >= 2:
             out.append((p["type"], LineString(pts)))
+        elif len(pts) == 1:
+            out.append((p["type"], Point(pts[0])))
     return out
 
 
-def _label_mismatches(src: list[tuple[Any, LineString]], dst: list[tuple[Any, LineString]], margin: float,
-                      step: float) -> list[dict[str, Any]]:
-    """Sample each typed piece of ``src`` (away from its ends) and compare with the nearest ``dst`` piece."""
+def _label_mismatches(src: list[tuple[Any, Any]], dst: list[tuple[Any, Any]], margin: float,
+                      step: float, reach: float) -> list[dict[str, Any]]:
+    """Sample each typed piece of ``src`` and compare it with the nearest ``dst`` line.
+
+    ``src`` pieces are points, or lines sampled away from their ends; compared
+    with the nearest ``dst`` line within ``reach`` (skipped when that one is untyped); ``dst``
+    lines count only away from their ends (``margin``), so that corners are not judged.
+    """
     bad = []
-    for typ, line in src:
-        if typ in (None, "clip") or line.length <= 2 * margin:
+    for typ, geom in src:
+        if typ in (None, "clip"):
             continue
-        n = max(2, int(line.length / step))
-        for s in np.linspace(margin, line.length - margin, n):
-            pt = line.interpolate(s)
-            dist = [(other.distance(pt), t) for t, other in dst]
-            if not dist:
-                continue
-            _, near = min(dist, key=lambda v: v[0])
-            if near in (None, "clip"):
-                continue
-            if near != typ:
-                bad.append({"point": [pt.x, pt.y], "type": typ, "other": near})
+        if isinstance(geom, Point):
+            samples = [geom]
+        elif geom.length <= 2 * margin:
+            continue
+        else:
+            n = max(2, int(geom.length / step))
+            samples = [geom.interpolate(s) for s in np.linspace(margin, geom.length - margin, n)]
+        for pt in samples:
+            best = None
+            for t, other in dst:
+                if isinstance(other, Point):
+                    continue
+                d = other.distance(pt)
+                if d > reach:
+                    continue
+                proj = other.project(pt)
+                if proj < margin or proj > other.length - margin:
+                    continue  # near a corner of dst
+                if best is None or d < best[0]:
+                    best = (d, t)
+            if best is not None and best[1] not in (None, "clip") and best[1] != typ:
+                bad.append({"point": [pt.x, pt.y], "type": typ, "other": best[1]})
     return bad
 
 
@@ -192,7 +213,8 @@ def crosscheck(socp_block: dict[str, Any], analytic_block: dict[str, Any], toler
     allowed = float(socp_block.get("hausdorff_bound", 0.0)) + float(analytic_block.get("sampling_error", 0.0)) + slack
     sp, ap = _pieces(socp_block), _pieces(analytic_block)
     step = max(diam / 200, tolerance)
-    bad = _label_mismatches(ap, sp, 3 * tolerance, step) + _label_mismatches(sp, ap, 3 * tolerance, step)
+    reach = haus + 3 * tolerance
+    bad = _label_mismatches(ap, sp, 3 * tolerance, step, reach) + _label_mismatches(sp, ap, 3 * tolerance, step, reach)
     return {"status": "compared", "hausdorff": haus, "allowed": allowed, "area_relative_difference": area_rel,
             "labels_agree": not bad, "label_mismatches": bad[:20], "agree": haus <= allowed and not bad,
             "socp_area": float(ps.area), "analytic_area": float(pa.area)}
