@@ -58,7 +58,7 @@ def _on_box_side(p: Any, q: Any, box: tuple[float, float, float, float], eps: fl
 
 def boundary_pieces(
     ring: Sequence[SupportResult],
-    exact: dict[int, SupportResult],
+    exact: dict[int, SupportResult | None],
     clip_box: tuple[float, float, float, float] | None,
     scale: float,
     min_length: float = 0.0,
@@ -71,8 +71,8 @@ def boundary_pieces(
         Optimal support results in increasing direction angle (consecutive results are
         consecutive boundary points).
     exact
-        Position *i* -> the query whose support point fell on the edge ``ring[i] - ring[i+1]``:
-        that edge is a piece of the true boundary and the query's states label it.
+        Position *i* -> the query that labels the straight edge ``ring[i] - ring[i+1]`` (a piece
+        of the true boundary), or ``None`` for a straight edge nothing labels.
     clip_box
         The clip box of an unbounded region; edges along it are labelled ``"clip"``.
     scale
@@ -87,8 +87,8 @@ def boundary_pieces(
     list of dict
         ``{"type": 1 | 2 | 3 | "clip" | None, "contact_states": [...] | None, "points": [...],
         "exact": bool}``. A sampled edge between two points of the same type and states takes
-        that label, so does an edge from a corner point (no type) to a typed point; an edge
-        between points of two different types (a transition inside the tolerance) is ``None``.
+        that label; an edge between points of different types (a transition within the
+        tolerance) is ``None``.
     """
     eps = 1e-7 * scale
     n = len(ring)
@@ -108,17 +108,13 @@ def boundary_pieces(
             label: tuple[Any, Any, bool] = ("clip", None, True)
         elif i in exact:
             r = exact[i]
-            label = (boundary_type(r.states), tuple(s.value for s in r.states), True)
+            label = (None, None, True) if r is None else (boundary_type(r.states), tuple(s.value for s in r.states), True)
         else:
             j = (i + 1) % n
             ta, tb = types[i], types[j]
             if ta == tb and names[i] == names[j]:
                 label = (ta, names[i], False)
-            elif ta is None and tb is not None:  # from a corner: the chord follows the curve it meets
-                label = (tb, names[j], False)
-            elif tb is None and ta is not None:
-                label = (ta, names[i], False)
-            else:
+            else:  # a transition the sampling did not resolve (the region loop queries long ones)
                 label = (None, None, False)
         edges.append((*label, [pa[0], pa[1]], [pb[0], pb[1]]))
     pieces: list[dict[str, Any]] = []

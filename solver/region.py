@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from solver.boundary import boundary_pieces, boundary_type
 from solver.errors import SolverFailure, StanceError
-from solver.socp import SupportResult, SupportSolver, SupportStatus
+from solver.socp import SupportResult, SupportSolver, SupportStatus, classify
 from solver.stance import Stance
 from solver.util import _r, round_fixed
 
@@ -41,6 +41,9 @@ MAX_SOLVES = 4000
 #: A query whose support point lies within this many stance scales of the edge it was aimed at
 #: confirms that edge as an exact boundary piece (well above Clarabel's ~1e-9 accuracy).
 EXACT_TOL = 1e-7
+#: Rounds of label settling, and the chord length (in tolerances) worth a query.
+SETTLE_ROUNDS = 3
+SETTLE_LENGTH = 10.0
 #: Accuracy of a support value, in stance scales (Clarabel's tolerances are 1e-8).
 NOISE = 1e-8
 METHODS = ("both", "socp", "analytic")
@@ -91,7 +94,9 @@ def _ring_polygon(points: FloatArray, eps: float) -> FloatArray:
         return p
     step = np.abs(np.roll(p, -1, axis=0) - p).sum(axis=1)
     p = p[step > eps] if np.any(step > eps) else p[:1]
-    while len(p) >= 3:  # drop points on the segment between their neighbours
+    for _ in range(2):  # drop points on the segment between their neighbours (runs at once)
+        if len(p) < 3:
+            break
         prev, nxt = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
         e = nxt - prev
         rel = p - prev
@@ -101,7 +106,9 @@ def _ring_polygon(points: FloatArray, eps: float) -> FloatArray:
         flat = (cross <= eps * np.sqrt(ee)) & (along > 0) & (along < ee)
         if not flat.any():
             break
-        p = np.delete(p, int(np.argmax(flat)), axis=0)
+        if len(p) - int(flat.sum()) < 3:  # (nearly) collinear ring: a point or a segment
+            return canonical_polygon(p)
+        p = p[~flat]
     if len(p) < 3:
         return canonical_polygon(p)
     return _start_lexicographic(p, eps)
@@ -133,7 +140,7 @@ class SocpRegion:
 
     status: str
     results: list[SupportResult] = field(default_factory=list)
-    exact: dict[int, SupportResult] = field(default_factory=dict)
+    exact: dict[int, SupportResult | None] = field(default_factory=dict)
     polygon: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     outer_polygon: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     hausdorff_bound: float = math.nan
@@ -159,7 +166,7 @@ class SocpRegion:
         ring = sorted(self.results + [r for r in new if r.status is SupportStatus.OPTIMAL],
                       key=lambda r: _angle(r.direction))
         self.results = ring
-        self.exact, self.hausdorff_bound, outer = _certify(ring, self._solver.scale)
+        self.exact, self.hausdorff_bound, outer = _certify(ring, self._solver.scale, self.tolerance)
         eps = EXACT_TOL * self._solver.scale
         self.polygon = _ring_polygon(np.array([r.point for r in ring]), eps)
         self.outer_polygon = _ring_polygon(outer, eps)
@@ -345,7 +352,7 @@ def _query_checked(solver: SupportSolver, direction: FloatArray) -> SupportResul
 
 def _refine(
     solver: SupportSolver, first: list[SupportResult], tol: float, max_solves: int
-) -> tuple[list[SupportResult], dict[int, SupportResult], float, FloatArray, bool]:
+) -> tuple[list[SupportResult], dict[int, SupportResult | None], float, FloatArray, bool]:
     """Refine until every gap <= tol.
 
     Returns the results in angle order, the exact intervals (position -> the query whose
@@ -390,32 +397,124 @@ def _refine(
         nxt[a] = m
         heapq.heappush(heap, (-_gap(nodes[a], nodes[m], noise)[0], a, m))
         heapq.heappush(heap, (-_gap(nodes[m], nodes[b], noise)[0], m, b))
+    if converged:
+        _settle_labels(solver, res, nodes, nxt, tol, max_solves)
     order, i = [0], nxt[0]
     while i != 0:
         order.append(i)
         i = nxt[i]
     ring = [res[i] for i in order]
-    exact, bound, outer = _certify(ring, solver.scale)
+    exact, bound, outer = _certify(ring, solver.scale, tol)
     return ring, exact, bound, outer, converged
 
 
-def _certify(ring: list[SupportResult], scale: float) -> tuple[dict[int, SupportResult], float, FloatArray]:
-    """Exact edges, the certified bound and the outer polygon of a ring of support results."""
+def _settle_labels(
+    solver: SupportSolver,
+    res: list[SupportResult],
+    nodes: list[tuple[float, ...]],
+    nxt: list[int],
+    tol: float,
+    max_solves: int,
+) -> None:
+    """Query the normal of each long edge whose label the sampling left open.
+
+    That is a curved chord between points of different types (a transition, or a straight
+    piece hidden between a corner and a curve), or a straight edge with no face point to
+    label it. The query along the edge's normal either lands on its face (the piece becomes
+    exact, labelled by that face point's states) or finds a point between. A few rounds
+    localise each transition.
+    """
+    etol = _exact_tol(solver.scale, tol)
+    for _ in range(SETTLE_ROUNDS):
+        order, i = [0], nxt[0]
+        while i != 0:
+            order.append(i)
+            i = nxt[i]
+        ring_nodes = [nodes[i] for i in order]
+        carry_next, carry_prev = _lines_carry(ring_nodes, etol)
+        m = len(order)
+        face = [carry_next[i] and carry_prev[i] for i in range(m)]
+        classify(res)
+        types = {i: boundary_type(res[i].states) for i in order}
+        todo = []
+        for pos in range(m):
+            j = (pos + 1) % m
+            na, nb = ring_nodes[pos], ring_nodes[j]
+            if math.hypot(nb[4] - na[4], nb[5] - na[5]) <= SETTLE_LENGTH * tol:
+                continue
+            ra, rb = res[order[pos]], res[order[j]]
+            if carry_next[pos] or carry_prev[j]:
+                ask = not (face[pos] or face[j] or ra.states == rb.states)
+            else:
+                ask = types[order[pos]] != types[order[j]] or ra.states != rb.states
+            if ask:
+                todo.append(order[pos])
+        if not todo or solver.solves + len(todo) > max_solves:
+            return
+        for a in todo:
+            b = nxt[a]
+            ex, ey = nodes[b][4] - nodes[a][4], nodes[b][5] - nodes[a][5]
+            theta = math.atan2(-ex, ey) % _TWO_PI
+            span = (nodes[b][0] - nodes[a][0]) % _TWO_PI
+            if not 0 < (theta - nodes[a][0]) % _TWO_PI < span:
+                continue
+            r = _query_checked(solver, np.array([math.cos(theta), math.sin(theta)]))
+            if r.status is not SupportStatus.OPTIMAL:
+                continue
+            k = len(res)
+            res.append(r)
+            nodes.append(_node(r))
+            nxt.append(b)
+            nxt[a] = k
+
+
+def _exact_tol(scale: float, tol: float) -> float:
+    """How close to a supporting line an edge must be to count as an exact piece (m).
+
+    A fixed fraction of the stance, not of the tolerance: near a smooth junction a curve is
+    within a loose tolerance of its tangent, and must not pass for a straight piece.
+    """
+    return EXACT_TOL * scale
+
+
+def _lines_carry(nodes: list[tuple[float, ...]], etol: float) -> tuple[list[bool], list[bool]]:
+    """For each node: does its supporting line carry the next node? the previous one?"""
+    n = len(nodes)
+    nxt, prv = [], []
+    for i in range(n):
+        a, b, c = nodes[i], nodes[(i + 1) % n], nodes[i - 1]
+        nxt.append(a[3] - (a[1] * b[4] + a[2] * b[5]) <= etol)
+        prv.append(a[3] - (a[1] * c[4] + a[2] * c[5]) <= etol)
+    return nxt, prv
+
+
+def _certify(
+    ring: list[SupportResult], scale: float, tol: float
+) -> tuple[dict[int, SupportResult | None], float, FloatArray]:
+    """Exact edges, the certified bound and the outer polygon of a ring of support results.
+
+    An edge is exact (a straight piece of the true boundary) when one end's supporting line
+    carries the other end. Its label comes from a face point: a support point whose line
+    carries both its neighbours (the answer to a query along that face's normal); failing
+    that, from two ends that agree; otherwise it is straight but unlabelled (``None``).
+    """
     nodes = [_node(r) for r in ring]
     noise = NOISE * scale
-    exact: dict[int, SupportResult] = {}
+    n = len(ring)
+    classify(ring)
+    exact: dict[int, SupportResult | None] = {}
     outer, bound = [], 0.0
-    etol = EXACT_TOL * scale
-    for pos in range(len(ring)):
-        na, nb = nodes[pos], nodes[(pos + 1) % len(ring)]
-        g, qx, qy = _gap(na, nb, noise)
+    carry_next, carry_prev = _lines_carry(nodes, _exact_tol(scale, tol))
+    face = [carry_next[i] and carry_prev[i] for i in range(n)]
+    for pos in range(n):
+        j = (pos + 1) % n
+        g, qx, qy = _gap(nodes[pos], nodes[j], noise)
         if math.isfinite(qx):
             outer.append((qx, qy))
-        # The edge lies on a supporting line when the other end point does: then it is boundary.
-        if na[3] - (na[1] * nb[4] + na[2] * nb[5]) <= etol:
-            exact[pos], g = ring[pos], 0.0
-        elif nb[3] - (nb[1] * na[4] + nb[2] * na[5]) <= etol:
-            exact[pos], g = ring[(pos + 1) % len(ring)], 0.0
+        if carry_next[pos] or carry_prev[j]:
+            ra, rb = ring[pos], ring[j]
+            exact[pos] = ra if face[pos] else rb if face[j] else ra if ra.states == rb.states else None
+            g = 0.0
         bound = max(bound, g)
     return exact, bound, np.array(outer).reshape(-1, 2)
 

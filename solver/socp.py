@@ -23,6 +23,7 @@ origin, coordinates divided by the contacts' spread, forces divided by the weigh
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from enum import StrEnum
 from typing import Any
 
@@ -35,6 +36,7 @@ from solver.errors import SolverFailure
 from solver.stance import Stance
 
 __all__ = [
+    "classify",
     "ContactState",
     "SupportStatus",
     "SupportResult",
@@ -120,6 +122,24 @@ def map_status(name: str, retried: bool = False) -> SupportStatus:
     if retried and status is SupportStatus.RETRY:
         return SupportStatus.FAILED
     return status
+
+
+def classify(results: Sequence[SupportResult]) -> None:
+    """Compute the contact states of many optimal results in one vectorised pass (a cache)."""
+    todo = [r for r in results if r._raw is not None and r._states is None]
+    if not todo:
+        return
+    st = todo[0]._stance
+    k = st.k
+    f = np.stack([r._raw[:-2] for r in todo]).reshape(len(todo), k, 3)  # type: ignore[index]
+    fn = np.einsum("mij,ij->mi", f, st.normals)
+    norm = np.sqrt(np.einsum("mij,mij->mi", f, f))
+    ft = np.sqrt(np.maximum(norm**2 - fn**2, 0.0))
+    lifted = (norm <= LIFT_TOL).tolist()
+    sliding = (st.mu * fn - ft <= np.maximum(SLIDE_TOL * norm, SLIDE_ABS)).tolist()
+    L, S, T = ContactState.LIFTED, ContactState.SLIDING, ContactState.STICKING
+    for r, lf, sl in zip(todo, lifted, sliding, strict=True):
+        r._states = tuple(L if a else S if b else T for a, b in zip(lf, sl, strict=True))
 
 
 def contact_states(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> list[ContactState]:
