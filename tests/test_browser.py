@@ -311,12 +311,16 @@ def test_examples_statuses(page) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_analytic_overlay_and_verdict(page) -> None:  # type: ignore[no-untyped-def]
-    """The analytic boundary and the cross-check verdict, with the response augmented in flight.
+    """The analytic boundary and the cross-check verdict: the real one, then a disagreement.
 
-    (Until the analytic method lands the service returns no analytic block; this checks the
-    page's drawing of one, from a real SOCP response with an analytic block added.)
+    The service's own answer for the paper stance agrees; a response altered in flight (the
+    analytic polygon shrunk by 2%) must show as a disagreement.
     """
     _wait_ready(page)
+    page.wait_for_function("document.getElementById('verdict').dataset.agree !== undefined")
+    assert page.locator("#verdict").get_attribute("data-agree") == "true"
+    real = page.locator("#analytic-path").get_attribute("d")
+    assert real and real.endswith("Z")
 
     def augment(route):  # type: ignore[no-untyped-def]
         resp = route.fetch()
@@ -331,7 +335,7 @@ def test_analytic_overlay_and_verdict(page) -> None:  # type: ignore[no-untyped-
 
     page.route("**/v1/regions", augment)
     page.locator("#compute").click()
-    page.wait_for_function("document.getElementById('verdict').dataset.agree !== undefined")
+    page.wait_for_function("document.getElementById('verdict').dataset.agree === 'false'")
     assert page.locator("#verdict").get_attribute("data-agree") == "false"
     assert "DISAGREE" in page.locator("#verdict").inner_text()
     d = page.locator("#analytic-path").get_attribute("d")
