@@ -94,9 +94,7 @@ def _ring_polygon(points: FloatArray, eps: float) -> FloatArray:
         return p
     step = np.abs(np.roll(p, -1, axis=0) - p).sum(axis=1)
     p = p[step > eps] if np.any(step > eps) else p[:1]
-    for _ in range(2):  # drop points on the segment between their neighbours (runs at once)
-        if len(p) < 3:
-            break
+    while len(p) >= 3:  # drop points on the segment between their neighbours
         prev, nxt = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
         e = nxt - prev
         rel = p - prev
@@ -106,9 +104,12 @@ def _ring_polygon(points: FloatArray, eps: float) -> FloatArray:
         flat = (cross <= eps * np.sqrt(ee)) & (along > 0) & (along < ee)
         if not flat.any():
             break
-        if len(p) - int(flat.sum()) < 3:  # (nearly) collinear ring: a point or a segment
+        drop = flat & ~np.roll(flat, 1)  # never two neighbours at once: each test used them
+        if not drop.any():  # every point flagged (a ring round a segment): one at a time
+            drop[int(np.argmax(flat))] = True
+        if len(p) - int(drop.sum()) < 3:  # (nearly) collinear ring: a point or a segment
             return canonical_polygon(p)
-        p = p[~flat]
+        p = p[~drop]
     if len(p) < 3:
         return canonical_polygon(p)
     return _start_lexicographic(p, eps)

@@ -360,3 +360,25 @@ def test_nearly_parallel_supporting_lines_do_not_stall_refinement():
     assert reg.status == "unbounded"
     assert reg.socp.converged and reg.socp.hausdorff_bound <= reg.socp.tolerance
     assert reg.socp.solves < 1000
+
+
+def test_polygon_is_the_hull_of_the_support_points():
+    # The reported polygon drops repeated and collinear support points, never a vertex: a
+    # stance with collinear runs on two adjacent edges once lost a corner (and 90% of its area).
+    from pathlib import Path
+
+    from shapely.geometry import MultiPoint
+
+    cases = [json.loads((Path(__file__).parent / "cases" / "collinear_runs.json").read_text())]
+    rng = np.random.default_rng(21)
+    cases += [random_stance(rng, k=int(rng.integers(3, 7)), max_tilt_deg=30) for _ in range(25)]
+    checked = 0
+    for data in cases:
+        reg = region(data)
+        if reg.status != "bounded":
+            continue
+        hull = MultiPoint([r.point for r in reg.socp.results]).convex_hull
+        assert Polygon(reg.polygon).area == pytest.approx(hull.area, rel=1e-6, abs=1e-15)
+        assert shapely.hausdorff_distance(Polygon(reg.polygon), hull) <= 1e-6 * st_diameter(data)
+        checked += 1
+    assert checked >= 10
