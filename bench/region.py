@@ -80,6 +80,22 @@ def main() -> None:
           f"{'cvxpy-param ms':>15s} {'x region':>9s} {'us/solve':>9s} {'to_dict ms':>10s}")
     for name, data in cases.items():
         row(name, data, args.repeat)
+    print()
+    print("method='both' on the paper stance (3 contacts):")
+    st = Stance.from_dict(cases["paper (3 contacts)"])
+    from solver.analytic import analytic_region
+    from solver.crosscheck import crosscheck
+
+    t_socp = median_ms(lambda: compute_region(st, method="socp").to_dict(), args.repeat)
+    t_an = median_ms(lambda: analytic_region(st), args.repeat)
+    socp_json = compute_region(st, method="socp").to_dict()["socp"]
+    an_json = analytic_region(st).to_dict()
+    t_cc = median_ms(lambda: crosscheck(socp_json, an_json, 1e-4 * st.diameter), args.repeat)
+    t_both = median_ms(lambda: compute_region(st, method="both").to_dict(), args.repeat)
+    print(f"  socp region + JSON {t_socp:8.3f} ms")
+    print(f"  analytic region    {t_an:8.3f} ms  ({t_an / t_socp:.2f} x socp)")
+    print(f"  cross-check        {t_cc:8.3f} ms")
+    print(f"  both + JSON        {t_both:8.3f} ms  ({t_both / t_socp:.2f} x socp)")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak RSS of this process: {peak:.0f} MB (includes cvxpy for the baseline)")
 
@@ -92,7 +108,12 @@ def row(name, data, repeat):
     t_region = median_ms(lambda: support_region(st), repeat)
     t_floor = median_ms(lambda: bare_loop(st, dirs), repeat)
     full = compute_region(st, method="socp")
-    t_dict = median_ms(full.to_dict, repeat)
+
+    def fresh_json():
+        full.socp._json = None  # the JSON is memoised; time building it
+        full.to_dict()
+
+    t_dict = median_ms(fresh_json, repeat)
     prob, d = cvxpy_param_model(st)
 
     def cvx():

@@ -53,6 +53,8 @@ def client(port: int, scenario: str, seconds: float, seed: int, out: mp.Queue) -
             path, body = "/v1/regions", PAPER
         elif scenario == "regions-miss":
             path, body = "/v1/regions", {**PAPER, "mu": 0.26 + 1e-7 * (seed * 1_000_000 + i)}
+        elif scenario == "regions-miss-socp":
+            path, body = "/v1/regions", {**PAPER, "mu": 0.26 + 1e-7 * (seed * 1_000_000 + i), "method": "socp"}
         else:
             path, body = "/v1/equilibrium", {**PAPER, "com": [float(rng.uniform(-0.01, 0.175)), float(rng.uniform(-0.01, 0.15))]}
         data = json.dumps(body).encode()
@@ -150,16 +152,17 @@ def main() -> int:
         rate, hold_rate = in_process_rate(min(3.0, args.seconds))
         print(f"in-process compute_region (paper stance, method both, cache-free): {rate:8.1f} regions/s per core")
         print(f"in-process equilibrium solve (SupportSolver.hold):              {hold_rate:8.1f} solves/s per core")
-        targets = {"regions-hit": 200, "regions-miss": 200, "equilibrium": 1000}
-        names = {"regions-hit": "regions (cache hit)", "regions-miss": "regions (computed)", "equilibrium": "equilibrium"}
-        for scenario in ("regions-hit", "regions-miss", "equilibrium"):
+        targets = {"regions-hit": 200, "regions-miss": 200, "regions-miss-socp": 200, "equilibrium": 1000}
+        names = {"regions-hit": "regions (cache hit)", "regions-miss": "regions (computed, both)",
+                 "regions-miss-socp": "regions (computed, socp)", "equilibrium": "equilibrium"}
+        for scenario in ("regions-hit", "regions-miss", "regions-miss-socp", "equilibrium"):
             drive(port, scenario, 1.0, args.clients)  # warm-up
             r = drive(port, scenario, args.seconds, args.clients)
             verdict = "meets" if r["rate"] >= targets[scenario] and r["errors"] == 0 else "misses"
             p99_note = ""
             if scenario.startswith("regions"):
                 p99_note = " (p99 target 25 ms: " + ("met" if r["p99_ms"] <= 25 else "missed") + ")"
-            print(f"{names[scenario]:22s} {r['rate']:8.1f} req/s  p50 {r['p50_ms']:6.2f} ms  p99 {r['p99_ms']:6.2f} ms  "
+            print(f"{names[scenario]:26s} {r['rate']:8.1f} req/s  p50 {r['p50_ms']:6.2f} ms  p99 {r['p99_ms']:6.2f} ms  "
                   f"errors {int(r['errors'])} of {int(r['requests'])}  -> {verdict} the {targets[scenario]} req/s target"
                   f"{p99_note}")
         print(f"load average at end: {os.getloadavg()[0]:.2f}")

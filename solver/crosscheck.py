@@ -113,6 +113,10 @@ def socp_reference_block(stance: Stance, directions: int = 360) -> dict[str, Any
             "solves": solver.solves}
 
 
+#: Label samples per boundary piece, at most (the cross-check's cost is linear in them).
+MAX_SAMPLES = 40
+
+
 def _pieces(block: dict[str, Any]) -> list[tuple[Any, LineString]]:
     out = []
     for p in block.get("boundary", []):
@@ -132,32 +136,38 @@ def _label_mismatches(src: list[tuple[Any, Any]], dst: list[tuple[Any, Any]], ma
     with the nearest ``dst`` line within ``reach`` (skipped when that one is untyped); ``dst``
     lines count only away from their ends (``margin``), so that corners are not judged.
     """
-    bad = []
+    import shapely
+
+    bad: list[dict[str, Any]] = []
+    lines = [(t, g) for t, g in dst if not isinstance(g, Point)]
     for typ, geom in src:
         if typ in (None, "clip"):
             continue
         if isinstance(geom, Point):
-            samples = [geom]
+            samples = np.array([[geom.x, geom.y]])
         elif geom.length <= 2 * margin:
             continue
         else:
-            n = max(2, int(geom.length / step))
-            samples = [geom.interpolate(s) for s in np.linspace(margin, geom.length - margin, n)]
-        for pt in samples:
-            best = None
-            for t, other in dst:
-                if isinstance(other, Point):
-                    continue
-                d = other.distance(pt)
-                if d > reach:
-                    continue
-                proj = other.project(pt)
-                if proj < margin or proj > other.length - margin:
-                    continue  # near a corner of dst
-                if best is None or d < best[0]:
-                    best = (d, t)
-            if best is not None and best[1] not in (None, "clip") and best[1] != typ:
-                bad.append({"point": [pt.x, pt.y], "type": typ, "other": best[1]})
+            n = min(max(2, int(geom.length / step)), MAX_SAMPLES)
+            at = shapely.line_interpolate_point(geom, np.linspace(margin, geom.length - margin, n))
+            samples = shapely.get_coordinates(at)
+        pts = shapely.points(samples)
+        best_d = np.full(len(samples), np.inf)
+        best_t: list[Any] = [None] * len(samples)
+        lo, hi = samples.min(axis=0) - reach, samples.max(axis=0) + reach
+        for t, other in lines:  # vectorised over the samples, one dst line at a time
+            x0, y0, x1, y1 = other.bounds
+            if x0 > hi[0] or y0 > hi[1] or x1 < lo[0] or y1 < lo[1]:
+                continue  # farther than reach from every sample
+            d = shapely.distance(other, pts)
+            proj = shapely.line_locate_point(other, pts)
+            ok = (d <= reach) & (proj >= margin) & (proj <= other.length - margin) & (d < best_d)
+            best_d = np.where(ok, d, best_d)
+            for i in np.flatnonzero(ok):
+                best_t[i] = t
+        for i, t in enumerate(best_t):
+            if t is not None and t not in (None, "clip") and t != typ:
+                bad.append({"point": [float(samples[i, 0]), float(samples[i, 1])], "type": typ, "other": t})
     return bad
 
 
