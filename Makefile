@@ -29,12 +29,12 @@ chromium:
 serve: install
 	$(VENV)/bin/stance-region serve --host $(HOST) --port $(PORT) --workers $(WORKERS)
 
-test: install chromium
+test: install chromium lint
 	$(PY) -m pytest -q
 
 lint: install
 	$(VENV)/bin/ruff check solver app tests bench
-	$(VENV)/bin/mypy solver app
+	$(VENV)/bin/mypy --strict solver app
 
 openapi: install
 	$(PY) -m app.openapi_dump openapi/openapi.json

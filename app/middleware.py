@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.problems import problem, problem_response
@@ -28,6 +26,7 @@ class BodyLimitMiddleware:
         await resp(scope, receive, send)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        """Pass the request on, refusing a body over the limit with 413 as it streams."""
         if scope["type"] != "http" or scope.get("method") not in ("POST", "PUT", "PATCH"):
             await self.app(scope, receive, send)
             return
@@ -73,7 +72,7 @@ class BodyLimitMiddleware:
             if not sent:
                 sent = True
                 return {"type": "http.request", "body": data, "more_body": False}
-            message: dict[str, Any] = await receive()
-            return message
+            message = await receive()
+            return dict(message)
 
         await self.app(scope, replay, send)

@@ -99,7 +99,7 @@ class RegionEntry:
     svg: str | None = field(default=None, repr=False)
     _shape: list[Any] = field(default_factory=list, repr=False)  # shared by the cache's copies
 
-    def margin(self, com: Sequence[float]) -> float:
+    def margin(self, com: Any) -> float:
         """Signed distance (m) from ``com`` to the SOCP polygon's boundary, positive inside."""
         polygon = self.region["socp"]["polygon"]
         if len(polygon) < 3:
@@ -161,12 +161,15 @@ class RegionService:
         self.failures = Counter("stance_region_solver_failures", "Solver failures answered as problems.", registry=registry)
         self.regions = Counter("stance_region_regions_computed", "Regions computed (cache misses).", registry=registry)
         self.cache_hits = Counter("stance_region_cache_hits", "Region cache hits.", registry=registry)
-        self.rejected = Counter("stance_region_rejected", "Computations refused (503) or timed out (504).", ["reason"], registry=registry)
+        self.rejected = Counter(
+            "stance_region_rejected", "Computations refused (503) or timed out (504).", ["reason"], registry=registry
+        )
         self.inflight_gauge = Gauge("stance_region_in_flight", "Computations running or queued.", registry=registry)
 
     # ------------------------------------------------------------------ gate and deadline
     @property
     def limiter(self) -> anyio.CapacityLimiter:
+        """The per-process bound on solver threads (created inside the running event loop)."""
         if self._limiter is None:
             self._limiter = anyio.CapacityLimiter(self.settings.threads)
         return self._limiter
@@ -281,6 +284,7 @@ class RegionService:
         return holder
 
     def region(self, request: Mapping[str, Any], cancelled: threading.Event | None = None) -> RegionEntry:
+        """The region of a validated request (the signature :meth:`run` calls)."""
         return self.region_entry(request)
 
     def equilibrium(self, request: Mapping[str, Any], cancelled: threading.Event | None = None) -> dict[str, Any]:

@@ -163,8 +163,8 @@ def _label_mismatches(src: list[tuple[Any, Any]], dst: list[tuple[Any, Any]], ma
             proj = shapely.line_locate_point(other, pts)
             ok = (d <= reach) & (proj >= margin) & (proj <= other.length - margin) & (d < best_d)
             best_d = np.where(ok, d, best_d)
-            for i in np.flatnonzero(ok):
-                best_t[i] = t
+            for j in np.flatnonzero(ok).tolist():
+                best_t[j] = t
         for i, t in enumerate(best_t):
             if t is not None and t not in (None, "clip") and t != typ:
                 bad.append({"point": [float(samples[i, 0]), float(samples[i, 1])], "type": typ, "other": t})

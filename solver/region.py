@@ -479,7 +479,7 @@ def _exact_tol(scale: float, tol: float) -> float:
 
 
 def _lines_carry(nodes: list[tuple[float, ...]], etol: float) -> tuple[list[bool], list[bool]]:
-    """For each node: does its supporting line carry the next node? the previous one?"""
+    """For each node: whether its supporting line carries the next node, and the previous one."""
     n = len(nodes)
     nxt, prv = [], []
     for i in range(n):

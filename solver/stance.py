@@ -238,6 +238,9 @@ class Stance:
         default_mu = _finite_scalar(data.get("mu", 0.5), "/mu", "mu")
         if default_mu < 0:
             raise StanceError(f"mu must be >= 0, got {default_mu}", "/mu")
+        pos: list[Any]
+        nrm: list[Any]
+        mus: list[float]
         pos, nrm, mus = [], [], []
         try:  # fast path for well-formed input; anything odd falls through to the careful one
             if all(isinstance(c, Mapping) and c.keys() <= _CONTACT_KEYS for c in contacts):

@@ -31,7 +31,10 @@ _EXAMPLES: dict[str, Any] = {
 async def post_equilibrium(
     body: Annotated[EquilibriumRequest, Body(openapi_examples=_EXAMPLES)], service: ServiceDep
 ) -> Response:
-    """Whether contact forces in the friction cones balance gravity with the COM at ``com`` (one conic solve; the forces are one such set), and the signed distance from ``com`` to the region's boundary.
+    """Whether the contacts can hold the body with its COM at ``com``, and the COM's margin.
+
+    One conic solve decides it; the forces are one balancing set inside the friction cones.
+    The margin is the signed distance from ``com`` to the region's boundary.
 
     The margin comes from the stance's SOCP region (cached per process): it is the signed
     distance to the inner polygon, and the true boundary lies within ``margin_bound`` of it.
