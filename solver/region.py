@@ -85,34 +85,46 @@ def canonical_polygon(points: FloatArray) -> FloatArray:
 
 
 def _ring_polygon(points: FloatArray, eps: float) -> FloatArray:
-    """Support points in direction order are already a convex CCW ring: drop repeats, rotate.
+    """The inner polygon of support points: repeats and collinear points dropped, one pass.
 
-    Falls back to :func:`canonical_polygon` when fewer than three distinct points remain.
+    Support points in direction order already form a convex CCW ring, so a stack walk that
+    pops any point lying on the segment from its predecessor to its successor keeps exactly
+    the corners. Fewer than three corners: :func:`canonical_polygon` (a point or a segment).
     """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if len(p) == 0:
-        return p
-    step = np.abs(np.roll(p, -1, axis=0) - p).sum(axis=1)
-    p = p[step > eps] if np.any(step > eps) else p[:1]
-    while len(p) >= 3:  # drop points on the segment between their neighbours
-        prev, nxt = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
-        e = nxt - prev
-        rel = p - prev
-        cross = np.abs(e[:, 0] * rel[:, 1] - e[:, 1] * rel[:, 0])
-        ee = np.einsum("ij,ij->i", e, e)
-        along = np.einsum("ij,ij->i", rel, e)
-        flat = (cross <= eps * np.sqrt(ee)) & (along > 0) & (along < ee)
-        if not flat.any():
-            break
-        drop = flat & ~np.roll(flat, 1)  # never two neighbours at once: each test used them
-        if not drop.any():  # every point flagged (a ring round a segment): one at a time
-            drop[int(np.argmax(flat))] = True
-        if len(p) - int(drop.sum()) < 3:  # (nearly) collinear ring: a point or a segment
-            return canonical_polygon(p)
-        p = p[~drop]
     if len(p) < 3:
+        return canonical_polygon(p) if len(p) else p
+    pts = p.tolist()
+
+    def between(a: list[float], m: list[float], c: list[float]) -> bool:
+        ex, ey = c[0] - a[0], c[1] - a[1]
+        rx, ry = m[0] - a[0], m[1] - a[1]
+        ee = ex * ex + ey * ey
+        if rx * rx + ry * ry <= eps * eps:  # a repeat of a
+            return True
+        along = rx * ex + ry * ey
+        return abs(ex * ry - ey * rx) <= eps * math.sqrt(ee) and 0 <= along <= ee
+
+    stack: list[list[float]] = []
+    for q in pts + pts[:2]:  # wrap round so the first points are judged against the last
+        while len(stack) >= 2 and between(stack[-2], stack[-1], q):
+            stack.pop()
+        if stack and (stack[-1][0] - q[0]) ** 2 + (stack[-1][1] - q[1]) ** 2 <= eps * eps:
+            continue
+        stack.append(q)
+    ring = stack
+    # The wrap-around appended copies of the first corners: keep one lap.
+    first = ring[0]
+    for i in range(1, len(ring)):
+        if (ring[i][0] - first[0]) ** 2 + (ring[i][1] - first[1]) ** 2 <= eps * eps:
+            ring = ring[:i]
+            break
+    while len(ring) >= 3 and between(ring[-1], ring[0], ring[1]):  # the walk's start is judged last
+        ring = ring[1:]
+    out = np.array(ring, dtype=np.float64)
+    if len(out) < 3 or _width(out) <= eps:
         return canonical_polygon(p)
-    return _start_lexicographic(p, eps)
+    return _start_lexicographic(out, eps)
 
 
 def _start_lexicographic(p: FloatArray, eps: float) -> FloatArray:
