@@ -47,6 +47,8 @@ SETTLE_LENGTH = 10.0
 #: Accuracy of a support value, in stance scales (Clarabel's tolerances are 1e-8).
 NOISE = 1e-8
 METHODS = ("both", "socp", "analytic")
+#: Above this many contacts the analytic triplet hull (C(k, 3) regions, ~10 ms each) is skipped.
+ANALYTIC_MAX_CONTACTS = 8
 
 
 def _pt(p: Any) -> list[float]:
@@ -716,6 +718,13 @@ def _analytic_blocks(
     from solver.analytic import analytic_region
     from solver.crosscheck import crosscheck
 
+    if stance.k > ANALYTIC_MAX_CONTACTS:
+        reason = (
+            f"the analytic method takes the hull of all C(k, 3) triplet regions (section VI); "
+            f"it is limited to {ANALYTIC_MAX_CONTACTS} contacts (got {stance.k})"
+        )
+        block = {"status": "not_applicable", "reason": reason}
+        return block, (None if socp is None else dict(block))
     analytic = analytic_region(stance).to_dict()
     if socp is None:
         return analytic, None

@@ -58,3 +58,16 @@ def test_not_applicable_is_explicit(data, reason):
 def test_analytic_only_method():
     out = compute_region(PAPER, method="analytic").to_dict()
     assert "socp" not in out and out["status"] == "bounded" and out["dimension"] == 2
+
+
+def test_many_contacts_skip_the_analytic_triplet_hull():
+    # C(64, 3) = 41664 triplet regions would take minutes: the analytic side says why it stops.
+    ang = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    data = {"contacts": [{"position": [float(np.cos(a)), float(np.sin(a)), 0.0], "normal": [0, 0, 1]} for a in ang],
+            "mu": 0.5}
+    out = compute_region(data).to_dict()
+    assert out["status"] == "bounded"
+    assert out["analytic"]["status"] == "not_applicable" and "limited to 8 contacts" in out["analytic"]["reason"]
+    assert out["crosscheck"]["status"] == "not_applicable"
+    with pytest.raises(Exception, match="limited to 8"):
+        compute_region(data, method="analytic")
