@@ -124,7 +124,7 @@ def _ring_polygon(points: FloatArray, eps: float) -> FloatArray:
     while len(ring) >= 3 and between(ring[-1], ring[0], ring[1]):  # the walk's start is judged last
         ring = ring[1:]
     out = np.array(ring, dtype=np.float64)
-    if len(out) < 3 or _width(out) <= eps:
+    if len(out) < 3:
         return canonical_polygon(p)
     return _start_lexicographic(out, eps)
 
@@ -494,13 +494,11 @@ def _exact_tol(scale: float, tol: float) -> float:
 
 def _lines_carry(nodes: list[tuple[float, ...]], etol: float) -> tuple[list[bool], list[bool]]:
     """For each node: whether its supporting line carries the next node, and the previous one."""
-    n = len(nodes)
-    nxt, prv = [], []
-    for i in range(n):
-        a, b, c = nodes[i], nodes[(i + 1) % n], nodes[i - 1]
-        nxt.append(a[3] - (a[1] * b[4] + a[2] * b[5]) <= etol)
-        prv.append(a[3] - (a[1] * c[4] + a[2] * c[5]) <= etol)
-    return nxt, prv
+    a = np.array(nodes)
+    d, h, p = a[:, 1:3], a[:, 3], a[:, 4:6]
+    nxt = h - np.einsum("ij,ij->i", d, np.roll(p, -1, axis=0)) <= etol
+    prv = h - np.einsum("ij,ij->i", d, np.roll(p, 1, axis=0)) <= etol
+    return nxt.tolist(), prv.tolist()
 
 
 def _certify(
