@@ -115,15 +115,21 @@ class AnalyticRegion:
 
 
 def _frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(s_o, t_o, n_o) of the base plane through three points, e . n_o >= 0."""
-    no = np.cross(x[1] - x[0], x[2] - x[0])
-    no /= np.linalg.norm(no)
-    if no[2] < 0:
-        no = -no
-    ref = np.array([1.0, 0.0, 0.0]) if abs(no[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    so = ref - (ref @ no) * no
-    so /= np.linalg.norm(so)
-    return so, np.cross(no, so), no
+    """(s_o, t_o, n_o) of the base plane through three points, e . n_o >= 0 (plain floats: tiny)."""
+    (p0, p1, p2), (q0, q1, q2), (r0, r1, r2) = x.tolist()
+    a0, a1, a2, b0, b1, b2 = q0 - p0, q1 - p1, q2 - p2, r0 - p0, r1 - p1, r2 - p2
+    n0, n1, n2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    nn = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    if n2 < 0:
+        nn = -nn
+    n0, n1, n2 = n0 / nn, n1 / nn, n2 / nn
+    e0, e1 = (1.0, 0.0) if abs(n0) < 0.9 else (0.0, 1.0)
+    d = e0 * n0 + e1 * n1
+    s0, s1, s2 = e0 - d * n0, e1 - d * n1, -d * n2
+    ns = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+    s0, s1, s2 = s0 / ns, s1 / ns, s2 / ns
+    return (np.array([s0, s1, s2]), np.array([n1 * s2 - n2 * s1, n2 * s0 - n0 * s2, n0 * s1 - n1 * s0]),
+            np.array([n0, n1, n2]))
 
 
 @dataclass
@@ -149,7 +155,7 @@ def _triplet(st: Stance, idx: tuple[int, int, int], origin: FloatArray, scale: f
     return [(c, idx) for c in cands]
 
 
-def _refine(cands: list[tuple[Candidate, tuple[int, ...]]], curves: _Curves, tol: float) -> None:
+def _refine(cands: list[tuple[Candidate, tuple[int, ...]]], curves: _Curves, tol: float) -> ConvexHull | None:
     r"""Add type-3 points where hull chords of type-3 curves have an error estimate above ``tol``.
 
     Each round takes the hull of all candidates; for every edge whose ends carry angles from
@@ -158,21 +164,24 @@ def _refine(cands: list[tuple[Candidate, tuple[int, ...]]], curves: _Curves, tol
     :math:`p = \lceil 1.5\sqrt{\text{err}/\text{tol}}\rceil` pieces (sagitta ~ length^2): the
     angles are interpolated and projected onto the curve (:meth:`Type3Curve.project`). New
     points are feasible by construction, so the hull can only grow towards the region.
+    Returns the hull of the final candidates when it was computed (else None).
     """
     owner = {idx: m for m, (_, idx, _) in enumerate(curves.items)}
     tried: set[tuple[int, int]] = set()
     for _ in range(_REFINE_ROUNDS if cands and curves.items else 0):
         pts = np.concatenate([c.points for c, _ in cands])
         if len(pts) < 3:
-            return
+            return None
         phi = np.concatenate([c.phi if c.phi is not None else np.full((len(c.points), 3), np.nan) for c, _ in cands])
-        trip = np.concatenate([np.full(len(c.points), owner.get(tuple(idx), -1)) for c, idx in cands])  # type: ignore[arg-type]
-        exact = np.concatenate([np.full(len(c.points), c.curve if c.kind in (1, 2) else -1) for c, _ in cands])
+        counts = [len(c.points) for c, _ in cands]
+        trip = np.repeat([owner.get(tuple(idx), -1) for _, idx in cands], counts)  # type: ignore[arg-type]
+        exact = np.repeat([c.curve if c.kind in (1, 2) else -1 for c, _ in cands], counts)
         try:
-            verts = np.asarray(ConvexHull(pts).vertices)
+            hull = ConvexHull(pts)
         except QhullError:
-            return
-        v0, v1 = verts, np.roll(verts, -1)
+            return None
+        verts = np.asarray(hull.vertices)
+        v0, v1 = verts, np.concatenate((verts[1:], verts[:1]))
         err = _chord_errors(pts[verts], np.zeros(len(verts), bool))
         a, b = phi[v0], phi[v1]
         a, b = np.where(np.isnan(a), b, a), np.where(np.isnan(b), a, b)  # a lifted contact: the other end
@@ -180,7 +189,7 @@ def _refine(cands: list[tuple[Candidate, tuple[int, ...]]], curves: _Curves, tol
               & ~((exact[v0] == exact[v1]) & (exact[v0] >= 0)) & (err > tol))
         e = [j for j in np.flatnonzero(ok).tolist() if (int(v0[j]), int(v1[j])) not in tried]
         if not e:
-            return
+            return hull
         tried.update((int(v0[j]), int(v1[j])) for j in e)
         pieces = np.minimum(np.ceil(_OVERSPLIT * np.sqrt(err[e] / tol)), _MAX_SPLIT).astype(int)
         pieces = np.maximum(pieces, 2)
@@ -190,15 +199,16 @@ def _refine(cands: list[tuple[Candidate, tuple[int, ...]]], curves: _Curves, tol
         guess = a + frac[:, None] * ((b - a + np.pi) % (2 * np.pi) - np.pi)
         which = trip[v0[e]][rep]
         added = False
-        for m in np.unique(which):
-            cur, idx, curve = curves.items[int(m)]
-            new_phi, conv = cur.project(guess[which == m])
+        for m in sorted(set(which.tolist())):
+            cur, idx, curve = curves.items[m]
+            new_phi, conv = cur.project(guess if len(curves.items) == 1 else guess[which == m])
             c3 = cur.candidate(new_phi[conv])
             if c3 is not None:
                 cands.append((Candidate(3, curve, c3.points, c3.forces, c3.states, c3.phi), idx))
                 added = True
         if not added:
-            return
+            return hull
+    return None
 
 
 def _not_applicable(reason: str, t0: float) -> AnalyticRegion:
@@ -277,19 +287,21 @@ def analytic_region(stance: Stance, samples: int = DEFAULT_SAMPLES, tol: float =
         x0 = (stance.positions[i, :2] - origin[:2]) / scale
         cands.append((Candidate(1, -10 - int(i), x0[None, :], f, ("sticking", "lifted", "lifted")),
                       (int(i), -1, -1)))
-    _refine(cands, curves, tol)
-    return _assemble(stance, cands, origin, scale, skipped, t0)
+    hull = _refine(cands, curves, tol)
+    return _assemble(stance, cands, origin, scale, skipped, t0, hull)
 
 
 def _assemble(st: Stance, cands: list[tuple[Candidate, tuple[int, ...]]], origin: FloatArray, scale: float,
-              skipped: list[tuple[int, int, int]], t0: float) -> AnalyticRegion:
+              skipped: list[tuple[int, int, int]], t0: float, hull: ConvexHull | None = None) -> AnalyticRegion:
+    """Region, boundary pieces and candidates; ``hull`` is the hull of ``cands`` if already known."""
     k = st.k
     if not cands:
         return AnalyticRegion("empty", seconds=time.perf_counter() - t0, inner_bound_only=k > 3,
                               skipped_triplets=skipped)
     pts = np.concatenate([c.points for c, _ in cands])
-    kinds = np.concatenate([np.full(len(c.points), c.kind) for c, _ in cands])
-    curves = np.concatenate([np.full(len(c.points), c.curve) for c, _ in cands])
+    counts = [len(c.points) for c, _ in cands]
+    kinds = np.repeat([c.kind for c, _ in cands], counts)
+    curves = np.repeat([c.curve for c, _ in cands], counts)
     forces = np.zeros((len(pts), k, 3))
     states: list[list[str]] = []
     row = 0
@@ -305,7 +317,8 @@ def _assemble(st: Stance, cands: list[tuple[Candidate, tuple[int, ...]]], origin
     common: dict[str, Any] = dict(candidate_points=world, candidate_forces=forces * st.weight, candidate_types=kinds,
                   inner_bound_only=k > 3, skipped_triplets=skipped)
     try:
-        hull = ConvexHull(pts)
+        if hull is None:
+            hull = ConvexHull(pts)
         verts = np.asarray(hull.vertices)
         area = float(hull.volume) * scale**2
     except QhullError:
@@ -325,20 +338,22 @@ def _assemble(st: Stance, cands: list[tuple[Candidate, tuple[int, ...]]], origin
         keep.pop()
     verts = verts[keep]
     start = int(np.lexsort((world[verts, 1], world[verts, 0]))[0])
-    verts = np.roll(verts, -start)
+    verts = np.concatenate((verts[start:], verts[:start]))
     m = len(verts)
-    d = pts[verts][:, None, :] - pts[None, :, :]
-    vi, ci = np.nonzero(d[..., 0] ** 2 + d[..., 1] ** 2 <= eps * eps)
+    vi, ci = _near_pairs(pts, verts, eps)
     member: list[set[tuple[int, int]]] = [set() for _ in range(m)]
     for a, kc in zip(vi.tolist(), zip(kinds[ci].tolist(), curves[ci].tolist(), strict=True), strict=True):
         member[a].add(kc)
+    exact_of = [{c for c in mem if c[0] in (1, 2) and c[1] > -10} for mem in member]
+    has3 = [any(c[0] == 3 for c in mem) for mem in member]
     edges: list[tuple[int | None, int, bool]] = []  # (type, curve, exact) per edge v_a -> v_{a+1}
     for a in range(m):
-        common_ids = member[a] & member[(a + 1) % m]
-        exact_ids = sorted(c for c in common_ids if c[0] in (1, 2) and c[1] > -10)
-        if exact_ids:
-            edges.append((exact_ids[0][0], exact_ids[0][1], True))
-        elif any(c[0] == 3 for c in member[a] | member[(a + 1) % m]):
+        b = (a + 1) % m
+        common_ids = exact_of[a] & exact_of[b] if exact_of[a] and exact_of[b] else None
+        if common_ids:
+            e_typ, e_curve = min(common_ids)
+            edges.append((e_typ, e_curve, True))
+        elif has3[a] or has3[b]:
             edges.append((3, -1, False))
         else:
             edges.append((None, -2, False))
@@ -353,16 +368,38 @@ def _assemble(st: Stance, cands: list[tuple[Candidate, tuple[int, ...]]], origin
     if len(boundary) > 1 and boundary[0]["_key"] == boundary[-1]["_key"] and boundary[0]["_key"][0] == 3:
         last = boundary.pop()
         boundary[0]["_idx"] = last["_idx"][:-1] + boundary[0]["_idx"]
+    first: dict[tuple[int, int], int] = {}  # first candidate row of each (type, curve); (3, -1): any type 3
+    row = 0
+    for c, _ in cands:
+        first.setdefault((c.kind, c.curve), row)
+        if c.kind == 3:
+            first.setdefault((3, -1), row)
+        row += len(c.points)
     out = []
     for p in boundary:
         typ, curve = p["_key"]
-        cand_rows = np.flatnonzero((kinds == typ) & ((curves == curve) | (typ == 3)))
-        cs = states[int(cand_rows[0])] if typ is not None and len(cand_rows) else None
+        r0 = first.get((typ, curve)) if typ is not None else None
+        cs = states[r0] if r0 is not None else None
         if typ == 3 and k > 3:
             cs = states[int(verts[p["_idx"][len(p["_idx"]) // 2]])]
         out.append({"type": typ, "points": world[verts[p["_idx"]]], "contact_states": cs, "exact": p["exact"]})
     return AnalyticRegion("bounded", polygon=world[verts], boundary=out, area=area,
                           seconds=time.perf_counter() - t0, sampling_error=err, **common)
+
+
+def _near_pairs(pts: FloatArray, verts: NDArray[np.intp], eps: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Pairs (a, c) with ``|pts[verts[a]] - pts[c]| <= eps``, sorted by a then c (no dense matrix)."""
+    order = np.argsort(pts[:, 0], kind="stable")
+    xs = pts[order, 0]
+    vx = pts[verts, 0]
+    lo = np.searchsorted(xs, vx - eps, "left")
+    hi = np.searchsorted(xs, vx + eps, "right")
+    cnt = hi - lo
+    vi = np.repeat(np.arange(len(verts)), cnt)
+    ci = order[np.repeat(lo - np.cumsum(cnt) + cnt, cnt) + np.arange(len(vi))]
+    dx, dy = pts[verts[vi], 0] - pts[ci, 0], pts[verts[vi], 1] - pts[ci, 1]
+    ok = dx * dx + dy * dy <= eps * eps
+    return vi[ok], ci[ok]
 
 
 def _chord_errors(poly: FloatArray, exact: NDArray[np.bool_]) -> FloatArray:
@@ -371,7 +408,8 @@ def _chord_errors(poly: FloatArray, exact: NDArray[np.bool_]) -> FloatArray:
     The fallback, when the extensions do not meet beyond the chord, is the chord length;
     exact edges get 0.
     """
-    p0, p1, p2, p3 = np.roll(poly, 1, axis=0), poly, np.roll(poly, -1, axis=0), np.roll(poly, -2, axis=0)
+    ext = poly[np.arange(-1, len(poly) + 2) % len(poly)]  # cyclic neighbours without np.roll
+    p0, p1, p2, p3 = ext[:-3], ext[1:-2], ext[2:-1], ext[3:]
     cx, cy = (p2 - p1).T
     length = np.hypot(cx, cy)
     d1x, d1y = (p1 - p0).T

@@ -103,6 +103,8 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
     angles ``phi`` (NaN for the lifted contact), starting points for type-3 refinement.
     """
     xl, nl, mul = x.tolist(), n.tolist(), [float(m) for m in mu]
+    sl = s.tolist() if s is not None else None
+    tl = t.tolist() if t is not None else None
     out: list[Candidate] = []
     for curve, (i, j) in enumerate(((0, 1), (1, 2), (2, 0)), start=curve0):
         lifted = 3 - i - j
@@ -138,18 +140,28 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
             continue
         feas.sort(key=lambda v: v[0])
         ends = [feas[0], feas[-1]]
-        forces = np.zeros((2, 3, 3))
-        phi = np.full((2, 3), np.nan)
-        for row, (_, fi, fj) in enumerate(ends):
-            forces[row, i], forces[row, j] = fi, fj
-            if s is not None and t is not None:
-                phi[row, i] = _angle(fi, s[i].tolist(), t[i].tolist())
-                phi[row, j] = _angle(fj, s[j].tolist(), t[j].tolist())
+        fl: list[list[list[float]]] = []
+        phl: list[list[float]] = []
+        for _, fi, fj in ends:
+            row = [[0.0, 0.0, 0.0] for _ in range(3)]
+            row[i], row[j] = fi, fj
+            fl.append(row)
+            ph = [math.nan] * 3
+            if sl is not None and tl is not None:
+                ph[i] = _angle(fi, sl[i], tl[i])
+                ph[j] = _angle(fj, sl[j], tl[j])
+            phl.append(ph)
         states = ["sticking"] * 3
         states[lifted] = "lifted"
-        out.append(Candidate(1, curve, com_of(x, forces), forces, (states[0], states[1], states[2]),
-                             phi if s is not None else None))
+        out.append(Candidate(1, curve, _com_rows(xl, fl), np.array(fl), (states[0], states[1], states[2]),
+                             np.array(phl) if s is not None else None))
     return out
+
+
+def _com_rows(xl: list[list[float]], fl: list[list[list[float]]]) -> FloatArray:
+    """:func:`com_of` on plain lists: ``fl[row][contact]`` forces at the points ``xl``."""
+    return np.array([[sum(f[2] * p[0] - f[0] * p[2] for f, p in zip(row, xl, strict=True)),
+                      sum(f[2] * p[1] - f[1] * p[2] for f, p in zip(row, xl, strict=True))] for row in fl])
 
 
 def _boundary_dirs(s: FloatArray, t: FloatArray, n: FloatArray, mu: float, phi: FloatArray) -> FloatArray:
@@ -263,18 +275,22 @@ def type2_candidates(
                 rng = _ray_in_cone(v, nl[r], mul[r])
                 if rng is None:
                     continue
-                forces = np.zeros((2, 3, 3))
-                phi = np.zeros((2, 3))
-                for row, tt in enumerate(rng):
+                fl: list[list[list[float]]] = []
+                phl: list[list[float]] = []
+                for tt in rng:
                     fr = [-tt * v[0], -tt * v[1], 1.0 - tt * v[2]]
-                    forces[row, r] = fr
-                    forces[row, i] = [tt * ci * c for c in ui]
-                    forces[row, j] = [tt * cj * c for c in uj]
-                    phi[row, r] = _angle(fr, sl[r], tl[r])
-                    phi[row, i], phi[row, j] = (pi, pj) if tt > 1e-12 else (math.nan, math.nan)
+                    row = [fr, fr, fr]
+                    row[i] = [tt * ci * c for c in ui]
+                    row[j] = [tt * cj * c for c in uj]
+                    fl.append(row)
+                    ph = [0.0] * 3
+                    ph[r] = _angle(fr, sl[r], tl[r])
+                    ph[i], ph[j] = (pi, pj) if tt > 1e-12 else (math.nan, math.nan)
+                    phl.append(ph)
                 states = ["sliding"] * 3
                 states[r] = "sticking"
-                out.append(Candidate(2, curve, com_of(x, forces), forces, (states[0], states[1], states[2]), phi))
+                out.append(Candidate(2, curve, _com_rows(xl, fl), np.array(fl), (states[0], states[1], states[2]),
+                                     np.array(phl)))
     return out
 
 
@@ -344,7 +360,10 @@ def _derivative(coef: FloatArray) -> FloatArray:
 def _brackets(values: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Row and grid cell of every sign change of ``values (N, grid)`` (cyclic)."""
     pos = values > 0
-    rows, cols = np.nonzero(pos != np.roll(pos, -1, axis=1))
+    change = np.empty_like(pos)
+    change[:, :-1] = pos[:, :-1] != pos[:, 1:]
+    change[:, -1] = pos[:, -1] != pos[:, 0]
+    rows, cols = np.nonzero(change)
     return rows, cols
 
 
@@ -371,7 +390,7 @@ def _all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     n1 = len(r1)
     rows, cols = np.concatenate([r1, r2]), np.concatenate([c1, c2])
     fun = np.concatenate([ct[:, r1], dct[:, r2]], axis=1)  # (9, R): the function whose root we want
-    der = _derivative(fun)
+    fd = np.stack([fun, _derivative(fun)])  # the function and its derivative, evaluated together
     both = np.concatenate([vals, dvals])
     lo = _PHI_GRID[cols]
     hi = lo + h
@@ -381,8 +400,7 @@ def _all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
         phi = lo - flo * h / (fhi - flo)
     phi = np.where((phi > lo) & (phi < hi), phi, lo + 0.5 * h)
     for _ in range(_NEWTON_STEPS):
-        basis = _basis_rec(phi)
-        f, df = (fun * basis).sum(axis=0), (der * basis).sum(axis=0)
+        f, df = (fd * _basis_rec(phi)).sum(axis=1)
         same = (f > 0) == (flo > 0)
         lo, flo, hi = np.where(same, phi, lo), np.where(same, f, flo), np.where(same, hi, phi)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -416,6 +434,7 @@ class Type3Curve:
         # U[i] columns (mu s, mu t, n); M[i] columns (s, t, -mu n): the tangent-plane normal.
         self.x = np.asarray(x, float)
         self.u_mat = np.stack([mu3 * s, mu3 * t, n], axis=2)
+        self._u_cols = (mu3 * s, mu3 * t, np.array(n, float))  # the columns of u_mat, contiguous
         m_mat = np.stack([s, t, -mu3 * n], axis=2)
         h = np.zeros((3, 3, 3))
         h[:, 0, 0] = h[:, 1, 1] = 1.0
@@ -425,6 +444,8 @@ class Type3Curve:
         e = np.stack([np.broadcast_to(so, (3, 3)), np.broadcast_to(to, (3, 3)), _cross(no, self.x)], axis=1)
         ell = _cross(no, m_mat.transpose(0, 2, 1))  # (contact, column, xyz)
         self.l_mat = e @ ell.transpose(0, 2, 1)
+        # columns j of K_i and L_i stacked (2, 1, contact, 3), for :meth:`project`
+        self._kl_cols = tuple(np.stack([self.k_mat[..., j], self.l_mat[..., j]])[:, None] for j in range(3))
 
     def sample(self, samples: int) -> FloatArray:
         r"""Points :math:`(\phi_1, \phi_2, \phi_3)` of (3) and (7), shape ``(n, 3)``.
@@ -455,16 +476,17 @@ class Type3Curve:
         rows, phi_b = _all_roots(f @ _FIT)
         ar = rows // samples
         pbv = _trig_vec(phi_b)
-        gb = np.einsum("nj,njk->nk", pbv, bmat[rows])  # G = gb . P_c
+        gb = (pbv[:, :, None] * bmat[rows]).sum(axis=1)  # G = gb . P_c
         # (3) in closed form: alpha cos + beta sin + gamma = 0; keep the solutions of (7).
-        abg = np.einsum("ni,nik->nk", _cross(wa[rows], np.einsum("nij,nj->ni", kb[ar], pbv)), kc[ar])
+        kbp = (kb[ar] * pbv[:, None, :]).sum(axis=2)
+        abg = (_cross(wa[rows], kbp)[:, :, None] * kc[ar]).sum(axis=1)
         al, be, ga = abg[:, 0], abg[:, 1], abg[:, 2]
         with np.errstate(invalid="ignore", divide="ignore"):
             d = np.arccos(-ga / np.hypot(al, be))
         base = np.arctan2(be, al)
         cand = np.stack([base - d, base + d], axis=1)  # (n, 2)
-        gval = np.einsum("nk,nmk->nm", gb, _trig_vec(cand))
-        ok2 = np.isfinite(cand) & (np.abs(gval) <= 1e-6 * np.sqrt(np.einsum("nk,nk->n", gb, gb))[:, None])
+        gval = gb[:, 0, None] * np.cos(cand) + gb[:, 1, None] * np.sin(cand) + gb[:, 2, None]
+        ok2 = np.isfinite(cand) & (np.abs(gval) <= 1e-6 * np.sqrt((gb * gb).sum(axis=1))[:, None])
         ok2[:, 1] &= d > 1e-9  # a double root once
         ii, jj = np.nonzero(ok2)
         a_i = ar[ii]
@@ -484,7 +506,7 @@ class Type3Curve:
         Returns the points and a mask of those that converged.
         """
         phi = np.array(phi, float)
-        m0, m1, m2 = (np.stack([self.k_mat[..., j], self.l_mat[..., j]])[:, None] for j in range(3))
+        m0, m1, m2 = self._kl_cols
         for it in range(iterations + 1):
             cs, sn = np.cos(phi)[None, :, :, None], np.sin(phi)[None, :, :, None]
             w = m0 * cs + m1 * sn + m2  # (2, n, contact, 3): K_i P_i and L_i P_i
@@ -517,11 +539,14 @@ class Type3Curve:
         also needs :math:`|\tau_z| \le` :data:`TAU_TOL` (degenerate solutions of (3) with all
         :math:`u_{i,x} = 0`, say, have :math:`D = 0` but :math:`\tau_z \ne 0`).
         """
-        u = np.einsum("ijk,nik->nij", self.u_mat, _trig_vec(phi))
-        u0, u1, u2 = u[:, 0], u[:, 1], u[:, 2]
-        x01 = _cross(u0, u1)
-        det = np.einsum("nk,nk->n", x01, u2)
-        c = np.stack([_cross(u1, u2)[:, 2], _cross(u2, u0)[:, 2], x01[:, 2]], axis=1)
+        u0, u1, u2 = self._u_cols
+        u = np.cos(phi)[:, :, None] * u0 + np.sin(phi)[:, :, None] * u1 + u2
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = u[:, 0].T, u[:, 1].T, u[:, 2].T
+        c = np.empty((len(phi), 3))
+        c[:, 0] = b0 * c1 - b1 * c0  # e_z . (u1 x u2)
+        c[:, 1] = c0 * a1 - c1 * a0
+        c[:, 2] = a0 * b1 - a1 * b0
+        det = a0 * (b1 * c2 - b2 * c1) + a1 * (b2 * c0 - b0 * c2) + a2 * c[:, 0]
         with np.errstate(invalid="ignore", divide="ignore"):
             c /= det[:, None]
         keep = np.all(c > 0, axis=1) & np.all(np.isfinite(c), axis=1)

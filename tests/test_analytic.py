@@ -226,3 +226,20 @@ def test_refinement_accuracy_paper() -> None:
     assert abs(r.area / fine.area - 1) < 1e-4
     assert fine.sampling_error < r.sampling_error
     check_forces(st, fine.candidate_points, fine.candidate_forces)
+
+
+def test_near_pairs_matches_dense() -> None:
+    """The sort-based coincident-point search of ``_assemble`` equals the dense distance test."""
+    from solver.analytic import _near_pairs
+
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-1, 1, (200, 2))
+    pts[100:140] = pts[:40] + rng.uniform(-6e-8, 6e-8, (40, 2))  # near-duplicates, some beyond eps
+    pts[140:150, 0] = pts[0, 0]  # same x, different y
+    verts = np.array(sorted(rng.choice(200, 60, replace=False)))
+    eps = 1e-7
+    d = pts[verts][:, None, :] - pts[None, :, :]
+    want = set(zip(*np.nonzero(d[..., 0] ** 2 + d[..., 1] ** 2 <= eps * eps), strict=True))
+    vi, ci = _near_pairs(pts, verts, eps)
+    assert set(zip(vi.tolist(), ci.tolist(), strict=True)) == {(int(a), int(c)) for a, c in want}
+    assert len(vi) == len(want)
