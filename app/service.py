@@ -32,6 +32,7 @@ from solver.errors import SolverFailure, StanceError
 from solver.region import compute_region
 from solver.socp import SupportSolver, SupportStatus
 from solver.stance import Stance
+from solver.util import round12 as _r
 
 __all__ = ["RegionEntry", "RegionService", "dumps", "signed_margin"]
 
@@ -54,10 +55,6 @@ def dumps(obj: Any) -> bytes:
         return json.dumps(obj, allow_nan=False, separators=(",", ":")).encode()
     except ValueError:
         return json.dumps(_clean(obj), allow_nan=False, separators=(",", ":")).encode()
-
-
-def _r(v: float) -> float:
-    return float(f"{v:.12g}")
 
 
 def signed_margin(polygon: Sequence[Sequence[float]], com: Sequence[float]) -> float:

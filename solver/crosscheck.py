@@ -15,7 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 from shapely.geometry import LineString, Point, Polygon
 
-from solver.socp import SupportSolver, SupportStatus
+from solver.boundary import boundary_type
+from solver.socp import ContactState, SupportSolver, SupportStatus
 from solver.stance import Stance
 
 __all__ = ["crosscheck", "socp_reference_block", "state_type"]
@@ -31,9 +32,8 @@ def state_type(states: Any) -> int | None:
     >>> state_type(["sliding", "sticking", "sliding"]), state_type(["lifted", "sticking", "sliding"])
     (2, 1)
     """
-    s = [getattr(v, "value", v) for v in states]
-    if len(s) != 3:
-        return None
+    s = [ContactState(getattr(v, "value", v)) for v in states]
+    return boundary_type(s) if len(s) == 3 else None
     if s.count("lifted") == 1:
         return 1
     if s.count("sliding") == 3:

@@ -7,15 +7,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["round_fixed"]
+__all__ = ["round12", "round_fixed"]
 
 #: Significant digits kept relative to a quantity's natural unit (stance scale, weight).
 DIGITS = 12
 
 
-def _r(v: float) -> float:
-    """One number to 12 significant digits."""
+def round12(v: float) -> float:
+    """One number to 12 significant digits (for JSON that does not drift in its last digits)."""
     return float(f"{v:.12g}")
+
+
+_r = round12
 
 
 def round_fixed(values: Any, unit: float = 1.0) -> Any:
