@@ -129,6 +129,12 @@ def _ring_polygon(points: FloatArray, eps: float) -> FloatArray:
     return _start_lexicographic(out, eps)
 
 
+def _polygons(ring: list[SupportResult], outer: FloatArray, scale: float) -> tuple[FloatArray, FloatArray]:
+    """The inner polygon (of the ring's support points) and the outer one (of its line crossings)."""
+    eps = EXACT_TOL * scale
+    return _ring_polygon(np.array([r.point for r in ring]), eps), _ring_polygon(outer, eps)
+
+
 def _start_lexicographic(p: FloatArray, eps: float) -> FloatArray:
     """Rotate a ring to start at its lexicographically smallest vertex, ties within eps."""
     key_x = np.round(p[:, 0] / eps) if eps > 0 else p[:, 0]
@@ -181,10 +187,8 @@ class SocpRegion:
         ring = sorted(self.results + [r for r in new if r.status is SupportStatus.OPTIMAL],
                       key=lambda r: _angle(r.direction))
         self.results = ring
-        self.exact, self.hausdorff_bound, outer = _certify(ring, self._solver.scale, self.tolerance)
-        eps = EXACT_TOL * self._solver.scale
-        self.polygon = _ring_polygon(np.array([r.point for r in ring]), eps)
-        self.outer_polygon = _ring_polygon(outer, eps)
+        self.exact, self.hausdorff_bound, outer = _certify(ring, self._solver.scale)
+        self.polygon, self.outer_polygon = _polygons(ring, outer, self._solver.scale)
         self.converged = self.hausdorff_bound <= self.tolerance
         self.solves += self._solver.solves - before
         self._json = None
@@ -405,22 +409,33 @@ def _refine(
         r = _query_checked(solver, d)
         if r.status is not SupportStatus.OPTIMAL:  # boundedness was settled by the first pass
             raise SolverFailure(f"support query in direction {d.tolist()} returned {r.status.value} during refinement")
-        m = len(res)
-        res.append(r)
-        nodes.append(_node(r))
-        nxt.append(b)
-        nxt[a] = m
+        m = _insert(res, nodes, nxt, a, r)
         heapq.heappush(heap, (-_gap(nodes[a], nodes[m], noise)[0], a, m))
         heapq.heappush(heap, (-_gap(nodes[m], nodes[b], noise)[0], m, b))
     if converged:
         _settle_labels(solver, res, nodes, nxt, tol, max_solves)
+    ring = [res[i] for i in _ring_order(nxt)]
+    exact, bound, outer = _certify(ring, solver.scale)
+    return ring, exact, bound, outer, converged
+
+
+def _ring_order(nxt: list[int]) -> list[int]:
+    """Node indices around the ring from node 0, following the ``nxt`` links."""
     order, i = [0], nxt[0]
     while i != 0:
         order.append(i)
         i = nxt[i]
-    ring = [res[i] for i in order]
-    exact, bound, outer = _certify(ring, solver.scale, tol)
-    return ring, exact, bound, outer, converged
+    return order
+
+
+def _insert(res: list[SupportResult], nodes: list[tuple[float, ...]], nxt: list[int], a: int, r: SupportResult) -> int:
+    """Link a new support result into the ring after node ``a``; returns its index."""
+    m = len(res)
+    res.append(r)
+    nodes.append(_node(r))
+    nxt.append(nxt[a])
+    nxt[a] = m
+    return m
 
 
 def _settle_labels(
@@ -439,18 +454,14 @@ def _settle_labels(
     exact, labelled by that face point's states) or finds a point between. A few rounds
     localise each transition.
     """
-    etol = _exact_tol(solver.scale, tol)
+    etol = _exact_tol(solver.scale)
     for _ in range(SETTLE_ROUNDS):
-        order, i = [0], nxt[0]
-        while i != 0:
-            order.append(i)
-            i = nxt[i]
+        order = _ring_order(nxt)
         ring_nodes = [nodes[i] for i in order]
         carry_next, carry_prev = _lines_carry(ring_nodes, etol)
         m = len(order)
         face = [carry_next[i] and carry_prev[i] for i in range(m)]
         classify(res)
-        types = {i: boundary_type(res[i].states) for i in order}
         todo = []
         for pos in range(m):
             j = (pos + 1) % m
@@ -461,7 +472,7 @@ def _settle_labels(
             if carry_next[pos] or carry_prev[j]:
                 ask = not (face[pos] or face[j] or ra.states == rb.states)
             else:
-                ask = types[order[pos]] != types[order[j]] or ra.states != rb.states
+                ask = ra.states != rb.states  # different types, or one type's different states
             if ask:
                 todo.append(order[pos])
         if not todo or solver.solves + len(todo) > max_solves:
@@ -476,14 +487,10 @@ def _settle_labels(
             r = _query_checked(solver, np.array([math.cos(theta), math.sin(theta)]))
             if r.status is not SupportStatus.OPTIMAL:
                 continue
-            k = len(res)
-            res.append(r)
-            nodes.append(_node(r))
-            nxt.append(b)
-            nxt[a] = k
+            _insert(res, nodes, nxt, a, r)
 
 
-def _exact_tol(scale: float, tol: float) -> float:
+def _exact_tol(scale: float) -> float:
     """How close to a supporting line an edge must be to count as an exact piece (m).
 
     A fixed fraction of the stance, not of the tolerance: near a smooth junction a curve is
@@ -502,7 +509,7 @@ def _lines_carry(nodes: list[tuple[float, ...]], etol: float) -> tuple[list[bool
 
 
 def _certify(
-    ring: list[SupportResult], scale: float, tol: float
+    ring: list[SupportResult], scale: float
 ) -> tuple[dict[int, SupportResult | None], float, FloatArray]:
     """Exact edges, the certified bound and the outer polygon of a ring of support results.
 
@@ -517,7 +524,7 @@ def _certify(
     classify(ring)
     exact: dict[int, SupportResult | None] = {}
     outer, bound = [], 0.0
-    carry_next, carry_prev = _lines_carry(nodes, _exact_tol(scale, tol))
+    carry_next, carry_prev = _lines_carry(nodes, _exact_tol(scale))
     face = [carry_next[i] and carry_prev[i] for i in range(n)]
     for pos in range(n):
         j = (pos + 1) % n
@@ -587,14 +594,13 @@ def support_region(
         solver = SupportSolver(stance, box=half)
         first = [_query_checked(solver, d) for d in dirs]
     ring, exact, bound, outer, converged = _refine(solver, first, tol, cap - solves if directions is None else 0)
-    eps = EXACT_TOL * stance.scale
-    polygon = _ring_polygon(np.array([r.point for r in ring]), eps)
+    polygon, outer_polygon = _polygons(ring, outer, stance.scale)
     region = SocpRegion(
         "unbounded" if unbounded else "bounded",
         results=ring,
         exact=exact,
         polygon=polygon,
-        outer_polygon=_ring_polygon(outer, eps),
+        outer_polygon=outer_polygon,
         hausdorff_bound=bound,
         tolerance=tol,
         converged=bound <= tol,
