@@ -130,16 +130,20 @@ def classify(results: Sequence[SupportResult]) -> None:
     if not todo:
         return
     st = todo[0]._stance
-    k = st.k
-    f = np.stack([r._raw[:-2] for r in todo]).reshape(len(todo), k, 3)  # type: ignore[index]
-    fn = np.einsum("mij,ij->mi", f, st.normals)
-    norm = np.sqrt(np.einsum("mij,mij->mi", f, f))
+    f = np.stack([r._raw[:-2] for r in todo]).reshape(len(todo), st.k, 3)  # type: ignore[index]
+    for r, states in zip(todo, _states_of(f, st.normals, st.mu), strict=True):
+        r._states = states
+
+
+def _states_of(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> list[tuple[ContactState, ...]]:
+    """The state rule of :func:`contact_states`, vectorised over ``forces`` of shape ``(m, k, 3)``."""
+    fn = np.einsum("mij,ij->mi", forces, normals)
+    norm = np.sqrt(np.einsum("mij,mij->mi", forces, forces))
     ft = np.sqrt(np.maximum(norm**2 - fn**2, 0.0))
     lifted = (norm <= LIFT_TOL).tolist()
-    sliding = (st.mu * fn - ft <= np.maximum(SLIDE_TOL * norm, SLIDE_ABS)).tolist()
+    sliding = (mu * fn - ft <= np.maximum(SLIDE_TOL * norm, SLIDE_ABS)).tolist()
     L, S, T = ContactState.LIFTED, ContactState.SLIDING, ContactState.STICKING
-    for r, lf, sl in zip(todo, lifted, sliding, strict=True):
-        r._states = tuple(L if a else S if b else T for a, b in zip(lf, sl, strict=True))
+    return [tuple(L if a else S if b else T for a, b in zip(lf, sl, strict=True)) for lf, sl in zip(lifted, sliding, strict=True)]
 
 
 def contact_states(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> list[ContactState]:
@@ -157,15 +161,7 @@ def contact_states(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> l
     >>> [s.value for s in contact_states(f, n, np.array([0.5, 0.5, 0.5]))]
     ['sticking', 'sliding', 'lifted']
     """
-    fn = np.einsum("ij,ij->i", forces, normals)
-    norm = np.sqrt(np.einsum("ij,ij->i", forces, forces))
-    ft = np.sqrt(np.maximum(norm**2 - fn**2, 0.0))
-    lifted = norm <= LIFT_TOL
-    sliding = mu * fn - ft <= np.maximum(SLIDE_TOL * norm, SLIDE_ABS)
-    return [
-        ContactState.LIFTED if lf else ContactState.SLIDING if sl else ContactState.STICKING
-        for lf, sl in zip(lifted.tolist(), sliding.tolist(), strict=True)
-    ]
+    return list(_states_of(np.asarray(forces, dtype=np.float64)[None], normals, mu)[0])
 
 
 class SupportResult:
