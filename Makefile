@@ -2,20 +2,30 @@
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
-STAMP := $(VENV)/.installed
+# One stamp per install set, so that `make serve` never pulls the test tools.
+SERVE_STAMP := $(VENV)/.installed-serve
+TEST_STAMP := $(VENV)/.installed-test
 HOST ?= 127.0.0.1
 PORT ?= 8000
 WORKERS ?= 2
 
 .PHONY: install serve test lint openapi bench chromium clean
 
-install: $(STAMP)
+install: $(TEST_STAMP)
 
-$(STAMP): pyproject.toml
-	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+$(PY):
+	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
+
+# What serving needs: the package and the plot extra (SVG pictures).
+$(SERVE_STAMP): pyproject.toml | $(PY)
+	$(PY) -m pip install -q -e '.[plot]'
+	touch $@
+
+# The test extras include plot, so they satisfy serving too.
+$(TEST_STAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install -q -e '.[test]'
-	touch $(STAMP)
+	touch $@ $(SERVE_STAMP)
 
 # Debian's Chromium for the browser tests (not on a fresh machine).
 chromium:
@@ -26,7 +36,7 @@ chromium:
 	    sudo apt-get update -q && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; \
 	  fi; }
 
-serve: install
+serve: $(SERVE_STAMP)
 	$(VENV)/bin/stance-region serve --host $(HOST) --port $(PORT) --workers $(WORKERS)
 
 test: install chromium lint
