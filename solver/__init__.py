@@ -8,13 +8,18 @@ The public API is a stance in, a region out::
     'bounded'
 """
 
+from solver.band import MuBand, mu_band
 from solver.errors import SolverFailure, StanceError, StanceRegionError
+from solver.rays import Ray, RayQueries, ray_queries
 from solver.region import Region, SocpRegion, compute_region, support_region
 from solver.socp import ContactState, SupportResult, SupportSolver, SupportStatus
 from solver.stance import Stance
 
 __all__ = [
     "ContactState",
+    "MuBand",
+    "Ray",
+    "RayQueries",
     "Region",
     "SocpRegion",
     "SolverFailure",
@@ -25,5 +30,7 @@ __all__ = [
     "SupportSolver",
     "SupportStatus",
     "compute_region",
+    "mu_band",
+    "ray_queries",
     "support_region",
 ]
