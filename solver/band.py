@@ -10,12 +10,12 @@ inside the nominal one and the nominal inside the upper, each within its certifi
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from solver.errors import StanceError
+from solver.options import check_options
 from solver.region import Region, compute_region
 from solver.stance import Stance
 from solver.util import round12
@@ -24,7 +24,7 @@ __all__ = ["MuBand", "mu_band", "scaled_stance", "validate_sigma"]
 
 
 def validate_sigma(sigma: Any) -> float:
-    """Check a relative friction band ``sigma``: a finite number with ``0 <= sigma < 1``.
+    """Check a relative friction band ``sigma`` (:func:`solver.options.check_options`): ``0 <= sigma < 1``.
 
     Raises
     ------
@@ -38,14 +38,10 @@ def validate_sigma(sigma: Any) -> float:
     >>> validate_sigma(1.0)
     Traceback (most recent call last):
     ...
-    solver.errors.StanceError: mu_band must satisfy 0 <= sigma < 1 (a relative spread of mu), got 1.0
+    solver.errors.StanceError: mu_band must be in [0, 1), got 1.0
     """
-    if isinstance(sigma, bool) or not isinstance(sigma, (int, float)):
-        raise StanceError(f"mu_band must be a number (relative spread of mu), got {sigma!r}", "/mu_band")
-    s = float(sigma)
-    if not math.isfinite(s) or not 0.0 <= s < 1.0:
-        raise StanceError(f"mu_band must satisfy 0 <= sigma < 1 (a relative spread of mu), got {s}", "/mu_band")
-    return s
+    check_options(mu_band=sigma)
+    return float(sigma)
 
 
 def scaled_stance(stance: Stance, factor: float) -> Stance:
