@@ -54,6 +54,8 @@ SUPPORT_COLOUR = "#000000"
 ANALYTIC_COLOUR = "#d62728"
 CONE_COLOUR = "#9467bd"
 COM_COLOUR = "#e377c2"
+BAND_COLOUR = "#8c564b"
+RAY_COLOUR = "#999999"
 _TYPE_ORDER: list[Any] = [1, 2, 3, "clip", None]
 _SVG_SALT = "stance-region"
 #: rc_context changes matplotlib's global rcParams: renders in server threads take turns.
@@ -128,7 +130,10 @@ def _stance_arrays(stance: Any) -> dict[str, Any] | None:
     from solver.stance import Stance
 
     if not isinstance(stance, Stance):
-        stance = Stance.from_dict(stance)
+        if isinstance(stance, Mapping) and "contacts" not in stance and isinstance(stance.get("stance"), Mapping):
+            stance = stance["stance"]  # a ray request
+        # only the stance itself: request options (mu_band, detail, ...) are not the picture's business
+        stance = Stance.from_dict({k: stance[k] for k in ("contacts", "mu", "weight") if k in stance})
     return {
         "positions": np.asarray(stance.positions),
         "normals": np.asarray(stance.normals),
@@ -179,6 +184,7 @@ def plot_region(
     com: Any = None,
     *,
     title: str | None = None,
+    rays: Any = None,
 ) -> dict[str, Any]:
     r"""Draw the top view of :math:`\tilde{\mathcal R}` on a matplotlib Axes.
 
@@ -198,13 +204,22 @@ def plot_region(
         margin is given).
     title
         Title; default from the status and area.
+    rays
+        Optional :meth:`solver.rays.RayQueries.to_dict` output (or the object): each ray from
+        its origin, and its critical point as an ``x`` in the colour of its boundary type.
+
+    Notes
+    -----
+    A region with a ``band`` (request option ``mu_band``) also gets the boundaries for
+    :math:`\mu (1 - \sigma)` dashed and :math:`\mu (1 + \sigma)` solid, as in Fig. 3(c).
 
     Returns
     -------
     dict
         The artists: ``figure``, ``ax``, ``region`` (the filled polygon or None), ``boundary``
         (list of ``(type, Line2D)``), ``support``, ``outer``, ``analytic``, ``contacts``,
-        ``normals``, ``cones``, ``com``, ``legend``, ``types`` (the boundary types drawn).
+        ``normals``, ``cones``, ``com``, ``legend``, ``types`` (the boundary types drawn),
+        ``band`` (the lower and upper lines) and ``rays`` (lines and markers).
     """
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
@@ -232,6 +247,8 @@ def plot_region(
         "com": [],
         "legend": None,
         "types": [],
+        "band": [],
+        "rays": [],
     }
     status = reg.get("status")
     name, block = _block(reg)
@@ -311,6 +328,9 @@ def plot_region(
             line.set_gid("analytic")
             out["analytic"] = line
             handles.append(line)
+
+    _draw_band(ax, reg.get("band"), st, out, handles, xs, unbounded)
+    _draw_rays(ax, rays, diameter, out, handles, xs)
 
     # contacts, projected normals and cones
     if st is not None:
@@ -409,12 +429,70 @@ def plot_region(
     return out
 
 
-def _render(region: Any, fmt: str, stance: Any = None, com: Any = None, dpi: int = 100) -> bytes:
+def _draw_band(ax: Any, band: Any, st: dict[str, Any] | None, out: dict[str, Any], handles: list[Any],
+               xs: list[np.ndarray], unbounded: bool) -> None:
+    """The band's lower boundary dashed and its upper one solid (Fig. 3(c) of the paper)."""
+    if not isinstance(band, Mapping):
+        return
+    scales = list(band.get("mu_scale") or [math.nan, math.nan])
+    mus = np.unique(st["mu"]) if st is not None else np.array([])
+    for name, ls, scale in (("lower", (0, (5, 3)), scales[0]), ("upper", "-", scales[1])):
+        poly = np.asarray((band.get(name) or {}).get("polygon", []), dtype=float).reshape(-1, 2)
+        if len(poly) < 2:
+            continue
+        mu = f"{float(mus[0]) * scale:.4g}" if len(mus) == 1 else f"\u03bc \u00d7 {scale:.4g}"
+        closed = np.vstack([poly, poly[:1]]) if len(poly) >= 3 else poly
+        sign = "-" if name == "lower" else "+"
+        (line,) = ax.plot(closed[:, 0], closed[:, 1], ls=ls, lw=1.4, color=BAND_COLOUR, zorder=3.5,
+                          label=f"R~ for \u03bc = {mu} (\u03bc {sign} \u03c3)")
+        line.set_gid(f"band-{name}")
+        out["band"].append(line)
+        handles.append(line)
+        if not unbounded:
+            xs.append(poly)
+
+
+def _draw_rays(ax: Any, rays: Any, diameter: float, out: dict[str, Any], handles: list[Any],
+               xs: list[np.ndarray]) -> None:
+    """Rays from their origin and their critical points, marked by boundary type."""
+    if rays is None:
+        return
+    from matplotlib.lines import Line2D
+
+    rq = rays.to_dict() if hasattr(rays, "to_dict") else rays
+    o = np.asarray(rq.get("origin", [0.0, 0.0]), dtype=float)
+    (mark,) = ax.plot([o[0]], [o[1]], marker="+", ms=10, color="#000000", ls="none", zorder=6,
+                      label="ray origin" + ("" if rq.get("origin_holds") else " (does not hold)"))
+    mark.set_gid("ray-origin")
+    out["rays"].append(mark)
+    handles.append(mark)
+    xs.append(o.reshape(1, 2))
+    seen: set[Any] = set()
+    for i, r in enumerate(rq.get("rays") or []):
+        u = np.asarray(r["direction"], dtype=float)
+        end = np.asarray(r["point"], dtype=float) if r.get("point") is not None else o + 100 * diameter * u
+        (line,) = ax.plot([o[0], end[0]], [o[1], end[1]], color=RAY_COLOUR, lw=0.6,
+                          ls="-" if r.get("point") is not None else ":", zorder=2.5)
+        line.set_gid(f"ray-{i}")
+        out["rays"].append(line)
+        if r.get("point") is None:
+            continue
+        t = r.get("type")
+        (x,) = ax.plot([end[0]], [end[1]], marker="x", ms=7, mew=1.6, ls="none", zorder=6,
+                       color=TYPE_COLOURS.get(t, TYPE_COLOURS[None]))
+        x.set_gid(f"critical-{i}-type-{t}")
+        out["rays"].append(x)
+        seen.add(t)
+    if seen:
+        handles.append(Line2D([], [], marker="x", ls="none", color="#000000", label="ray critical points (by type)"))
+
+
+def _render(region: Any, fmt: str, stance: Any = None, com: Any = None, dpi: int = 100, rays: Any = None) -> bytes:
     import matplotlib
 
     rc: Any = {"svg.hashsalt": _SVG_SALT, "svg.fonttype": "none", "path.simplify": False}
     with _RENDER_LOCK, matplotlib.rc_context(rc):
-        artists = plot_region(region, stance=stance, com=com)
+        artists = plot_region(region, stance=stance, com=com, rays=rays)
         fig = artists["figure"]
         buf = io.BytesIO()
         if fmt == "svg":
@@ -432,7 +510,7 @@ def _render(region: Any, fmt: str, stance: Any = None, com: Any = None, dpi: int
     return buf.getvalue()
 
 
-def region_svg(region: Any, stance: Any = None, com: Any = None) -> str:
+def region_svg(region: Any, stance: Any = None, com: Any = None, rays: Any = None) -> str:
     """The top view as a reproducible SVG document (same input, same bytes).
 
     Examples
@@ -442,15 +520,15 @@ def region_svg(region: Any, stance: Any = None, com: Any = None) -> str:
     >>> svg.startswith("<?xml") and "empty: no COM balances" in svg
     True
     """
-    return _render(region, "svg", stance, com).decode("utf-8")
+    return _render(region, "svg", stance, com, rays=rays).decode("utf-8")
 
 
-def region_png(region: Any, stance: Any = None, com: Any = None, dpi: int = 100) -> bytes:
+def region_png(region: Any, stance: Any = None, com: Any = None, dpi: int = 100, rays: Any = None) -> bytes:
     """The top view as PNG bytes (800 x 560 pixels at the default dpi)."""
-    return _render(region, "png", stance, com, dpi)
+    return _render(region, "png", stance, com, dpi, rays)
 
 
-def save_plot(region: Any, path: str | Path, stance: Any = None, com: Any = None) -> None:
+def save_plot(region: Any, path: str | Path, stance: Any = None, com: Any = None, rays: Any = None) -> None:
     """Write the top view to ``path``; the format comes from the suffix (``.png`` or ``.svg``).
 
     Raises
@@ -462,4 +540,4 @@ def save_plot(region: Any, path: str | Path, stance: Any = None, com: Any = None
     suffix = p.suffix.lower().lstrip(".")
     if suffix not in ("png", "svg"):
         raise ValueError(f"unsupported plot format {p.suffix!r} for {str(p)!r}: use .png or .svg")
-    p.write_bytes(_render(region, suffix, stance, com))
+    p.write_bytes(_render(region, suffix, stance, com, rays=rays))
