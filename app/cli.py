@@ -8,14 +8,12 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Annotated, Any, NoReturn
 
 import typer
 
-__all__ = ["app", "main", "solve_line", "solve_request"]
+__all__ = ["app", "main", "solve_request"]
 
 app = typer.Typer(
     name="stance-region",
@@ -39,6 +37,7 @@ def solve_request(data: Any, method: str | None = None, tolerance: float | None 
     pydantic.ValidationError, solver.errors.StanceError, solver.errors.SolverFailure
     """
     from app.schemas import StanceRequest
+    from app.service import region_dict, solver_request
     from solver.region import compute_region
 
     if isinstance(data, dict):
@@ -48,29 +47,7 @@ def solve_request(data: Any, method: str | None = None, tolerance: float | None 
         if tolerance is not None:
             data["tolerance"] = tolerance
     req = StanceRequest.model_validate(data).model_dump(exclude_none=True)
-    return compute_region(req).to_dict()
-
-
-def solve_line(line: str) -> tuple[bool, str]:
-    """One JSONL line to ``(ok, result line)``; the result is a region or a problem object."""
-    from pydantic import ValidationError
-
-    from app.problems import problem, solver_problem, stance_problem, validation_problem
-    from app.service import dumps
-    from solver.errors import SolverFailure, StanceError
-
-    try:
-        data = json.loads(line)
-    except ValueError as exc:
-        return False, dumps(problem(400, f"the line is not valid JSON: {exc}")).decode()
-    try:
-        return True, dumps(solve_request(data)).decode()
-    except ValidationError as exc:
-        return False, dumps(validation_problem(exc.errors())).decode()
-    except StanceError as exc:
-        return False, dumps(stance_problem(exc)).decode()
-    except SolverFailure as exc:
-        return False, dumps(solver_problem(exc)).decode()
+    return region_dict(compute_region(solver_request(req)), req["detail"])
 
 
 def _read(source: str) -> str:
@@ -88,12 +65,51 @@ def _read(source: str) -> str:
 def serve(
     host: Annotated[str, typer.Option(help="Interface to listen on.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="TCP port.", min=0, max=65535)] = 8000,
-    workers: Annotated[int, typer.Option(help="Worker processes.", min=1)] = 1,
+    workers: Annotated[int, typer.Option(help="Worker processes.", min=1, envvar="WEB_CONCURRENCY")] = 1,
+    metrics_dir: Annotated[
+        Path | None,
+        typer.Option(help="Directory of the workers' metric files (emptied at start; default: a new temporary one)."),
+    ] = None,
+    graceful_timeout: Annotated[
+        int, typer.Option(help="On SIGTERM, seconds to let requests in flight finish.", min=0)
+    ] = 30,
+    log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
 ) -> None:
-    """Run the HTTP service (uvicorn, app.main:create_app --factory)."""
+    """Run the HTTP service (uvicorn, app.main:create_app --factory).
+
+    uvicorn's supervisor replaces a worker that dies; SIGTERM or Ctrl-C stops accepting and lets
+    the requests in flight finish. ``/metrics`` sums every worker (prometheus_client
+    multiprocess mode, in a per-run directory emptied at start).
+    """
+    import os
+    import shutil
+    import tempfile
+
     import uvicorn
 
-    uvicorn.run("app.main:create_app", factory=True, host=host, port=port, workers=workers)
+    made = metrics_dir is None
+    path = Path(tempfile.mkdtemp(prefix="stance-region-metrics-")) if metrics_dir is None else metrics_dir
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        for old in path.glob("*.db"):  # a previous run's counters must not leak into this one
+            old.unlink()
+    except OSError as exc:
+        _fail(f"cannot use metrics directory {path}: {exc.strerror or exc}")
+    os.environ["PROMETHEUS_MULTIPROC_DIR"] = str(path)  # the workers inherit it before importing prometheus_client
+    try:
+        uvicorn.run(
+            "app.main:create_app",
+            factory=True,
+            host=host,
+            port=port,
+            workers=workers,
+            timeout_graceful_shutdown=graceful_timeout,
+            server_header=False,
+            log_level=log_level,
+        )
+    finally:
+        if made:
+            shutil.rmtree(path, ignore_errors=True)
 
 
 @app.command()
@@ -138,52 +154,70 @@ def region(
     typer.echo(json.dumps(out, indent=2))
 
 
-def _lines(text: str) -> list[str]:
-    return text.splitlines()
+def _rate_column() -> Any:
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    class Rate(ProgressColumn):
+        def render(self, task: Any) -> Text:
+            # the mean since the start: chunks land in bursts, so a short window's rate jumps about
+            speed = task.completed / task.elapsed if task.elapsed else 0.0
+            return Text(f"{speed:.1f}/s" if speed else "-/s", style="progress.data.speed")
+
+    return Rate()
 
 
 @app.command()
 def batch(
     source: Annotated[str, typer.Argument(help="JSONL: one stance per line, or - for stdin.", metavar="IN.jsonl|-")],
-    output: Annotated[Path | None, typer.Option("-o", "--output", help="Write results here (default stdout).")] = None,
-    jobs: Annotated[int, typer.Option(help="Worker processes.", min=1)] = 1,
+    output: Annotated[
+        Path | None,
+        typer.Option("-o", "--output", help="Append records here (default stdout); ids already in it are skipped."),
+    ] = None,
+    jobs: Annotated[int, typer.Option(help="Worker processes (the local pool, or --dask local).", min=1)] = 1,
+    dask: Annotated[
+        str | None,
+        typer.Option(help="Run on Dask: a scheduler address (tcp://host:8786), or local for a LocalCluster of --jobs.",
+                     metavar="ADDRESS|local"),
+    ] = None,
+    chunk_size: Annotated[int, typer.Option(help="Stances per task.", min=1)] = 32,
 ) -> None:
-    """One result per input line, same order; a bad line's result is its problem object (exit 1)."""
+    """One record {"id": ..., region or problem} per input line, in order; exit 1 if a line failed."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    lines = _lines(_read(source))
+    from app.batch import BatchError, Source, open_backend, plan, run
+
+    src = Source(data=sys.stdin.buffer.read()) if source == "-" else Source(path=Path(source))
     try:
-        sink = sys.stdout if output is None else output.open("w", encoding="utf-8")
+        todo = plan(src, output)
+        sink = sys.stdout.buffer if output is None else output.open("ab")
     except OSError as exc:
-        _fail(f"cannot write {output}: {exc.strerror or exc}")
-    failed = 0
+        _fail(f"cannot use {exc.filename or source}: {exc.strerror or exc}")
+    except BatchError as exc:
+        _fail(str(exc))
+    if todo.skipped or todo.dropped_partial:
+        partial = "; its partly written last line was dropped and is redone" if todo.dropped_partial else ""
+        typer.echo(f"stance-region: resuming {output}: {todo.skipped} of {len(todo.ids)} ids already written{partial}",
+                   err=True)
+    if todo.stale:
+        typer.echo(f"stance-region: warning: {todo.stale} records in {output} have ids that are not in {source}", err=True)
     progress = Progress(
-        TextColumn("regions"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+        TextColumn("regions"), BarColumn(), MofNCompleteColumn(), _rate_column(), TimeRemainingColumn(),
         console=Console(stderr=True),
-        transient=False,
     )
     try:
-        with progress:
-            task = progress.add_task("regions", total=len(lines))
-            results: Iterator[tuple[bool, str]]
-            if jobs == 1:
-                results = map(solve_line, lines)
-                for ok, out in results:
-                    failed += not ok
-                    sink.write(out + "\n")
-                    progress.advance(task)
-            else:
-                with ProcessPoolExecutor(max_workers=jobs) as pool:
-                    for ok, out in pool.map(solve_line, lines, chunksize=max(1, min(32, len(lines) // (4 * jobs) or 1))):
-                        failed += not ok
-                        sink.write(out + "\n")
-                        progress.advance(task)
+        with open_backend(jobs, dask) as backend, progress:
+            task = progress.add_task("regions", total=todo.pending)
+            failed = todo.skipped_failed + run(todo, backend, sink, chunk_size, lambda n: progress.advance(task, n))
+    except BatchError as exc:
+        _fail(str(exc))
     finally:
         if output is not None:
             sink.close()
     if failed:
-        typer.echo(f"stance-region: {failed} of {len(lines)} lines failed (their results are problem objects)", err=True)
+        typer.echo(f"stance-region: {failed} of {len(todo.ids)} lines failed (their records are problem objects)",
+                   err=True)
         raise typer.Exit(1)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from importlib.metadata import PackageNotFoundError, version
@@ -11,9 +12,8 @@ from typing import Any
 import anyio.to_thread
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
-from fastapi.responses import PlainTextResponse
 from fastapi.staticfiles import StaticFiles
-from prometheus_client import CollectorRegistry
+from prometheus_client import CollectorRegistry, generate_latest, multiprocess
 from prometheus_fastapi_instrumentator import Instrumentator
 
 from app.middleware import BodyLimitMiddleware
@@ -62,6 +62,35 @@ def _problem_media_types(schema: dict[str, Any]) -> dict[str, Any]:
     return schema
 
 
+def _live_pid(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
+
+
+def exposition(registry: CollectorRegistry) -> bytes:
+    """The Prometheus text of the whole server.
+
+    Under ``PROMETHEUS_MULTIPROC_DIR`` (set by ``stance-region serve`` for every worker) the
+    counters of all workers, live and dead, are summed, and the live gauges of workers that
+    have died are dropped first; otherwise this process's ``registry``.
+    """
+    path = os.environ.get("PROMETHEUS_MULTIPROC_DIR")
+    if not path:
+        return generate_latest(registry)
+    for name in os.listdir(path):
+        stem, _, pid = name.removesuffix(".db").rpartition("_")
+        if stem.startswith("gauge_live") and pid.isdigit() and not _live_pid(int(pid)):
+            multiprocess.mark_process_dead(int(pid), path)  # type: ignore[no-untyped-call]
+    merged = CollectorRegistry()
+    multiprocess.MultiProcessCollector(merged, path)  # type: ignore[no-untyped-call]
+    return generate_latest(merged)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the application.
 
@@ -92,21 +121,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.service = service
+    app.state.metrics = lambda: exposition(registry)
     app.dependency_overrides[get_settings] = lambda: settings
     install_handlers(app)
     app.include_router(regions.router)
     app.include_router(equilibrium.router)
     app.include_router(health.router)
-    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
-    Instrumentator(registry=registry, excluded_handlers=["/metrics"]).instrument(app).expose(
-        app,
-        include_in_schema=True,
-        tags=["health"],
-        summary="Prometheus metrics",
-        response_class=PlainTextResponse,
-        responses={200: {"description": "Prometheus text exposition format (per worker process).",
-                         "content": {"text/plain": {"schema": {"type": "string"}}}}},
+    app.add_middleware(
+        BodyLimitMiddleware,
+        max_bytes=settings.max_body_bytes,
+        max_drain_bytes=settings.max_drain_bytes,
+        max_depth=settings.max_json_depth,
     )
+    Instrumentator(registry=registry, excluded_handlers=["/metrics"]).instrument(app)
     if health.STATIC.is_dir():
         app.mount("/static", StaticFiles(directory=health.STATIC), name="static")
 

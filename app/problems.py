@@ -13,6 +13,7 @@ import logging
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+import orjson
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from pydantic import ValidationError
@@ -134,7 +135,7 @@ class ProblemError(Exception):
 def problem_response(body: Mapping[str, Any], headers: Mapping[str, str] | None = None) -> Response:
     """An ``application/problem+json`` response of a problem object."""
     return Response(
-        json.dumps(body, allow_nan=False, separators=(",", ":")),
+        orjson.dumps(body),
         status_code=int(body["status"]),
         media_type=PROBLEM_JSON,
         headers=dict(headers or {}),

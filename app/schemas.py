@@ -12,8 +12,11 @@ import json
 from importlib import resources
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic.json_schema import SkipJsonSchema
 
+from solver.options import MAX_DIRECTIONS, MIN_DIRECTIONS, Detail, Method
+from solver.rays import DEFAULT_STEP, MAX_RAYS
 from solver.stance import MAX_CONTACTS, MAX_COORDINATE, MAX_MU, MAX_WEIGHT
 
 __all__ = [
@@ -28,6 +31,9 @@ __all__ = [
     "Problem",
     "Health",
     "PAPER_STANCE",
+    "BandBlock",
+    "RaysRequest",
+    "RaysResponse",
 ]
 
 #: A finite JSON number (``NaN`` and infinities are rejected); integers are accepted.
@@ -78,7 +84,7 @@ class StanceRequest(_Strict):
     weight: Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0.0, le=MAX_WEIGHT)] = Field(
         1.0, description="Body weight in newtons (default 1: forces come out as fractions of the weight)."
     )
-    method: Literal["both", "socp", "analytic"] = Field(
+    method: Method = Field(
         "both",
         description="socp: adaptive support queries with a certified Hausdorff bound; analytic: the paper's "
         "closed-form boundary where it applies; both: both and their cross-check.",
@@ -86,8 +92,18 @@ class StanceRequest(_Strict):
     tolerance: Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0.0)] | None = Field(
         None, description="Target certified Hausdorff bound in metres (default 1e-4 times the stance diameter)."
     )
-    directions: Annotated[int, Field(strict=True, ge=3, le=4000)] | None = Field(
+    directions: Annotated[int, Field(strict=True, ge=MIN_DIRECTIONS, le=MAX_DIRECTIONS)] | None = Field(
         None, description="Query exactly this many uniform directions instead of refining adaptively (count)."
+    )
+    mu_band: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, lt=1.0)] | None = Field(
+        None,
+        description="Relative friction band sigma (0 <= sigma < 1, dimensionless): also compute the SOCP regions for "
+        "every contact's mu scaled by 1 - sigma and 1 + sigma (the answer's band; Fig. 3(c) of the paper).",
+    )
+    detail: Detail = Field(
+        "full",
+        description="full: every support point with its forces; summary: status, dimension, polygon, half-planes, "
+        "bound, area and the boundary pieces, without per-vertex forces (a much smaller answer).",
     )
 
 
@@ -95,6 +111,7 @@ class EquilibriumRequest(StanceRequest):
     """A stance and a centre-of-mass position to test."""
 
     com: Point2 = Field(description="Horizontal centre-of-mass position [x, y] in metres.")
+    mu_band: SkipJsonSchema[None] = None  # a band has no meaning for one equilibrium test
 
 
 class BatchRequest(_Strict):
@@ -187,6 +204,14 @@ class SocpBlock(_Strict):
     seconds: float = Field(description="Compute time, seconds.")
 
 
+class BandBlock(_Strict):
+    """The regions for every contact's mu scaled by 1 - sigma and 1 + sigma (request option mu_band)."""
+
+    mu_scale: list[float] = Field(description="The two factors [1 - sigma, 1 + sigma] (dimensionless).")
+    lower: SocpBlock = Field(description="The SOCP region for mu (1 - sigma).")
+    upper: SocpBlock = Field(description="The SOCP region for mu (1 + sigma).")
+
+
 class RegionResponse(_Strict):
     """The feasible centre-of-mass region of a stance."""
 
@@ -200,6 +225,7 @@ class RegionResponse(_Strict):
     crosscheck: dict[str, Any] | None = Field(
         None, description="Comparison of the analytic and SOCP regions (method both); free-form."
     )
+    band: BandBlock | None = Field(None, description="With mu_band: the regions for mu (1 - sigma) and mu (1 + sigma).")
     seconds: float = Field(description="Compute time, seconds (of the computation that produced this answer).")
 
 
@@ -230,3 +256,91 @@ class Health(_Strict):
     """Liveness or readiness."""
 
     status: Literal["ok", "ready", "starting"] = Field(description="ok: alive; ready: warmed; starting: not yet.")
+
+
+# ---------------------------------------------------------------------------- rays (section V of the paper)
+class RayStance(_Strict):
+    """The stance of a ray query: contacts, default mu and weight."""
+
+    contacts: Annotated[
+        list[Contact],
+        Field(min_length=1, max_length=MAX_CONTACTS, description=f"The contacts (1 to {MAX_CONTACTS})."),
+    ]
+    mu: Mu = Field(0.5, description="Default friction coefficient for contacts without their own mu (dimensionless).")
+    weight: Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0.0, le=MAX_WEIGHT)] = Field(
+        1.0, description="Body weight in newtons (default 1: forces come out as fractions of the weight)."
+    )
+
+
+class RaysRequest(_Strict):
+    """Rays from one point: how far the centre of mass can move in each direction before the stance breaks."""
+
+    stance: RayStance = Field(description="The stance.")
+    origin: Annotated[list[Coordinate], Field(min_length=2, max_length=2)] | None = Field(
+        None, description="The rays' origin [x, y] in metres; default the mean of the contacts' horizontal positions."
+    )
+    angles: Annotated[list[FiniteFloat], Field(min_length=1, max_length=MAX_RAYS)] | None = Field(
+        None, description=f"Ray directions in degrees, counter-clockwise from +x (1 to {MAX_RAYS}); or give step."
+    )
+    step: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=360.0 / MAX_RAYS, le=360.0)] | None = Field(
+        None,
+        description=f"Angle step in degrees (0, step, 2 step, ... below 360; default {DEFAULT_STEP:g}, the paper's); "
+        f"at least {360.0 / MAX_RAYS:g} so that there are at most {MAX_RAYS} rays.",
+    )
+    mu_band: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, lt=1.0)] | None = Field(
+        None,
+        description="Relative friction band sigma (0 <= sigma < 1): every ray is also solved for every contact's mu "
+        "scaled by 1 - sigma and 1 + sigma (distance_lower, distance_upper).",
+    )
+
+    @model_validator(mode="after")
+    def _angles_or_step(self) -> RaysRequest:
+        if self.angles is not None and self.step is not None:
+            raise ValueError("give either angles or step, not both")
+        return self
+
+
+RayStatus = Literal["bounded", "unbounded"]
+
+
+class RayResult(_Strict):
+    """One ray: its critical centre-of-mass position and what the contacts do there."""
+
+    angle: float = Field(description="Direction in degrees, as asked.")
+    direction: list[float] = Field(description="Unit direction [ux, uy] (dimensionless).")
+    status: RayStatus = Field(description="bounded: the ray meets the boundary; unbounded: it never does.")
+    distance: float | None = Field(description="Distance in metres from the origin to the critical point; null if unbounded.")
+    point: list[float] | None = Field(description="The critical centre-of-mass position [x, y] in metres, or null.")
+    type: Literal[1, 2, 3] | None = Field(
+        description="Boundary type of the critical point by its contact states (1 tip, 2 slide at two, 3 slide at "
+        "three), null at a corner or when unbounded."
+    )
+    contact_states: list[ContactStateName] | None = Field(description="Each contact's state at the critical point.")
+    forces: list[list[float]] | None = Field(description="Contact forces at the critical point [[fx, fy, fz], ...], N.")
+    status_lower: RayStatus | None = Field(None, description="With mu_band: the status for mu (1 - sigma); null if the "
+                                           "origin does not hold there.")
+    distance_lower: float | None = Field(None, description="With mu_band: the distance for mu (1 - sigma), metres.")
+    type_lower: Literal[1, 2, 3] | None = Field(None, description="With mu_band: the boundary type for mu (1 - sigma).")
+    status_upper: RayStatus | None = Field(None, description="With mu_band: the status for mu (1 + sigma); null if the "
+                                           "origin does not hold there.")
+    distance_upper: float | None = Field(None, description="With mu_band: the distance for mu (1 + sigma), metres.")
+    type_upper: Literal[1, 2, 3] | None = Field(None, description="With mu_band: the boundary type for mu (1 + sigma).")
+
+
+class RaysBand(_Strict):
+    """The friction band of a ray query."""
+
+    mu_scale: list[float] = Field(description="The two factors [1 - sigma, 1 + sigma] (dimensionless).")
+    origin_holds: list[bool] = Field(description="Whether the origin balances for mu (1 - sigma) and mu (1 + sigma).")
+
+
+class RaysResponse(_Strict):
+    """Critical centre-of-mass positions along rays from one point (each an exact conic solve)."""
+
+    origin: list[float] = Field(description="The rays' origin [x, y] in metres.")
+    origin_holds: bool = Field(description="The body balances with its centre of mass at the origin; if not, rays is empty.")
+    rays: list[RayResult] = Field(description="One entry per angle, in the order asked.")
+    band: RaysBand | None = Field(None, description="With mu_band: the factors and whether the origin holds at each.")
+    note: str | None = Field(description="Why there are no distances, when there are none.")
+    solves: int = Field(description="Conic solves used.")
+    seconds: float = Field(description="Compute time, seconds.")

@@ -1,17 +1,19 @@
-"""The compute side of the service: region cache, bounded in-flight work, deadlines, metrics.
+"""The compute side of the service: region cache, admission, deadlines, cancellation, metrics.
 
 The solver is CPU-bound and synchronous, so every computation runs in a worker thread
 (``anyio.to_thread.run_sync`` behind a :class:`anyio.CapacityLimiter`); the event loop keeps
-answering ``/healthz`` meanwhile. At most ``max_in_flight`` computations per process are
-running or queued; the next one is refused with 503. A computation that outlives its
-deadline is answered with 504; its thread is abandoned but still counts as in flight until
-it ends, so abandoned work cannot pile up beyond the bound. The service never imports cvxpy.
+answering ``/healthz`` meanwhile.
+
+Admission: a request is shed with 503 only when it could not finish within its deadline,
+i.e. when the computations ahead of it in this process, at the recent compute time (an
+exponential average), would outlast the deadline; ``max_in_flight`` is a hard bound on top
+(memory). Past its deadline a request is answered with 504 and its computation is told to
+stop (a :class:`threading.Event` checked between solves). The service never imports cvxpy.
 """
 
 from __future__ import annotations
 
-import json
-import math
+import inspect
 import threading
 import time
 from collections import OrderedDict
@@ -22,39 +24,60 @@ from typing import Any, TypeVar
 import anyio
 import anyio.to_thread
 import numpy as np
+import orjson
 from prometheus_client import CollectorRegistry, Counter, Gauge
 from pydantic import ValidationError
 
+import solver.errors
 from app.problems import ProblemError, solver_problem, stance_problem, validation_problem
 from app.schemas import PAPER_STANCE, StanceRequest
 from app.settings import Settings
 from solver.errors import SolverFailure, StanceError
-from solver.region import compute_region
+from solver.region import Region, compute_region
 from solver.socp import SupportSolver, SupportStatus
 from solver.stance import Stance
 from solver.util import round12 as _r
 
-__all__ = ["RegionEntry", "RegionService", "dumps", "signed_margin"]
+__all__ = ["PlotMissing", "RegionEntry", "RegionService", "dumps", "region_dict", "signed_margin", "solver_request"]
 
 T = TypeVar("T")
 
-
-def _clean(v: Any) -> Any:
-    if isinstance(v, float):
-        return v if math.isfinite(v) else None
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    return v
+# TEMPORARY (issues 9 and 11): until solver/ grows ``compute_region(..., cancel=)`` and
+# ``Region.to_dict(detail=)``, the service checks their signatures once and does without.
+_CANCEL = "cancel" in inspect.signature(compute_region).parameters
+#: Request options passed to compute_region as keywords when it takes them (beside tolerance, directions, method).
+_EXTRA = tuple(k for k in ("mu_band",) if k in inspect.signature(compute_region).parameters)
+_DETAIL = "detail" in inspect.signature(Region.to_dict).parameters
+_Cancelled: type[BaseException] | None = getattr(solver.errors, "Cancelled", None)
+#: Weight of the newest computation in the recent compute time (an exponential average).
+EWMA_WEIGHT = 0.1
+#: Recent compute time assumed before anything was measured (s).
+FIRST_ESTIMATE = 0.02
+_OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 
 
 def dumps(obj: Any) -> bytes:
-    """Compact JSON; a non-finite float (never expected) becomes null rather than invalid JSON."""
-    try:
-        return json.dumps(obj, allow_nan=False, separators=(",", ":")).encode()
-    except ValueError:
-        return json.dumps(_clean(obj), allow_nan=False, separators=(",", ":")).encode()
+    """Compact JSON by orjson; a non-finite float (never expected) becomes null, never invalid JSON.
+
+    Examples
+    --------
+    >>> dumps({"a": [1, 0.5, float("nan")]})
+    b'{"a":[1,0.5,null]}'
+    """
+    return orjson.dumps(obj, option=_OPTS)
+
+
+def region_dict(region: Region, detail: str = "full") -> dict[str, Any]:
+    """``region.to_dict(detail=detail)``; the full JSON where ``detail`` is not supported yet."""
+    if _DETAIL:
+        out: dict[str, Any] = region.to_dict(detail=detail)  # type: ignore[call-arg, unused-ignore]
+        return out
+    return region.to_dict()
+
+
+def solver_request(request: Mapping[str, Any]) -> dict[str, Any]:
+    """The part of a validated request the library reads (the stance and its options)."""
+    return {k: v for k, v in request.items() if k != "detail"}
 
 
 def signed_margin(polygon: Sequence[Sequence[float]], com: Sequence[float]) -> float:
@@ -88,17 +111,44 @@ def signed_margin(polygon: Sequence[Sequence[float]], com: Sequence[float]) -> f
 
 @dataclass
 class RegionEntry:
-    """A computed region: its JSON and serialised bytes."""
+    """A computed region: its serialised JSON and what equilibrium answers need of it.
 
-    region: dict[str, Any]
+    Only bytes are kept (a region's JSON as Python objects takes several times its size);
+    :attr:`region` parses them again when a picture is drawn.
+    """
+
     body: bytes
+    status: str
+    socp: dict[str, Any]  # the SOCP block without vertices and boundary (polygon, bound, clip box)
     hit: bool = False
     svg: str | None = field(default=None, repr=False)
     _shape: list[Any] = field(default_factory=list, repr=False)  # shared by the cache's copies
 
+    @classmethod
+    def of(cls, d: Mapping[str, Any]) -> RegionEntry:
+        """The entry of a region's JSON."""
+        socp = {k: v for k, v in (d.get("socp") or {}).items() if k not in ("vertices", "boundary")}
+        return cls(dumps(d), str(d["status"]), socp)
+
+    @property
+    def region(self) -> dict[str, Any]:
+        """The region's JSON object (parsed from :attr:`body`)."""
+        out: dict[str, Any] = orjson.loads(self.body)
+        return out
+
+    @property
+    def nbytes(self) -> int:
+        """Approximate memory held: the JSON, the picture and the kept polygon."""
+        poly = self.socp.get("polygon") or []
+        return len(self.body) + len(self.svg or "") + 200 * len(poly) + 1000
+
+    def copy(self, hit: bool) -> RegionEntry:
+        """The same entry, marked as a cache hit or miss."""
+        return RegionEntry(self.body, self.status, self.socp, hit, self.svg, self._shape)
+
     def margin(self, com: Any) -> float:
         """Signed distance (m) from ``com`` to the SOCP polygon's boundary, positive inside."""
-        polygon = self.region["socp"]["polygon"]
+        polygon = self.socp["polygon"]
         if len(polygon) < 3:
             return signed_margin(polygon, com)
         if not self._shape:
@@ -115,29 +165,42 @@ class RegionEntry:
         return d if prep.covers(p) else -d
 
 
+class PlotMissing(Exception):
+    """SVG output was asked for but the plot extra (matplotlib) is not installed."""
+
+
 class _LRU:
-    def __init__(self, size: int) -> None:
+    """Least recently used entries, bounded by count and by bytes."""
+
+    def __init__(self, size: int, max_bytes: int) -> None:
         self.size = size
-        self._d: OrderedDict[Any, RegionEntry] = OrderedDict()
+        self.max_bytes = max_bytes
+        self.nbytes = 0
+        self._d: OrderedDict[Any, tuple[RegionEntry, int]] = OrderedDict()
         self._lock = threading.Lock()
 
     def get(self, key: Any) -> RegionEntry | None:
-        if self.size <= 0:
-            return None
         with self._lock:
-            e = self._d.get(key)
-            if e is not None:
-                self._d.move_to_end(key)
-            return e
+            item = self._d.get(key)
+            if item is None:
+                return None
+            self._d.move_to_end(key)
+            return item[0]
 
     def put(self, key: Any, entry: RegionEntry) -> None:
-        if self.size <= 0:
-            return
+        """Insert or re-measure ``entry``; an entry larger than the whole budget is not kept."""
+        size = entry.nbytes
         with self._lock:
-            self._d[key] = entry
-            self._d.move_to_end(key)
-            while len(self._d) > self.size:
-                self._d.popitem(last=False)
+            old = self._d.pop(key, None)
+            if old is not None:
+                self.nbytes -= old[1]
+            if self.size <= 0 or size > self.max_bytes:
+                return
+            self._d[key] = (entry, size)
+            self.nbytes += size
+            while len(self._d) > self.size or self.nbytes > self.max_bytes:
+                _, (_, n) = self._d.popitem(last=False)
+                self.nbytes -= n
 
     def __len__(self) -> int:
         return len(self._d)
@@ -148,9 +211,11 @@ class RegionService:
 
     def __init__(self, settings: Settings, registry: CollectorRegistry) -> None:
         self.settings = settings
-        self.cache = _LRU(settings.cache_size)
+        self.cache = _LRU(settings.cache_size, settings.cache_bytes)
         self._lock = threading.Lock()
         self.in_flight = 0
+        self.units_in_flight = 0
+        self.recent_seconds = FIRST_ESTIMATE
         self._limiter: anyio.CapacityLimiter | None = None
         self._holders: OrderedDict[Any, tuple[threading.Lock, SupportSolver]] = OrderedDict()
         self.ready = False
@@ -159,11 +224,19 @@ class RegionService:
         self.regions = Counter("stance_region_regions_computed", "Regions computed (cache misses).", registry=registry)
         self.cache_hits = Counter("stance_region_cache_hits", "Region cache hits.", registry=registry)
         self.rejected = Counter(
-            "stance_region_rejected", "Computations refused (503) or timed out (504).", ["reason"], registry=registry
+            "stance_region_rejected",
+            "Computations refused (saturated: 503), shed (overloaded: 503) or past their deadline (deadline: 504).",
+            ["reason"],
+            registry=registry,
         )
-        self.inflight_gauge = Gauge("stance_region_in_flight", "Computations running or queued.", registry=registry)
+        self.cancelled = Counter(
+            "stance_region_cancelled", "Computations stopped by their cancel flag after a 504.", registry=registry
+        )
+        self.inflight_gauge = Gauge(
+            "stance_region_in_flight", "Computations running or queued.", registry=registry, multiprocess_mode="livesum"
+        )
 
-    # ------------------------------------------------------------------ gate and deadline
+    # ------------------------------------------------------------------ admission and deadline
     @property
     def limiter(self) -> anyio.CapacityLimiter:
         """The per-process bound on solver threads (created inside the running event loop)."""
@@ -171,58 +244,88 @@ class RegionService:
             self._limiter = anyio.CapacityLimiter(self.settings.threads)
         return self._limiter
 
-    def _enter(self) -> bool:
-        with self._lock:
-            if self.in_flight >= self.settings.max_in_flight:
-                return False
-            self.in_flight += 1
-        self.inflight_gauge.inc()
-        return True
+    def _admit(self, deadline: float, units: int) -> str | None:
+        """Take a slot, or say why not: ``"saturated"`` (hard bound) or ``"overloaded"`` (would miss its deadline).
 
-    def _leave(self) -> None:
+        ``units`` is the request's work in regions (a batch's length). A request that would
+        start at once (fewer requests than threads in flight) is never shed, so the recent
+        compute time always gets new measurements.
+        """
+        s = self.settings
+        with self._lock:
+            if self.in_flight >= s.max_in_flight:
+                return "saturated"
+            wait = self.units_in_flight / s.threads * self.recent_seconds
+            if self.in_flight >= s.threads and wait + units * self.recent_seconds > deadline:
+                return "overloaded"
+            self.in_flight += 1
+            self.units_in_flight += units
+        self.inflight_gauge.inc()
+        return None
+
+    def _leave(self, units: int, seconds: float | None) -> None:
+        """Give the slot back; ``seconds`` (None if it never ran) updates the recent compute time per unit."""
         with self._lock:
             self.in_flight -= 1
+            self.units_in_flight -= units
+            if seconds is not None:
+                self.recent_seconds += EWMA_WEIGHT * (seconds / units - self.recent_seconds)
         self.inflight_gauge.dec()
 
-    async def run(self, fn: Callable[..., T], *args: Any, deadline: float | None = None) -> T:
-        """Run ``fn(*args, cancelled)`` in a worker thread, bounded and with a deadline.
+    def _refuse(self, reason: str, deadline: float) -> ProblemError:
+        s = self.settings
+        self.rejected.labels(reason).inc()
+        with self._lock:
+            ahead, recent = self.in_flight, self.recent_seconds
+        if reason == "saturated":
+            detail = f"{s.max_in_flight} computations are already running or queued in this process; retry later"
+        else:
+            detail = (
+                f"{ahead} computations are queued ahead of this one at about {recent * 1e3:.0f} ms each: it would not "
+                f"finish within its deadline of {deadline:g} s; retry later"
+            )
+        return ProblemError(503, detail, headers={"Retry-After": str(s.retry_after_seconds)})
 
-        ``cancelled`` is a :class:`threading.Event` set when the deadline passes, for work
-        that can stop early (batches).
+    async def run(self, fn: Callable[..., T], *args: Any, deadline: float | None = None, units: int = 1) -> T:
+        """Run ``fn(*args, cancel)`` in a worker thread, admitted, bounded and with a deadline.
+
+        ``cancel`` is a :class:`threading.Event` set when the deadline passes; the region
+        computation checks it between solves and stops.
 
         Raises
         ------
         ProblemError
-            503 when saturated, 504 past the deadline.
+            503 when saturated or when the request could not meet its deadline, 504 past the deadline.
         """
-        s = self.settings
-        if not self._enter():
-            self.rejected.labels("saturated").inc()
-            raise ProblemError(
-                503,
-                f"{s.max_in_flight} computations are already in progress in this process; retry later",
-                headers={"Retry-After": str(s.retry_after_seconds)},
-            )
-        state = {"started": False, "cancelled": False}
+        limit = self.settings.deadline_seconds if deadline is None else deadline
+        units = max(1, units)
+        refused = self._admit(limit, units)
+        if refused is not None:
+            raise self._refuse(refused, limit)
+        state = {"started": False, "abandoned": False}
         lock = threading.Lock()
-        cancelled = threading.Event()
+        cancel = threading.Event()
 
         def work() -> T:
             with lock:
-                if state["cancelled"]:  # never started and the caller has left: do nothing
+                if state["abandoned"]:  # never started and the caller has left: do nothing
                     return None  # type: ignore[return-value]
                 state["started"] = True
+            t0 = time.perf_counter()
             try:
-                return fn(*args, cancelled)
+                return fn(*args, cancel)
+            except BaseException as exc:
+                if _Cancelled is not None and isinstance(exc, _Cancelled):
+                    self.cancelled.inc()
+                raise
             finally:
-                self._leave()
+                self._leave(units, time.perf_counter() - t0)
 
-        limit = s.deadline_seconds if deadline is None else deadline
         try:
             with anyio.fail_after(limit):
                 return await anyio.to_thread.run_sync(work, abandon_on_cancel=True, limiter=self.limiter)
         except TimeoutError:
-            cancelled.set()
+            cancel.set()
             self.rejected.labels("deadline").inc()
             raise ProblemError(
                 504, f"the computation exceeded its deadline of {limit:g} s; try a coarser tolerance"
@@ -230,41 +333,66 @@ class RegionService:
         finally:
             with lock:
                 if not state["started"]:
-                    state["cancelled"] = True
-                    self._leave()
+                    state["abandoned"] = True
+                    self._leave(units, None)
 
     # ------------------------------------------------------------------ computations (threads)
+    def check_limits(self, request: Mapping[str, Any]) -> None:
+        """The service's own limits (settings may lower the library's); :class:`StanceError` names the field."""
+        s = self.settings
+        n = len(request.get("contacts") or ())
+        if n > s.max_contacts:
+            raise StanceError(f"this service takes at most {s.max_contacts} contacts, got {n}; split it", "/contacts")
+        d = request.get("directions")
+        if d is not None and d > s.max_directions:
+            raise StanceError(f"this service takes at most {s.max_directions} directions, got {d}", "/directions")
+
     def region_entry(
-        self, request: Mapping[str, Any], method: str | None = None, stance: Stance | None = None
+        self,
+        request: Mapping[str, Any],
+        method: str | None = None,
+        stance: Stance | None = None,
+        cancel: threading.Event | None = None,
+        detail: str | None = None,
     ) -> RegionEntry:
         """The region of a validated request (dict), from the cache when possible."""
+        self.check_limits(request)
         if stance is None:
-            stance = Stance.from_dict(request)
-        key = self._key(stance, request, method)
+            stance = Stance.from_dict(solver_request(request))
+        key = self._key(stance, request, method, detail)
         hit = self.cache.get(key)
         if hit is not None:
             self.cache_hits.inc()
-            return RegionEntry(hit.region, hit.body, True, hit.svg, hit._shape)
+            return hit.copy(True)
+        kw: dict[str, Any] = {k: request[k] for k in _EXTRA if request.get(k) is not None}
+        if _CANCEL:
+            kw["cancel"] = cancel
         try:
             region = compute_region(
-                stance, tolerance=request.get("tolerance"), directions=request.get("directions"), method=key[-1]
+                stance, tolerance=request.get("tolerance"), directions=request.get("directions"), method=key[-2], **kw
             )
         except SolverFailure:
             self.failures.inc()
             raise
-        d = region.to_dict()
+        d = region_dict(region, key[-1])
         if region.socp is not None:
             self.solves.inc(region.socp.solves)
         self.regions.inc()
-        entry = RegionEntry(d, dumps(d))
+        entry = RegionEntry.of(d)
         self.cache.put(key, entry)
         return entry
 
     @staticmethod
-    def _key(stance: Stance, request: Mapping[str, Any], method: str | None) -> tuple[Any, ...]:
+    def _key(stance: Stance, request: Mapping[str, Any], method: str | None, detail: str | None) -> tuple[Any, ...]:
         """The canonical stance (normalised normals, per-contact mu) and the options that matter."""
-        canon = stance.canonical_key()
-        return (canon, request.get("tolerance"), request.get("directions"), method or request.get("method") or "both")
+        return (
+            stance.canonical_key(),
+            request.get("tolerance"),
+            request.get("directions"),
+            tuple((k, request.get(k)) for k in _EXTRA),
+            method or request.get("method") or "both",
+            detail or request.get("detail") or "full",
+        )
 
     def _holder(self, stance: Stance, key: tuple[Any, ...], com: Any) -> tuple[threading.Lock, SupportSolver]:
         """One equilibrium solver per cached stance: a new COM only changes ``b``."""
@@ -280,15 +408,31 @@ class RegionService:
                 self._holders.popitem(last=False)
         return holder
 
-    def region(self, request: Mapping[str, Any], cancelled: threading.Event | None = None) -> RegionEntry:
+    def region(self, request: Mapping[str, Any], cancel: threading.Event | None = None) -> RegionEntry:
         """The region of a validated request (the signature :meth:`run` calls)."""
-        return self.region_entry(request)
+        return self.region_entry(request, cancel=cancel)
 
-    def equilibrium(self, request: Mapping[str, Any], cancelled: threading.Event | None = None) -> dict[str, Any]:
+    def svg(self, request: Mapping[str, Any], cancel: threading.Event | None = None) -> str:
+        """The region drawn as SVG (kept with the cached entry); :class:`PlotMissing` without the plot extra."""
+        try:
+            from solver.plot import region_svg
+        except ImportError as exc:
+            raise PlotMissing(str(exc)) from exc
+
+        entry = self.region_entry(request, cancel=cancel)
+        if entry.svg is None:
+            stance = Stance.from_dict(solver_request(request))
+            # the request draws contacts, normals and cones
+            entry.svg = region_svg(entry.region, solver_request(request))
+            self.cache.put(self._key(stance, request, None, None), entry)  # re-measured with its picture
+        return entry.svg
+
+    def equilibrium(self, request: Mapping[str, Any], cancel: threading.Event | None = None) -> dict[str, Any]:
         """Whether the COM holds (one solve) and its margin (from the cached SOCP region)."""
-        stance = Stance.from_dict(request)
+        self.check_limits(request)
+        stance = Stance.from_dict(solver_request(request))
         com = np.asarray(request["com"], dtype=np.float64)
-        lock, solver = self._holder(stance, self._key(stance, request, "socp"), com)
+        lock, solver = self._holder(stance, self._key(stance, request, "socp", "summary"), com)
         with lock:  # a Clarabel solver is not shared between threads at once
             res = solver.hold(com)
         self.solves.inc()
@@ -296,9 +440,8 @@ class RegionService:
             self.failures.inc()
             raise SolverFailure("Clarabel could not decide whether this centre of mass balances (after a retry)")
         holds = res.status is SupportStatus.OPTIMAL
-        entry = self.region_entry(request, method="socp", stance=stance)
-        socp = entry.region["socp"]
-        status = entry.region["status"]
+        entry = self.region_entry(request, method="socp", stance=stance, cancel=cancel, detail="summary")
+        socp, status = entry.socp, entry.status
         out: dict[str, Any] = {
             "holds": holds,
             "forces": [[_r(v) for v in row] for row in res.forces] if holds and res.forces is not None else None,
@@ -324,20 +467,20 @@ class RegionService:
             out["margin_note"] = note if out["margin_note"] is None else out["margin_note"] + "; " + note
         return out
 
-    def batch(self, stances: Sequence[Any], cancelled: threading.Event | None = None) -> bytes:
+    def batch(self, stances: Sequence[Any], cancel: threading.Event | None = None) -> bytes:
         """``{"results": [...]}`` as bytes: a region or a problem object per stance, in order."""
         parts: list[bytes] = []
         for i, item in enumerate(stances):
-            if cancelled is not None and cancelled.is_set():
+            if cancel is not None and cancel.is_set():
                 break
-            parts.append(self.batch_item(item, ("stances", i)))
+            parts.append(self.batch_item(item, ("stances", i), cancel))
         return b'{"results":[' + b",".join(parts) + b"]}"
 
-    def batch_item(self, item: Any, prefix: Sequence[Any]) -> bytes:
+    def batch_item(self, item: Any, prefix: Sequence[Any], cancel: threading.Event | None = None) -> bytes:
         """One batch result as JSON bytes (the region, or a problem object)."""
         try:
             req = StanceRequest.model_validate(item).model_dump(exclude_none=True)
-            return self.region_entry(req).body
+            return self.region_entry(req, cancel=cancel).body
         except ValidationError as exc:
             return dumps(validation_problem(exc.errors(), prefix=prefix))
         except StanceError as exc:
@@ -345,7 +488,7 @@ class RegionService:
         except SolverFailure as exc:
             return dumps(solver_problem(exc))
 
-    def warm(self, cancelled: threading.Event | None = None) -> float:
+    def warm(self, cancel: threading.Event | None = None) -> float:
         """Compute the paper example once (imports, solver set-up, cache); returns seconds."""
         t0 = time.perf_counter()
         self.region_entry(StanceRequest.model_validate(PAPER_STANCE).model_dump(exclude_none=True))

@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from fastapi import APIRouter, Request
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
+from prometheus_client import CONTENT_TYPE_LATEST
 
 from app.deps import ServiceDep
 from app.problems import ProblemError
@@ -33,6 +34,22 @@ async def readyz(service: ServiceDep) -> Response:
     if service.ready:
         return JSONResponse({"status": "ready"})
     return JSONResponse({"status": "starting"}, status_code=503, headers={"Retry-After": "1"})
+
+
+@router.get(
+    "/metrics",
+    summary="Prometheus metrics",
+    response_class=PlainTextResponse,
+    responses={
+        200: {
+            "description": "Prometheus text exposition format, summed over every worker process of the server.",
+            "content": {"text/plain": {"schema": {"type": "string"}}},
+        }
+    },
+)
+async def metrics(request: Request) -> Response:
+    """Counters and histograms of the whole server (prometheus_client multiprocess mode under ``serve``)."""
+    return Response(request.app.state.metrics(), media_type=CONTENT_TYPE_LATEST)
 
 
 @router.get("/", include_in_schema=False)

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import threading
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Body, Request
 from fastapi.responses import Response
@@ -12,7 +11,7 @@ from app.deps import ServiceDep, SettingsDep
 from app.problems import ProblemError
 from app.routers.common import negotiate, problem_responses
 from app.schemas import PAPER_STANCE, BatchRequest, BatchResponse, RegionResponse, StanceRequest
-from app.service import RegionEntry, RegionService
+from app.service import PlotMissing, RegionEntry
 
 router = APIRouter(prefix="/v1", tags=["regions"])
 
@@ -34,21 +33,6 @@ _EXAMPLES = {
         },
     },
 }
-
-
-class _PlotMissing(Exception):
-    pass
-
-
-def _svg(service: RegionService, request: dict[str, Any], cancelled: threading.Event) -> str:
-    entry = service.region(request)
-    if entry.svg is None:
-        try:
-            from solver.plot import region_svg
-        except ImportError as exc:
-            raise _PlotMissing(str(exc)) from exc
-        entry.svg = region_svg(entry.region, request)  # the request draws contacts, normals and cones
-    return entry.svg
 
 
 @router.post(
@@ -78,8 +62,8 @@ async def post_region(
     req = body.model_dump(exclude_none=True)
     if want == "svg":
         try:
-            svg = await service.run(_svg, service, req)
-        except _PlotMissing as exc:
+            svg = await service.run(service.svg, req)
+        except PlotMissing as exc:
             raise ProblemError(
                 406,
                 f"SVG output needs the plot extra (pip install 'stance-region[plot]'): {exc}",
@@ -109,5 +93,5 @@ async def post_batch(body: BatchRequest, service: ServiceDep, settings: Settings
             f"a batch holds at most {settings.max_batch} stances, got {n}; split it",
             errors=[{"pointer": "/stances", "detail": f"at most {settings.max_batch} items"}],
         )
-    data: bytes = await service.run(service.batch, body.stances, deadline=settings.batch_deadline_seconds)
+    data: bytes = await service.run(service.batch, body.stances, deadline=settings.batch_deadline_seconds, units=n)
     return Response(data, media_type="application/json")
