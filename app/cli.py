@@ -212,6 +212,9 @@ def batch(
             failed = todo.skipped_failed + run(todo, backend, sink, chunk_size, lambda n: progress.advance(task, n))
     except BatchError as exc:
         _fail(str(exc))
+    except KeyboardInterrupt:  # Typer would exit 130 without a word
+        typer.echo("stance-region: interrupted; rerun the same command to resume", err=True)
+        raise typer.Exit(130) from None
     finally:
         if output is not None:
             sink.close()

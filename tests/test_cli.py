@@ -66,7 +66,7 @@ def test_batch_with_a_bad_line(tmp_path, paper_stance, jobs):
     assert p.returncode == 1, p.stderr
     assert "2 of 4 lines failed" in p.stderr
     res = [json.loads(x) for x in out.read_text().splitlines()]
-    assert len(res) == 4
+    assert [r["id"] for r in res] == [1, 2, 3, 4]  # no id field: the line number
     assert res[0]["status"] == "bounded" and res[3]["status"] == "bounded"
     assert res[1]["status"] == 422 and res[1]["errors"][0]["pointer"] == "/contacts/0/mu"
     assert res[2]["status"] == 400
@@ -76,7 +76,7 @@ def test_batch_with_a_bad_line(tmp_path, paper_stance, jobs):
 def test_batch_all_good_exits_0_to_stdout(paper_stance):
     p = cli("batch", "-", stdin=json.dumps(paper_stance) + "\n")
     assert p.returncode == 0, p.stderr
-    assert json.loads(p.stdout)["status"] == "bounded"
+    assert json.loads(p.stdout)["status"] == "bounded" and json.loads(p.stdout)["id"] == 1
 
 
 def test_help_lists_commands():
