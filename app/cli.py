@@ -1,4 +1,4 @@
-"""The ``stance-region`` command: ``serve``, ``region`` and ``batch``.
+"""The ``stance-region`` command: ``serve``, ``region``, ``batch`` and ``rays``.
 
 Errors print one clear line on stderr and exit with code 2 (never a traceback); ``batch``
 exits with 1 when some line failed (that line's result is its problem object).
@@ -222,6 +222,61 @@ def batch(
         typer.echo(f"stance-region: {failed} of {len(todo.ids)} lines failed (their records are problem objects)",
                    err=True)
         raise typer.Exit(1)
+
+
+@app.command()
+def rays(
+    source: Annotated[str, typer.Argument(help="A stance or a POST /v1/rays body (JSON file), or - for stdin.",
+                                          metavar="FILE|-")],
+    step: Annotated[float | None, typer.Option(help="Angle step in degrees (default 15).")] = None,
+    origin: Annotated[str | None, typer.Option(help="Ray origin in metres (default: mean of the contacts).",
+                                               metavar="X,Y")] = None,
+    mu_band: Annotated[float | None, typer.Option("--mu-band", help="Relative band sigma: also mu (1 -/+ sigma).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the JSON of POST /v1/rays, not a table.")] = False,
+    plot: Annotated[Path | None, typer.Option(help="Also draw region, band and rays to this .png or .svg.")] = None,
+) -> None:
+    """How far the centre of mass can move along rays from a point before the stance breaks (paper, section V)."""
+    from pydantic import ValidationError
+
+    from app.problems import validation_problem
+    from app.rays import compute_rays, rays_request, rays_table
+    from app.schemas import RaysRequest
+    from solver.errors import SolverFailure, StanceError
+
+    try:
+        data = json.loads(_read(source))
+        xy = None if origin is None else [float(v) for v in origin.split(",")]
+    except ValueError as exc:
+        _fail(f"{source} is not valid JSON or --origin is not X,Y: {exc}")
+    if plot is not None and plot.suffix.lower() not in (".png", ".svg"):
+        _fail(f"--plot must end in .png or .svg, got {plot.name}")
+    try:
+        req = RaysRequest.model_validate(rays_request(data, step, xy, mu_band)).model_dump(exclude_none=True)
+        out = compute_rays(req).to_dict()
+        if plot is not None:
+            from app.rays import save_rays_plot
+
+            save_rays_plot(req, out, plot)
+    except ValidationError as exc:
+        lines = "; ".join(f"{e['pointer'] or '/'}: {e['detail']}" for e in validation_problem(exc.errors()).get("errors", []))
+        _fail(f"invalid request: {lines}")
+    except StanceError as exc:
+        _fail(f"invalid request at {exc.field or '/'}: {exc}")
+    except SolverFailure as exc:
+        _fail(f"solver failure: {exc}")
+    except ImportError as exc:
+        _fail(f"--plot needs the plot extra (pip install 'stance-region[plot]'): {exc}")
+    except OSError as exc:
+        _fail(f"cannot write {plot}: {exc.strerror or exc}")
+    if as_json:
+        typer.echo(json.dumps(out, indent=2))
+        return
+    from rich.console import Console
+
+    console = Console(width=100)
+    console.print(rays_table(out))
+    if out["note"]:
+        console.print(out["note"])
 
 
 def main() -> None:

@@ -18,7 +18,7 @@ from prometheus_fastapi_instrumentator import Instrumentator
 
 from app.middleware import BodyLimitMiddleware
 from app.problems import PROBLEM_JSON, install_handlers
-from app.routers import equilibrium, health, regions
+from app.routers import equilibrium, health, rays, regions
 from app.service import RegionService
 from app.settings import Settings, get_settings
 
@@ -126,6 +126,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_handlers(app)
     app.include_router(regions.router)
     app.include_router(equilibrium.router)
+    app.include_router(rays.router)
     app.include_router(health.router)
     app.add_middleware(
         BodyLimitMiddleware,

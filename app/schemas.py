@@ -15,7 +15,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic.json_schema import SkipJsonSchema
 
-from solver.options import MAX_DIRECTIONS, MIN_DIRECTIONS, Detail, Method
+from solver.options import MAX_DIRECTIONS, MIN_DIRECTIONS, MU_BAND_MAX, Detail, Method
 from solver.rays import DEFAULT_STEP, MAX_RAYS
 from solver.stance import MAX_CONTACTS, MAX_COORDINATE, MAX_MU, MAX_WEIGHT
 
@@ -95,7 +95,7 @@ class StanceRequest(_Strict):
     directions: Annotated[int, Field(strict=True, ge=MIN_DIRECTIONS, le=MAX_DIRECTIONS)] | None = Field(
         None, description="Query exactly this many uniform directions instead of refining adaptively (count)."
     )
-    mu_band: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, lt=1.0)] | None = Field(
+    mu_band: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, lt=MU_BAND_MAX)] | None = Field(
         None,
         description="Relative friction band sigma (0 <= sigma < 1, dimensionless): also compute the SOCP regions for "
         "every contact's mu scaled by 1 - sigma and 1 + sigma (the answer's band; Fig. 3(c) of the paper).",
@@ -287,7 +287,7 @@ class RaysRequest(_Strict):
         description=f"Angle step in degrees (0, step, 2 step, ... below 360; default {DEFAULT_STEP:g}, the paper's); "
         f"at least {360.0 / MAX_RAYS:g} so that there are at most {MAX_RAYS} rays.",
     )
-    mu_band: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, lt=1.0)] | None = Field(
+    mu_band: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, lt=MU_BAND_MAX)] | None = Field(
         None,
         description="Relative friction band sigma (0 <= sigma < 1): every ray is also solved for every contact's mu "
         "scaled by 1 - sigma and 1 + sigma (distance_lower, distance_upper).",

@@ -488,6 +488,18 @@ class RegionService:
         except SolverFailure as exc:
             return dumps(solver_problem(exc))
 
+    def rays(self, request: Mapping[str, Any], cancel: threading.Event | None = None) -> dict[str, Any]:
+        """Ray queries of a validated ``RaysRequest`` (dict): one conic solve per ray and per band side."""
+        from app.rays import compute_rays
+
+        try:
+            res = compute_rays(request)
+        except SolverFailure:
+            self.failures.inc()
+            raise
+        self.solves.inc(res.solves)
+        return res.to_dict()
+
     def warm(self, cancel: threading.Event | None = None) -> float:
         """Compute the paper example once (imports, solver set-up, cache); returns seconds."""
         t0 = time.perf_counter()

@@ -274,3 +274,141 @@ def test_bad_input_names_the_field(stance: Stance) -> None:
             ray_queries(stance, **kwargs)
         assert err.value.field == field, kwargs
     assert len(ray_angles(step=0.5)) == MAX_RAYS
+
+
+# ---------------------------------------------------------------------- HTTP
+def _post_raw(client, body: str):  # type: ignore[no-untyped-def]
+    return client.post("/v1/rays", content=body, headers={"Content-Type": "application/json"})
+
+
+def test_http_rays_match_the_library(client) -> None:  # type: ignore[no-untyped-def]
+    from app.schemas import RaysResponse
+    from tests.stances import ROOT
+
+    req = json.loads((ROOT / "examples" / "paper_experiment.json").read_text())
+    r = client.post("/v1/rays", json=req)
+    assert r.status_code == 200, r.text
+    body = r.json()
+    RaysResponse.model_validate(body)
+    want = ray_queries(req["stance"], step=req["step"], mu_band=req["mu_band"]).to_dict()
+    assert body["rays"] == want["rays"] and body["band"] == {"mu_scale": [0.868, 1.132], "origin_holds": [True, True]}
+    assert len(body["rays"]) == 24 and body["origin_holds"] is True
+
+
+def test_http_origin_outside_and_chimney(client) -> None:  # type: ignore[no-untyped-def]
+    r = client.post("/v1/rays", json={"stance": PAPER, "origin": [0.3, 0.3], "angles": [0, 90]})
+    assert r.status_code == 200 and r.json()["origin_holds"] is False and r.json()["rays"] == []
+    r = client.post("/v1/rays", json={"stance": CHIMNEY, "step": 90})
+    assert r.status_code == 200 and [x["status"] for x in r.json()["rays"]] == ["unbounded"] * 4
+
+
+@pytest.mark.parametrize(
+    ("body", "pointer"),
+    [
+        ('{"stance": %s, "angles": [0, NaN]}', "/angles/1"),
+        ('{"stance": %s, "angles": [Infinity]}', "/angles/0"),
+        ('{"stance": %s, "angles": [' + ", ".join(["1"] * (MAX_RAYS + 1)) + "]}", "/angles"),
+        ('{"stance": %s, "origin": [NaN, 0.0]}', "/origin/0"),
+        ('{"stance": %s, "origin": [1e400, 0.0]}', "/origin/0"),
+        ('{"stance": %s, "origin": [0.0, 0.0, 0.0]}', "/origin"),
+        ('{"stance": %s, "step": 0}', "/step"),
+        ('{"stance": %s, "step": 0.25}', "/step"),
+        ('{"stance": %s, "mu_band": 1.0}', "/mu_band"),
+        ('{"stance": %s, "mu_band": -0.1}', "/mu_band"),
+        ('{"stance": %s, "colour": "red"}', "/colour"),
+        ('{"stance": %s, "angles": [0], "step": 15}', ""),
+    ],
+)
+def test_http_bad_input_is_a_problem_with_a_pointer(client, body: str, pointer: str) -> None:  # type: ignore[no-untyped-def]
+    r = _post_raw(client, body % json.dumps(PAPER))
+    assert r.status_code == 422, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")
+    problem = r.json()
+    assert problem["status"] == 422 and pointer in [e["pointer"] for e in problem["errors"]], problem
+
+
+def test_http_invalid_stance_points_into_the_stance(client) -> None:  # type: ignore[no-untyped-def]
+    stance = json.loads(json.dumps(PAPER))
+    stance["contacts"][1]["normal"] = [0, 0, 0]
+    r = client.post("/v1/rays", json={"stance": stance})
+    assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/stance/contacts/1/normal"
+
+
+def test_http_equilibrium_rejects_a_band(client) -> None:  # type: ignore[no-untyped-def]
+    r = client.post("/v1/equilibrium", json={**PAPER, "com": [0.08, 0.04], "mu_band": 0.1})
+    assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/mu_band"
+
+
+def test_http_region_band(client) -> None:  # type: ignore[no-untyped-def]
+    import inspect
+
+    if "mu_band" not in inspect.signature(compute_region).parameters:
+        pytest.skip("compute_region(mu_band=) is the main developer's part of issue 10 and has not landed yet")
+    from app.schemas import RegionResponse
+
+    r = client.post("/v1/regions", json={**PAPER, "method": "socp", "mu_band": SIGMA})
+    assert r.status_code == 200, r.text
+    body = r.json()
+    RegionResponse.model_validate(body)
+    want = mu_band(PAPER, SIGMA).to_dict()
+    assert body["band"]["mu_scale"] == want["mu_scale"]
+    assert body["band"]["lower"]["polygon"] == want["lower"]["polygon"]
+    assert body["band"]["upper"]["polygon"] == want["upper"]["polygon"]
+    plain = client.post("/v1/regions", json={**PAPER, "method": "socp"}).json()
+    assert "band" not in plain or plain["band"] is None  # the cache keeps the two apart
+
+
+def test_committed_spec_declares_rays_and_band() -> None:
+    from tests.stances import ROOT
+
+    spec = json.loads((ROOT / "openapi" / "openapi.json").read_text())
+    op = spec["paths"]["/v1/rays"]["post"]
+    assert list(op["responses"]["422"]["content"]) == ["application/problem+json"]
+    schemas = spec["components"]["schemas"]
+    angles = schemas["RaysRequest"]["properties"]["angles"]["anyOf"][0]
+    assert angles["maxItems"] == MAX_RAYS
+    assert "mu_band" in schemas["StanceRequest"]["properties"] and "band" in schemas["RegionResponse"]["properties"]
+    assert "mu_band" not in schemas["EquilibriumRequest"]["properties"]
+
+
+# ---------------------------------------------------------------------- CLI
+def _cli(*args: str):  # type: ignore[no-untyped-def]
+    from typer.testing import CliRunner
+
+    from app.cli import app
+
+    return CliRunner().invoke(app, ["rays", *args])
+
+
+def test_cli_table_and_json_match_the_library(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from tests.stances import ROOT
+
+    exp = str(ROOT / "examples" / "paper_experiment.json")
+    table = _cli(exp)
+    assert table.exit_code == 0, table.output
+    want = ray_queries(PAPER, step=15, mu_band=SIGMA).to_dict()["rays"]
+    for r in want:  # one row per ray, with its distances as printed to the micrometre
+        row = next(line for line in table.output.splitlines() if line.split("│")[1:2] == [f" {r['angle']:g} ".rjust(13)])
+        assert f"{r['distance']:.6f}" in row and f"{r['distance_lower']:.6f}" in row and f"{r['distance_upper']:.6f}" in row
+    # a stance file with the same options gives the same rays as the experiment file
+    out = _cli(str(ROOT / "examples" / "paper_stance.json"), "--step", "15", "--mu-band", "0.132", "--json")
+    assert out.exit_code == 0 and json.loads(out.output)["rays"] == want
+    svg = tmp_path / "rays.svg"
+    drawn = _cli(exp, "--origin", "0.08,0.04", "--step", "90", "--plot", str(svg), "--json")
+    assert drawn.exit_code == 0, drawn.output
+    assert json.loads(drawn.output)["origin"] == [0.08, 0.04] and 'id="critical-3-type-' in svg.read_text()
+
+
+def test_cli_errors_are_one_line(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from tests.stances import ROOT
+
+    exp = str(ROOT / "examples" / "paper_experiment.json")
+    for args, text in [
+        ((exp, "--step", "0"), "/step"),
+        ((exp, "--origin", "nan,0"), "/origin/0"),
+        ((exp, "--origin", "1;2"), "--origin is not X,Y"),
+        ((exp, "--mu-band", "1.5"), "/mu_band"),
+        ((exp, "--plot", str(tmp_path / "x.gif")), "--plot must end in .png or .svg"),
+    ]:
+        res = _cli(*args)
+        assert res.exit_code == 2 and text in res.output and "Traceback" not in res.output, (args, res.output)
