@@ -1,17 +1,35 @@
-"""Benchmark of the HTTP service: `python bench/service.py [--seconds 10] [--clients 4] [--workers 2]`.
+"""Benchmark of the HTTP service: `python bench/service.py [--seconds 10] [--rounds 4] [--clients 4] [--workers 2]`.
 
 Starts uvicorn (``--workers`` processes) on a free loopback port, then drives it with
-``--clients`` closed-loop client processes (one keep-alive connection each) for a fixed time
-per scenario, and prints throughput, p50/p99 latency and errors, beside the in-process
-``compute_region`` rate measured in the same run. Scenarios:
+``--clients`` closed-loop client processes (one keep-alive connection each) and prints, per
+scenario, throughput, p50/p99 latency and errors. Beside each HTTP figure it prints the
+in-process single-core rate of the same library work and the ratio to the trivial endpoint
+``GET /healthz`` (the framework's own cost), then the two ratios of issue 11:
 
+* computed ``socp`` regions over HTTP / in-process ``compute_region(method="socp")`` on one
+  core (target >= 1.6x);
+* equilibrium requests / ``/healthz`` requests (target >= 0.6x).
+
+Scenarios:
+
+* ``healthz``: ``GET /healthz`` (no body, no validation, no solver);
 * ``regions (cache hit)``: the paper stance, identical every time (served from the LRU);
-* ``regions (computed)``: the paper stance with mu perturbed per request, so every request
-  is a cache miss and runs the full adaptive solve;
+* ``regions (computed, both|socp)``: the paper stance with a distinct mu in [0.26, 0.30) per
+  request, so every request is a cache miss and runs the full adaptive solve;
 * ``equilibrium``: the paper stance at random COM positions (one conic solve each; the
   margin's region comes from the cache).
 
-Client and server share this machine's CPUs, so the numbers are a lower bound of what the
+In-process rates (this process, one core, the server idle meanwhile): ``compute_region`` from
+the request dict, on the same mu distribution, without ``to_dict`` (the stricter basis of the
+ratio; with ``to_dict`` is printed too), and ``SupportSolver.hold`` on one reused solver at
+random COM positions (what the service does per equilibrium request).
+
+The machine is shared, so load changes during a run. Every measurement is therefore cut into
+``--rounds`` slices, run round-robin (one slice of every in-process rate and every scenario per
+round, after one 1 s warm-up per scenario), and the slices are summed: each ratio compares
+figures taken over the same stretch of time. Each scenario runs ``--seconds`` in total and each
+client also stops after ``--max-requests`` per slice, so the run is bounded in time and count.
+Client and server share this machine's CPUs, so the HTTP numbers are a lower bound of what the
 server alone could do.
 """
 
@@ -26,12 +44,23 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = json.loads((ROOT / "examples" / "paper_stance.json").read_text())
+SCENARIOS = ("healthz", "regions-hit", "regions-miss", "regions-miss-socp", "equilibrium")
+NAMES = {"healthz": "healthz (GET, trivial)", "regions-hit": "regions (cache hit)",
+         "regions-miss": "regions (computed, both)", "regions-miss-socp": "regions (computed, socp)",
+         "equilibrium": "equilibrium"}
+SLICE_INDEX = 1_000_000  # request indices of one client slice stay below this (so mu never repeats)
+
+
+def perturbed_mu(index: int) -> float:
+    """A distinct friction coefficient in [0.26, 0.30) for each index (a golden-ratio sequence)."""
+    return 0.26 + 0.04 * ((index * 0.6180339887498949) % 1.0)
 
 
 def free_port() -> int:
@@ -40,27 +69,32 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def client(port: int, scenario: str, seconds: float, seed: int, out: mp.Queue) -> None:
-    rng = np.random.default_rng(seed)
+def client(port: int, scenario: str, seconds: float, seed: int, base: int, out: mp.Queue, max_requests: int) -> None:
+    rng = np.random.default_rng(seed * 7919 + base)
     conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
     headers = {"content-type": "application/json"}
     lat: list[float] = []
     errors = 0
     i = 0
-    end = time.perf_counter() + seconds
-    while time.perf_counter() < end:
-        if scenario == "regions-hit":
-            path, body = "/v1/regions", PAPER
+    start = time.perf_counter()
+    end = start + seconds
+    while time.perf_counter() < end and i < max_requests:
+        method, path, body = "POST", "/v1/regions", None
+        if scenario == "healthz":
+            method, path = "GET", "/healthz"
+        elif scenario == "regions-hit":
+            body = PAPER
         elif scenario == "regions-miss":
-            path, body = "/v1/regions", {**PAPER, "mu": 0.26 + 1e-7 * (seed * 1_000_000 + i)}
+            body = {**PAPER, "mu": perturbed_mu(base + i)}
         elif scenario == "regions-miss-socp":
-            path, body = "/v1/regions", {**PAPER, "mu": 0.26 + 1e-7 * (seed * 1_000_000 + i), "method": "socp"}
+            body = {**PAPER, "mu": perturbed_mu(base + i), "method": "socp"}
         else:
-            path, body = "/v1/equilibrium", {**PAPER, "com": [float(rng.uniform(-0.01, 0.175)), float(rng.uniform(-0.01, 0.15))]}
-        data = json.dumps(body).encode()
+            path = "/v1/equilibrium"
+            body = {**PAPER, "com": [float(rng.uniform(-0.01, 0.175)), float(rng.uniform(-0.01, 0.15))]}
+        data = None if body is None else json.dumps(body).encode()
         t0 = time.perf_counter()
         try:
-            conn.request("POST", path, data, headers)
+            conn.request(method, path, data, headers if data is not None else {})
             r = conn.getresponse()
             r.read()
             ok = r.status == 200
@@ -71,57 +105,74 @@ def client(port: int, scenario: str, seconds: float, seed: int, out: mp.Queue) -
         lat.append(time.perf_counter() - t0)
         errors += not ok
         i += 1
-    out.put((lat, errors))
+    out.put((lat, errors, time.perf_counter() - start))
 
 
-def drive(port: int, scenario: str, seconds: float, clients: int) -> dict[str, float]:
+def drive(port: int, scenario: str, seconds: float, clients: int, max_requests: int, base: int) -> tuple[list[float], int, float]:
+    """One slice: ``clients`` processes for ``seconds``; returns latencies, errors and the slice's duration."""
     q: mp.Queue = mp.Queue()
-    procs = [mp.Process(target=client, args=(port, scenario, seconds, k + 1, q)) for k in range(clients)]
-    t0 = time.perf_counter()
+    procs = [mp.Process(target=client, args=(port, scenario, seconds, k + 1, base + k * SLICE_INDEX, q, max_requests))
+             for k in range(clients)]
     for p in procs:
         p.start()
     results = [q.get() for _ in procs]
     for p in procs:
         p.join()
-    wall = time.perf_counter() - t0
-    lat = np.concatenate([np.asarray(r[0]) for r in results])
-    errors = sum(r[1] for r in results)
+    lat = [x for r in results for x in r[0]]
+    # Clients run side by side; the slice lasts as long as its longest client (< seconds only if
+    # --max-requests stopped them).
+    return lat, sum(r[1] for r in results), max(r[2] for r in results)
+
+
+def in_process_work() -> dict[str, Callable[[int], object]]:
+    """The library work behind each scenario, as ``fn(index)`` (imports here: the server has its own)."""
+    from solver import Stance, compute_region
+    from solver.socp import SupportSolver
+
+    st = Stance.from_dict(PAPER)
+    solver = SupportSolver(st, com=np.array([0.08, 0.04]))
+    coms = np.random.default_rng(0).uniform([-0.01, -0.01], [0.175, 0.15], size=(4096, 2))
     return {
-        "requests": float(len(lat)),
-        "rate": len(lat) / seconds,
-        "p50_ms": float(np.percentile(lat, 50) * 1e3),
-        "p99_ms": float(np.percentile(lat, 99) * 1e3),
-        "errors": float(errors),
-        "wall": wall,
+        "regions-miss": lambda n: compute_region({**PAPER, "mu": perturbed_mu(n)}),
+        "regions-miss-socp": lambda n: compute_region({**PAPER, "mu": perturbed_mu(n)}, method="socp"),
+        "socp+to_dict": lambda n: compute_region({**PAPER, "mu": perturbed_mu(n)}, method="socp").to_dict(),
+        "equilibrium": lambda n: solver.hold(coms[n % len(coms)]),
     }
 
 
-def in_process_rate(seconds: float) -> tuple[float, float]:
-    from solver.region import compute_region
-
-    compute_region(PAPER)
+def run_for(fn: Callable[[int], object], seconds: float, first: int) -> tuple[int, float]:
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        compute_region({**PAPER, "mu": 0.26 + 1e-7 * n})
+        fn(first + n)
         n += 1
-    rate = n / (time.perf_counter() - t0)
-    from solver.socp import SupportSolver
-    from solver.stance import Stance
+    return n, time.perf_counter() - t0
 
-    st = Stance.from_dict(PAPER)
-    m, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        SupportSolver(st, com=np.array([0.08, 0.04])).hold()
-        m += 1
-    return rate, m / (time.perf_counter() - t0)
+
+def wait_ready(port: int) -> bool:
+    deadline = time.monotonic() + 60
+    ready = 0
+    while ready < 20 and time.monotonic() < deadline:  # several /readyz in a row: every worker is up
+        try:
+            c = http.client.HTTPConnection("127.0.0.1", port, timeout=2)
+            c.request("GET", "/readyz")
+            ready = ready + 1 if c.getresponse().status == 200 else 0
+            c.close()
+        except OSError:
+            ready = 0
+        time.sleep(0.05)
+    return ready >= 20
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--seconds", type=float, default=10.0, help="per scenario, in total over the rounds")
+    ap.add_argument("--rounds", type=int, default=4, help="interleaved slices per measurement")
     ap.add_argument("--clients", type=int, default=4)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--max-requests", type=int, default=100_000, help="per client and slice (a hard bound)")
     args = ap.parse_args()
+    if not 1 <= args.max_requests < SLICE_INDEX or args.rounds < 1 or args.seconds <= 0:
+        ap.error(f"need --seconds > 0, --rounds >= 1 and 1 <= --max-requests < {SLICE_INDEX}")
 
     port = free_port()
     env = {**os.environ, "STANCE_REGION_MAX_IN_FLIGHT": str(max(8, 2 * args.clients))}
@@ -131,40 +182,57 @@ def main() -> int:
         env=env, cwd=ROOT,
     )
     try:
-        deadline = time.monotonic() + 60
-        ready = 0
-        while ready < 20 and time.monotonic() < deadline:  # several /readyz in a row: every worker is up
-            try:
-                c = http.client.HTTPConnection("127.0.0.1", port, timeout=2)
-                c.request("GET", "/readyz")
-                ready = ready + 1 if c.getresponse().status == 200 else 0
-                c.close()
-            except OSError:
-                ready = 0
-            time.sleep(0.05)
-        if ready < 20:
+        if not wait_ready(port):
             print("server did not become ready", file=sys.stderr)
             return 1
-        cpus = os.cpu_count()
+        slice_s = args.seconds / args.rounds
+        inproc_s = min(3.0, args.seconds) / args.rounds
         print(f"stance-region service benchmark: {args.workers} uvicorn workers, {args.clients} client processes, "
-              f"{args.seconds:g} s per scenario, {cpus} CPUs shared by server and clients")
+              f"{args.seconds:g} s per scenario in {args.rounds} interleaved rounds, {os.cpu_count()} CPUs shared "
+              f"by server and clients")
         print(f"load average at start: {os.getloadavg()[0]:.2f} (other processes on this machine distort the figures)")
-        rate, hold_rate = in_process_rate(min(3.0, args.seconds))
-        print(f"in-process compute_region (paper stance, method both, cache-free): {rate:8.1f} regions/s per core")
-        print(f"in-process equilibrium solve (SupportSolver.hold):              {hold_rate:8.1f} solves/s per core")
-        targets = {"regions-hit": 200, "regions-miss": 200, "regions-miss-socp": 200, "equilibrium": 1000}
-        names = {"regions-hit": "regions (cache hit)", "regions-miss": "regions (computed, both)",
-                 "regions-miss-socp": "regions (computed, socp)", "equilibrium": "equilibrium"}
-        for scenario in ("regions-hit", "regions-miss", "regions-miss-socp", "equilibrium"):
-            drive(port, scenario, 1.0, args.clients)  # warm-up
-            r = drive(port, scenario, args.seconds, args.clients)
-            verdict = "meets" if r["rate"] >= targets[scenario] and r["errors"] == 0 else "misses"
-            p99_note = ""
-            if scenario.startswith("regions"):
-                p99_note = " (p99 target 25 ms: " + ("met" if r["p99_ms"] <= 25 else "missed") + ")"
-            print(f"{names[scenario]:26s} {r['rate']:8.1f} req/s  p50 {r['p50_ms']:6.2f} ms  p99 {r['p99_ms']:6.2f} ms  "
-                  f"errors {int(r['errors'])} of {int(r['requests'])}  -> {verdict} the {targets[scenario]} req/s target"
-                  f"{p99_note}")
+        work = in_process_work()
+        for fn in work.values():
+            fn(0)  # warm-up
+        for k, scenario in enumerate(SCENARIOS):
+            drive(port, scenario, 1.0, args.clients, args.max_requests, base=(10 + k) * args.clients * SLICE_INDEX)
+        inproc = {name: [0, 0.0] for name in work}
+        http_res: dict[str, dict[str, list[float]]] = {s: {"lat": [], "errors": [], "time": []} for s in SCENARIOS}
+        for rnd in range(args.rounds):
+            for name, fn in work.items():
+                n, t = run_for(fn, inproc_s, first=(rnd + 1) * SLICE_INDEX + inproc[name][0])
+                inproc[name][0] += n
+                inproc[name][1] += t
+            for scenario in SCENARIOS:
+                base = (100 + rnd) * args.clients * SLICE_INDEX  # distinct mu in every slice: misses stay misses
+                lat, errors, t = drive(port, scenario, slice_s, args.clients, args.max_requests, base)
+                http_res[scenario]["lat"] += lat
+                http_res[scenario]["errors"].append(errors)
+                http_res[scenario]["time"].append(t)
+        ip_rate = {name: n / t for name, (n, t) in inproc.items()}
+        rate = {s: len(r["lat"]) / sum(r["time"]) for s, r in http_res.items()}
+        print(f"in-process, one core ({min(3.0, args.seconds):g} s each, same rounds):")
+        print(f"  compute_region, method both           {ip_rate['regions-miss']:9.1f} regions/s")
+        print(f"  compute_region, method socp           {ip_rate['regions-miss-socp']:9.1f} regions/s")
+        print(f"  compute_region, method socp + to_dict {ip_rate['socp+to_dict']:9.1f} regions/s")
+        print(f"  SupportSolver.hold (reused solver)    {ip_rate['equilibrium']:9.1f} solves/s")
+        print(f"{'HTTP scenario':26s} {'req/s':>8s} {'p50 ms':>7s} {'p99 ms':>7s} {'errors':>15s} "
+              f"{'in-process/s':>12s} {'x in-proc':>9s} {'x healthz':>9s}")
+        health = rate["healthz"]
+        for scenario, r in http_res.items():
+            lat = np.asarray(r["lat"])
+            ip = ip_rate.get(scenario)
+            ip_txt = f"{ip:12.1f} {rate[scenario] / ip:9.2f}" if ip else f"{'-':>12s} {'-':>9s}"
+            print(f"{NAMES[scenario]:26s} {rate[scenario]:8.1f} {1e3 * np.percentile(lat, 50):7.2f} "
+                  f"{1e3 * np.percentile(lat, 99):7.2f} {int(sum(r['errors'])):>6d} of {len(lat):<6d} {ip_txt} "
+                  f"{rate[scenario] / health:9.2f}")
+        socp_ratio = rate["regions-miss-socp"] / ip_rate["regions-miss-socp"]
+        eq_ratio = rate["equilibrium"] / health
+        print(f"target: computed socp regions over HTTP ({args.workers} workers) / in-process socp on one core = "
+              f"{socp_ratio:.2f}x -> {'meets' if socp_ratio >= 1.6 else 'misses'} the >= 1.6x target")
+        print(f"target: equilibrium / healthz = {eq_ratio:.2f}x -> {'meets' if eq_ratio >= 0.6 else 'misses'} "
+              f"the >= 0.6x target")
+        print(f"errors in all scenarios: {int(sum(sum(r['errors']) for r in http_res.values()))}")
         print(f"load average at end: {os.getloadavg()[0]:.2f}")
     finally:
         server.terminate()
