@@ -47,7 +47,12 @@ def solve_request(data: Any, method: str | None = None, tolerance: float | None 
         if tolerance is not None:
             data["tolerance"] = tolerance
     req = StanceRequest.model_validate(data).model_dump(exclude_none=True)
-    return region_dict(compute_region(solver_request(req)), req["detail"])
+    out = region_dict(compute_region(solver_request(req)), req["detail"])
+    if req.get("mu_band") is not None and "band" not in out:  # the friction band (issue 10)
+        from solver.band import mu_band
+
+        out["band"] = mu_band(solver_request(req), req["mu_band"], req.get("tolerance")).to_dict()
+    return out
 
 
 def _read(source: str) -> str:

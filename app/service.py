@@ -32,6 +32,7 @@ import solver.errors
 from app.problems import ProblemError, solver_problem, stance_problem, validation_problem
 from app.schemas import PAPER_STANCE, StanceRequest
 from app.settings import Settings
+from solver.band import mu_band
 from solver.errors import SolverFailure, StanceError
 from solver.region import Region, compute_region
 from solver.socp import SupportSolver, SupportStatus
@@ -77,7 +78,7 @@ def region_dict(region: Region, detail: str = "full") -> dict[str, Any]:
 
 def solver_request(request: Mapping[str, Any]) -> dict[str, Any]:
     """The part of a validated request the library reads (the stance and its options)."""
-    return {k: v for k, v in request.items() if k != "detail"}
+    return {k: v for k, v in request.items() if k not in ("detail", "mu_band")}  # mu_band: passed as a keyword
 
 
 def signed_margin(polygon: Sequence[Sequence[float]], com: Sequence[float]) -> float:
@@ -375,6 +376,8 @@ class RegionService:
             self.failures.inc()
             raise
         d = region_dict(region, key[-1])
+        if request.get("mu_band") is not None and "band" not in d:  # TEMPORARY: until compute_region(mu_band=)
+            d["band"] = mu_band(stance, request["mu_band"], request.get("tolerance")).to_dict()
         if region.socp is not None:
             self.solves.inc(region.socp.solves)
         self.regions.inc()
@@ -389,7 +392,7 @@ class RegionService:
             stance.canonical_key(),
             request.get("tolerance"),
             request.get("directions"),
-            tuple((k, request.get(k)) for k in _EXTRA),
+            request.get("mu_band"),
             method or request.get("method") or "both",
             detail or request.get("detail") or "full",
         )

@@ -340,10 +340,6 @@ def test_http_equilibrium_rejects_a_band(client) -> None:  # type: ignore[no-unt
 
 
 def test_http_region_band(client) -> None:  # type: ignore[no-untyped-def]
-    import inspect
-
-    if "mu_band" not in inspect.signature(compute_region).parameters:
-        pytest.skip("compute_region(mu_band=) is the main developer's part of issue 10 and has not landed yet")
     from app.schemas import RegionResponse
 
     r = client.post("/v1/regions", json={**PAPER, "method": "socp", "mu_band": SIGMA})
@@ -356,6 +352,20 @@ def test_http_region_band(client) -> None:  # type: ignore[no-untyped-def]
     assert body["band"]["upper"]["polygon"] == want["upper"]["polygon"]
     plain = client.post("/v1/regions", json={**PAPER, "method": "socp"}).json()
     assert "band" not in plain or plain["band"] is None  # the cache keeps the two apart
+    svg = client.post("/v1/regions", json={**PAPER, "method": "socp", "mu_band": SIGMA}, headers={"Accept": "image/svg+xml"})
+    assert svg.status_code == 200 and 'id="band-lower"' in svg.text and 'id="band-upper"' in svg.text
+
+
+def test_cli_region_band(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from typer.testing import CliRunner
+
+    from app.cli import app
+
+    path = tmp_path / "stance.json"
+    path.write_text(json.dumps({**PAPER, "method": "socp", "mu_band": SIGMA}))
+    res = CliRunner().invoke(app, ["region", str(path)])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.output)["band"]["upper"]["polygon"] == mu_band(PAPER, SIGMA).to_dict()["upper"]["polygon"]
 
 
 def test_committed_spec_declares_rays_and_band() -> None:
