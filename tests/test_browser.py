@@ -342,3 +342,82 @@ def test_analytic_overlay_and_verdict(page) -> None:  # type: ignore[no-untyped-
     assert d and d.endswith("Z")
     assert page.locator("#legend li", has_text="analytic boundary").count() == 1
     page.unroute("**/v1/regions")
+
+
+def _paper() -> dict:
+    return json.loads((ROOT / "examples" / "paper_stance.json").read_text())
+
+
+def test_band_lines_and_rays_mode(page) -> None:  # type: ignore[no-untyped-def]
+    """The mu band (Fig. 3(c)): lower dashed, upper solid; then rays with their critical points by type."""
+    from solver.band import mu_band
+    from solver.rays import ray_queries
+
+    ARTIFACTS.mkdir(exist_ok=True)
+    _wait_ready(page)
+    page.locator("#band-enable").check()
+    page.wait_for_function("document.getElementById('band-upper') !== null")
+    _wait_ready(page)
+    band = mu_band(_paper(), 0.132).to_dict()
+    for name, dashed in (("lower", True), ("upper", False)):
+        path = page.locator(f"#band-{name}")
+        d = path.get_attribute("d") or ""
+        poly = band[name]["polygon"]
+        assert d.count("L") + 1 == len(poly) and d.endswith("Z"), name
+        assert (path.get_attribute("stroke-dasharray") is not None) is dashed, name
+        first = [float(v) for v in d[1:].split("L")[0].split(",")]
+        want = page.evaluate(f"[window.stanceRegion.state.view.sx({poly[0][0]}), window.stanceRegion.state.view.sy({poly[0][1]})]")
+        assert math.dist(first, want) < 0.01, (name, first, want)
+        assert page.locator(f"#legend li[data-type='band-{name}']").count() == 1
+
+    # rays mode: 24 rays from the centre of the contacts, each critical point in its type's colour
+    page.select_option("#mode", "rays")
+    page.wait_for_function("document.getElementById('rays-result').dataset.state === 'ready'")
+    want = ray_queries(_paper(), step=15, mu_band=0.132).to_dict()["rays"]
+    marks = page.locator("#rays-layer path.critical")
+    assert marks.count() == 24
+    got = marks.evaluate_all("els => els.map(e => [e.dataset.type, e.getAttribute('stroke'), +e.dataset.distance])")
+    for (t, stroke, dist), r in zip(got, want, strict=True):
+        assert t == json.dumps(r["type"]) and math.isclose(dist, r["distance"], abs_tol=1e-12)
+        if t in TYPE_COLOURS:
+            assert stroke == TYPE_COLOURS[t]
+    assert {t for t, _, _ in got} >= {"1", "2", "3"}
+    rows = page.locator("#rays-table tbody tr")
+    assert rows.count() == 24
+    cells = [c.strip() for c in rows.nth(0).locator("td").all_inner_texts()]
+    assert cells == ["0", f"{want[0]['distance']:.6f}", str(want[0]["type"]),
+                     f"{want[0]['distance_lower']:.6f}", f"{want[0]['distance_upper']:.6f}"]
+    page.screenshot(path=str(ARTIFACTS / "browser-band-rays.png"), full_page=True)
+
+    # a click moves the origin; the page's rays are the library's from that origin
+    px, py = page.evaluate("window.stanceRegion.toPage(0.07, 0.035)")
+    page.mouse.click(px, py)
+    page.wait_for_function("document.getElementById('rays-result').dataset.state === 'ready' && "
+                           "window.stanceRegion.state.rays.origin[0] !== 0.0825")
+    origin = page.evaluate("window.stanceRegion.state.rays.origin")
+    assert math.dist(origin, (0.07, 0.035)) < 1e-3
+    again = ray_queries(_paper(), origin=origin, step=15, mu_band=0.132).to_dict()["rays"]
+    dists = marks.evaluate_all("els => els.map(e => +e.dataset.distance)")
+    assert len(dists) == 24 and all(math.isclose(a, r["distance"], abs_tol=1e-9) for a, r in zip(dists, again, strict=True))
+
+    # an origin that does not balance: said so, no critical points
+    px, py = page.evaluate("window.stanceRegion.toPage(0.08, -0.03)")
+    page.mouse.click(px, py)
+    page.wait_for_function("document.getElementById('rays-result').dataset.holds === 'false'")
+    assert "does not balance" in page.locator("#rays-result").inner_text()
+    assert marks.count() == 0 and page.locator("#ray-origin").get_attribute("data-holds") == "false"
+
+
+def test_band_error_is_shown_at_the_band_control(page) -> None:  # type: ignore[no-untyped-def]
+    _wait_ready(page)
+    page.locator("#band-enable").check()
+    page.locator("#band-sigma").fill("1.5")
+    page.locator("#band-sigma").press("Tab")
+    err = page.locator("#band-error")
+    err.wait_for(state="visible")
+    assert "mu_band" in err.inner_text()
+    assert page.locator("#status").inner_text() == "error"
+    page.locator("#band-sigma").fill("0.1")
+    page.locator("#band-sigma").press("Tab")
+    page.wait_for_function("document.body.dataset.state === 'ready' && document.getElementById('band-upper') !== null")
+    assert page.locator("#band-error").is_hidden()

@@ -64,7 +64,11 @@ const state = {
   seq: 0,              // request sequence (stale responses are dropped)
   com: null,           // last clicked COM and its answer
   timer: null,
+  rays: null,          // last POST /v1/rays response (rays mode)
+  rayOrigin: null,     // the rays' origin [x, y], or null for the service's default
+  raySeq: 0,
 };
+const BAND_COLOUR = "#8c564b";
 const $ = (id) => document.getElementById(id);
 const clone = (o) => JSON.parse(JSON.stringify(o));
 const fmt = (v, p = 4) => (typeof v === "number" && isFinite(v) ? Number(v.toPrecision(p)).toString() : String(v));
@@ -213,6 +217,7 @@ function clearErrors() {
   document.querySelectorAll("#contacts-table td.invalid").forEach((td) => td.classList.remove("invalid"));
   document.querySelectorAll("#contacts-table .field-error").forEach((e) => { e.hidden = true; e.textContent = ""; });
   $("mu-error").hidden = true;
+  $("band-error").hidden = true;
   $("form-error").hidden = true;
   $("form-error").textContent = "";
 }
@@ -232,6 +237,7 @@ function showProblem(status, problem) {
     }
     if (best) { showCellError(best, e.detail || "invalid"); continue; }
     if (ptr === "/mu") { $("mu-error").textContent = e.detail || "invalid"; $("mu-error").hidden = false; continue; }
+    if (ptr === "/mu_band" || ptr === "/step") { $("band-error").textContent = `${ptr.slice(1)}: ${e.detail || "invalid"}`; $("band-error").hidden = false; continue; }
     general.push(`${ptr || "(body)"}: ${e.detail || ""}`);
   }
   const head = `${status} ${p.title || "error"}${p.detail ? ": " + p.detail : ""}`;
@@ -246,7 +252,7 @@ async function computeRegion() {
   $("busy").hidden = false;
   let res;
   try {
-    res = await postJSON("/v1/regions", Object.assign({}, state.stance, { method: "both" }));
+    res = await postJSON("/v1/regions", Object.assign({}, state.stance, { method: "both" }, bandOption()));
   } catch (e) {
     if (seq !== state.seq) return;
     $("busy").hidden = true;
@@ -272,6 +278,7 @@ async function computeRegion() {
   document.body.dataset.state = "ready";
   draw();
   summarise();
+  if ($("mode").value === "rays") queryRays(state.rayOrigin);
 }
 
 async function queryEquilibrium(x, y) {
@@ -377,6 +384,8 @@ function draw() {
   }
   const pts = proj.concat(support);
   if (block && !unbounded) pts.push(...block.polygon);
+  const band = region && region.band;
+  if (band && band.upper && Array.isArray(band.upper.polygon) && !unbounded) pts.push(...band.upper.polygon);
   state.view = makeView(pts, unbounded, diameter);
   const v = state.view;
 
@@ -452,6 +461,7 @@ function draw() {
     el("path", { id: "analytic-path", d: pathD(ana.polygon, true), fill: "none", stroke: "#d62728", "stroke-width": 1.2,
       "stroke-dasharray": "5 3", "pointer-events": "none" }, svg);
   }
+  drawBand(svg, band);
 
   // contacts and projected normals
   const cg = el("g", { id: "contacts" }, svg);
@@ -476,9 +486,11 @@ function draw() {
   } else if (unbounded) {
     el("text", { x: W / 2, y: 20, "text-anchor": "middle", fill: "#555" }, svg).textContent = "unbounded: drawn clipped to the view";
   }
+  el("g", { id: "rays-layer" }, svg);
   el("g", { id: "com-layer" }, svg);
   renderLegend(typesSeen, block, ana);
   drawCom();
+  drawRays();
 }
 
 function drawCom() {
@@ -514,6 +526,12 @@ function renderLegend(typesSeen, block, ana) {
   if (state.region && state.region.stance) legendItem(ul, "support polygon", "border-top-color:#000", "dashed");
   for (const t of TYPE_ORDER) if (typesSeen.has(t)) legendItem(ul, TYPE_LABELS[t], `border-top-color:${TYPE_COLOURS[t]}`, "", t);
   if (ana && Array.isArray(ana.polygon)) legendItem(ul, "analytic boundary", "border-top-color:#d62728", "dashed");
+  const band = state.region && state.region.band;
+  if (band) {
+    const [lo, hi] = band.mu_scale;
+    legendItem(ul, `R\u0303 for \u03bc \u00d7 ${fmt(lo, 4)} (\u03bc \u2212 \u03c3)`, `border-top-color:${BAND_COLOUR}`, "dashed", "band-lower");
+    legendItem(ul, `R\u0303 for \u03bc \u00d7 ${fmt(hi, 4)} (\u03bc + \u03c3)`, `border-top-color:${BAND_COLOUR}`, "", "band-upper");
+  }
   if (state.stance && state.stance.contacts && state.stance.contacts.length) legendItem(ul, "projected friction cone (dotted circle: whole plane)", "background:rgba(148,103,189,.25)", "fill");
 }
 
@@ -637,10 +655,111 @@ function init() {
     if (!state.view || !state.region) return;
     const rect = ev.currentTarget.getBoundingClientRect();
     const px = (ev.clientX - rect.left) * (W / rect.width), py = (ev.clientY - rect.top) * (H / rect.height);
-    queryEquilibrium(state.view.wx(px), state.view.wy(py));
+    const x = state.view.wx(px), y = state.view.wy(py);
+    if ($("mode").value === "rays") queryRays([x, y]); else queryEquilibrium(x, y);
   });
+  $("band-enable").addEventListener("change", () => schedule(0));
+  $("band-sigma").addEventListener("change", () => { if ($("band-enable").checked) schedule(0); });
+  $("mode").addEventListener("change", () => {
+    const rays = $("mode").value === "rays";
+    document.body.dataset.mode = rays ? "rays" : "equilibrium";
+    if (rays) queryRays(state.rayOrigin); else { state.rays = null; renderRays(); drawRays(); }
+  });
+  $("ray-step").addEventListener("change", () => { if ($("mode").value === "rays") queryRays(state.rayOrigin); });
   sel.value = "paper";
   loadExample("paper");
+}
+
+// ------------------------------------------------------------------ the mu band and rays (section V, Fig. 3(c))
+function bandOption() {
+  if (!$("band-enable").checked) return {};
+  return { mu_band: Number($("band-sigma").value) };
+}
+
+// The boundaries for mu (1 - sigma) dashed and mu (1 + sigma) solid, as in Fig. 3(c) of the paper.
+function drawBand(svg, band) {
+  if (!band) return;
+  for (const [name, dash] of [["lower", "6 4"], ["upper", null]]) {
+    const poly = band[name] && band[name].polygon;
+    if (!Array.isArray(poly) || poly.length < 2) continue;
+    el("path", { id: `band-${name}`, d: pathD(poly, poly.length > 2), fill: "none", stroke: BAND_COLOUR, "stroke-width": 1.5,
+      "stroke-dasharray": dash, "pointer-events": "none", "data-mu-scale": band.mu_scale[name === "lower" ? 0 : 1] }, svg);
+  }
+}
+
+async function queryRays(origin) {
+  const seq = ++state.raySeq;
+  state.rayOrigin = origin;
+  const out = $("rays-result");
+  out.dataset.state = "pending";
+  out.textContent = "computing rays\u2026";
+  const st = state.stance || {};
+  const body = Object.assign({ stance: { contacts: st.contacts, mu: st.mu, weight: st.weight } }, bandOption(),
+    { step: Number($("ray-step").value) }, origin ? { origin } : {});
+  if (body.stance.mu === undefined) delete body.stance.mu;
+  if (body.stance.weight === undefined) delete body.stance.weight;
+  const res = await postJSON("/v1/rays", body);
+  if (seq !== state.raySeq) return;
+  if (!res.ok) {
+    state.rays = null;
+    showProblem(res.status, res.data);
+    out.textContent = "ray query failed";
+    out.dataset.state = "error";
+  } else {
+    state.rays = res.data;
+    const d = res.data, [ox, oy] = d.origin;
+    out.textContent = d.origin_holds
+      ? `${d.rays.length} rays from (${fmt(ox, 4)}, ${fmt(oy, 4)}) m, one conic solve each (${d.solves} solves)`
+      : `the origin (${fmt(ox, 4)}, ${fmt(oy, 4)}) m does not balance: no rays`;
+    out.dataset.state = "ready";
+    out.dataset.holds = String(d.origin_holds);
+  }
+  renderRays();
+  drawRays();
+}
+
+// Each ray from the origin to its critical point, marked by boundary type (dotted to the edge if unbounded).
+function drawRays() {
+  const layer = $("rays-layer");
+  if (!layer) return;
+  layer.textContent = "";
+  const d = state.rays;
+  if (!d || !state.view) return;
+  const v = state.view, [ox, oy] = d.origin;
+  const far = 4 * Math.max(v.x1 - v.x0, v.y1 - v.y0);
+  d.rays.forEach((r, i) => {
+    const end = r.point || [ox + far * r.direction[0], oy + far * r.direction[1]];
+    el("line", { x1: v.sx(ox), y1: v.sy(oy), x2: v.sx(end[0]), y2: v.sy(end[1]), stroke: "#999", "stroke-width": 0.8,
+      "stroke-dasharray": r.point ? null : "2 3", class: "ray", "data-index": i, "pointer-events": "none" }, layer);
+    if (!r.point) return;
+    const t = String(r.type), x = v.sx(end[0]), y = v.sy(end[1]), s = 4;
+    const mark = el("path", { d: `M${x - s},${y - s}L${x + s},${y + s}M${x - s},${y + s}L${x + s},${y - s}`,
+      stroke: TYPE_COLOURS[t] || TYPE_COLOURS.null, "stroke-width": 2.2, class: "critical", "data-type": t,
+      "data-angle": r.angle, "data-distance": r.distance, "data-x": end[0], "data-y": end[1] }, layer);
+    const states = (r.contact_states || []).map((c, j) => `x${j + 1} ${c}`).join(", ");
+    el("title", {}, mark).textContent = `${fmt(r.angle, 6)}\u00b0: ${fmt(r.distance, 5)} m, type ${r.type === null ? "\u2013" : r.type} (${states})`;
+  });
+  el("path", { id: "ray-origin", d: `M${v.sx(ox) - 6},${v.sy(oy)}h12M${v.sx(ox)},${v.sy(oy) - 6}v12`, stroke: "#000",
+    "stroke-width": 1.5, "data-holds": String(d.origin_holds), "pointer-events": "none" }, layer);
+}
+
+function renderRays() {
+  const table = $("rays-table"), tbody = table.querySelector("tbody");
+  tbody.textContent = "";
+  const d = state.rays;
+  table.hidden = !d || !d.rays.length;
+  if (!d) return;
+  const band = !!d.band;
+  table.querySelectorAll(".band-col").forEach((th) => { th.hidden = !band; });
+  const m = (x) => (typeof x === "number" ? x.toFixed(6) : "\u2013");
+  for (const r of d.rays) {
+    const tr = document.createElement("tr");
+    tr.dataset.type = String(r.type);
+    const cells = [fmt(r.angle, 6), r.status === "bounded" ? m(r.distance) : "unbounded", r.type === null ? "\u2013" : String(r.type)];
+    if (band) cells.push(m(r.distance_lower), m(r.distance_upper));
+    for (const c of cells) { const td = document.createElement("td"); td.textContent = c; tr.appendChild(td); }
+    tbody.appendChild(tr);
+  }
 }
 
 // For tests and the console: world <-> page coordinates of the drawing.
