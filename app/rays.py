@@ -85,7 +85,7 @@ def rays_table(out: Mapping[str, Any]) -> Any:
     if band is not None:
         lo, hi = band["mu_scale"]
         title += f", mu band x {lo:g} .. x {hi:g}"
-    caption = "states per contact: L lifted, S sliding, T sticking; type -: a corner (one force) or no critical point"
+    caption = "states: L lifted, S sliding, T sticking; type -: a corner (one force) or unbounded"
     table = Table(title=title, caption=caption)
     table.add_column("angle (deg)", justify="right")
     table.add_column("distance (m)", justify="right")
