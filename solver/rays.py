@@ -365,16 +365,15 @@ def _holds(stance: Stance, origin: FloatArray) -> tuple[bool, int]:
 
 
 def _rays(stance: Stance, origin: FloatArray, angles: list[float]) -> tuple[list[Ray] | None, int]:
-    """The rays of one stance, or ``None`` if the origin does not hold; and the solves used."""
+    """The rays of one stance (``None`` if the origin does not hold), and the solves used."""
     holds, solves = _holds(stance, origin)
     if not holds:
         return None, solves
     solver = RaySolver(stance)
     try:
-        rays = [solver.query(a, origin) for a in angles]
+        return [solver.query(a, origin) for a in angles], solves + solver.solves
     except _OriginFails:
         return None, solves + solver.solves
-    return rays, solves + solver.solves
 
 
 def ray_queries(
@@ -433,26 +432,14 @@ def ray_queries(
     if rays is None:
         result.note = "the origin does not balance at this friction: no ray from it has a critical point to report"
     if sigma is not None:
-        holds: list[bool] = []
-        for name, factor in (("lower", 1.0 - sigma), ("upper", 1.0 + sigma)):
-            scaled = scaled_stance(stance, factor)
-            if rays is None:
-                ok, n = _holds(scaled, o)
-                holds.append(ok)
-                solves += n
-                continue
-            band_rays, n = _rays(scaled, o, todo)
-            solves += n
-            holds.append(band_rays is not None)
-            if band_rays is not None:
-                for i, r in enumerate(band_rays):
-                    rays[i] = _with(rays[i], name, r)
-        result.rays = rays or []
-        result.band_holds = (holds[0], holds[1])
+        # Without distances at the nominal friction there are none to compare: only whether it holds.
+        lower, n_lo = _rays(scaled_stance(stance, 1.0 - sigma), o, todo if rays else [])
+        upper, n_up = _rays(scaled_stance(stance, 1.0 + sigma), o, todo if rays else [])
+        solves += n_lo + n_up
+        result.band_holds = (lower is not None, upper is not None)
+        result.rays = [
+            replace(r, lower=lower[i] if lower else None, upper=upper[i] if upper else None) for i, r in enumerate(result.rays)
+        ]
     result.solves = solves
     result.seconds = time.perf_counter() - t0
     return result
-
-
-def _with(ray: Ray, name: str, other: Ray) -> Ray:
-    return replace(ray, lower=other) if name == "lower" else replace(ray, upper=other)
