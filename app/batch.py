@@ -22,6 +22,7 @@ exactly once.
 from __future__ import annotations
 
 import importlib
+import io
 import json
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -139,25 +140,40 @@ def _failed(record: bytes) -> bool:
 
 @dataclass(frozen=True)
 class Source:
-    """JSONL input: a file (read twice: once for the ids, once for the work) or bytes already read."""
+    """JSONL input: a regular file (read twice: once for the ids, once for the work) or bytes already read."""
 
     path: Path | None = None
     data: bytes | None = None
 
-    def lines(self) -> Iterator[tuple[int, bytes]]:
-        """``(line number, line)`` of each non-blank line, the line without its end of line."""
-        if self.path is not None:
-            with self.path.open("rb") as f:
-                yield from self._split(f)
-        else:
-            yield from self._split((self.data or b"").splitlines(keepends=True))
+    @classmethod
+    def of(cls, name: str) -> Source:
+        """``-`` for stdin; a pipe or other non-regular file is read into memory, since it can be read only once.
 
-    @staticmethod
-    def _split(raws: Any) -> Iterator[tuple[int, bytes]]:
-        for n, raw in enumerate(raws, 1):
-            line = raw.rstrip(b"\r\n")
-            if line.strip():
-                yield n, line
+        Raises
+        ------
+        OSError
+            The file cannot be read.
+        """
+        import sys
+
+        if name == "-":
+            return cls(data=sys.stdin.buffer.read())
+        path = Path(name)
+        return cls(path=path) if path.is_file() else cls(data=path.read_bytes())
+
+    def lines(self) -> Iterator[tuple[int, bytes]]:
+        r"""``(line number, line)`` of each non-blank line, without its end of line (lines end at ``\n`` only).
+
+        Examples
+        --------
+        >>> list(Source(data=b'{"a": 1}\r\n\n  \n[2]').lines())
+        [(1, b'{"a": 1}'), (4, b'[2]')]
+        """
+        with self.path.open("rb") if self.path is not None else io.BytesIO(self.data or b"") as f:
+            for n, raw in enumerate(f, 1):
+                line = raw.rstrip(b"\r\n")
+                if line.strip():
+                    yield n, line
 
 
 def scan_output(path: Path) -> tuple[set[LineId], int, bool]:
@@ -256,12 +272,18 @@ def _lost(chunk: _Chunk, exc: BaseException) -> list[bytes]:
 
 def _chunks(p: Plan, size: int) -> Iterator[_Chunk]:
     items: list[tuple[LineId, bytes]] = []
+    seen = 0
     for k, (_, raw) in enumerate(p.source.lines()):
+        if k >= len(p.ids):
+            break
+        seen += 1
         if p.todo[k]:
             items.append((p.ids[k], raw))
             if len(items) == size:
                 yield _Chunk(items)
                 items = []
+    if seen != len(p.ids):  # never a missing line: a second read that differs from the first is an error
+        raise BatchError(f"the input changed while the batch ran ({len(p.ids)} lines, then {seen}); rerun to resume")
     if items:
         yield _Chunk(items)
 

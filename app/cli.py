@@ -193,9 +193,8 @@ def batch(
 
     from app.batch import BatchError, Source, open_backend, plan, run
 
-    src = Source(data=sys.stdin.buffer.read()) if source == "-" else Source(path=Path(source))
     try:
-        todo = plan(src, output)
+        todo = plan(Source.of(source), output)
         sink = sys.stdout.buffer if output is None else output.open("ab")
     except OSError as exc:
         _fail(f"cannot use {exc.filename or source}: {exc.strerror or exc}")

@@ -59,13 +59,15 @@ class Inline(Executor):
         return fut
 
 
-def _ignore_sigint() -> None:  # Ctrl-C reaches the whole process group: only the driver should act on it
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _probe() -> None:
-    for module in ("app.batch", "app.cli", "app.problems", "solver.region"):
+    """Import what a chunk needs, so that a worker fails here (or pays its imports here), not mid-batch."""
+    for module in ("app.batch", "app.cli", "app.problems", "app.service", "solver.region"):
         importlib.import_module(module)
+
+
+def _pool_worker() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the driver acts on it
+    _probe()
 
 
 @contextmanager
@@ -105,9 +107,11 @@ def open_backend(jobs: int = 1, dask: str | None = None) -> Iterator[Backend]:
         if pools:
             pools[-1].shutdown(wait=False)
         # spawn, not fork: the driver has threads (the progress bar's, Dask's) that a fork would copy mid-state
-        pools.append(ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
-                                         initializer=_ignore_sigint))
-        return pools[-1]
+        pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"), initializer=_pool_worker)
+        pools.append(pool)
+        for fut in [pool.submit(_probe) for _ in range(jobs)]:  # all processes up and imported before the first chunk
+            fut.result()
+        return pool
 
     try:
         yield Backend(new_pool(), lambda: jobs, new_pool, f"process pool ({jobs} jobs)")
@@ -137,7 +141,7 @@ def _dask_client(jobs: int, address: str) -> Iterator[Any]:
     try:
         try:  # a worker without this package would fail every chunk: find out before the first one
             client.wait_for_workers(1, timeout=60)
-            client.submit(_probe, pure=False).result(timeout=60)
+            client.run(_probe)
         except Exception as exc:
             raise BatchError(f"the Dask workers at {address} cannot run this package's tasks "
                              f"({type(exc).__name__}: {exc}); install stance-region on every worker") from exc

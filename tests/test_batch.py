@@ -221,6 +221,12 @@ def test_unusable_ids_or_output_exit_2_before_any_work(tmp_path, lines, existing
     assert b"Traceback" not in p.stderr
 
 
+def test_a_pipe_is_read_once_and_every_line_answered():
+    p = cli("/dev/stdin", stdin=b'not json\n\n{"id": "x"}\n{"contacts": "no"}\n')  # a pipe cannot be read twice
+    assert p.returncode == 1, p.stderr.decode()
+    assert [(r["id"], r["status"]) for r in map(json.loads, p.stdout.splitlines())] == [(1, 400), ("x", 422), (4, 422)]
+
+
 class Flaky(Executor):
     """Fails the first ``fails`` submissions of chunks holding ``poison`` with ``exc``, runs the rest inline."""
 
