@@ -216,7 +216,9 @@ class RegionService:
         self._lock = threading.Lock()
         self.in_flight = 0
         self.units_in_flight = 0
-        self.recent_seconds = FIRST_ESTIMATE
+        self.recent_seconds = FIRST_ESTIMATE  # wall time of one region's computation (exponential average)
+        self.unit_interval = FIRST_ESTIMATE / settings.threads  # time between two regions done, while busy
+        self._mark: float | None = None  # when the process became busy, then the last completion
         self._limiter: anyio.CapacityLimiter | None = None
         self._holders: OrderedDict[Any, tuple[threading.Lock, SupportSolver]] = OrderedDict()
         self.ready = False
@@ -248,17 +250,26 @@ class RegionService:
     def _admit(self, deadline: float, units: int) -> str | None:
         """Take a slot, or say why not: ``"saturated"`` (hard bound) or ``"overloaded"`` (would miss its deadline).
 
-        ``units`` is the request's work in regions (a batch's length). A request that would
-        start at once (fewer requests than threads in flight) is never shed, so the recent
-        compute time always gets new measurements.
+        ``units`` is the request's work in regions (a batch's length). Its finishing time is
+        estimated twice, and the larger counts: from the recent compute time (the work ahead
+        shared by the threads), and from the recent interval between two completions while
+        busy, which also holds everything else the process does (the event loop's parsing
+        and answers, other processes on the machine). A request that would start at once
+        (fewer requests than threads in flight) is never shed, so the estimates always get
+        new measurements.
         """
         s = self.settings
         with self._lock:
             if self.in_flight >= s.max_in_flight:
                 return "saturated"
-            wait = self.units_in_flight / s.threads * self.recent_seconds
-            if self.in_flight >= s.threads and wait + units * self.recent_seconds > deadline:
+            ahead = self.units_in_flight
+            finish = max(
+                (ahead / s.threads + units) * self.recent_seconds, (ahead + units) * self.unit_interval
+            )
+            if self.in_flight >= s.threads and finish > deadline:
                 return "overloaded"
+            if self.in_flight == 0:
+                self._mark = time.monotonic()
             self.in_flight += 1
             self.units_in_flight += units
         self.inflight_gauge.inc()
@@ -271,18 +282,24 @@ class RegionService:
             self.units_in_flight -= units
             if seconds is not None:
                 self.recent_seconds += EWMA_WEIGHT * (seconds / units - self.recent_seconds)
+                now = time.monotonic()
+                if self._mark is not None:
+                    self.unit_interval += EWMA_WEIGHT * ((now - self._mark) / units - self.unit_interval)
+                self._mark = now
+            if self.in_flight == 0:
+                self._mark = None
         self.inflight_gauge.dec()
 
     def _refuse(self, reason: str, deadline: float) -> ProblemError:
         s = self.settings
         self.rejected.labels(reason).inc()
         with self._lock:
-            ahead, recent = self.in_flight, self.recent_seconds
+            ahead, recent = self.in_flight, max(self.recent_seconds / s.threads, self.unit_interval)
         if reason == "saturated":
             detail = f"{s.max_in_flight} computations are already running or queued in this process; retry later"
         else:
             detail = (
-                f"{ahead} computations are queued ahead of this one at about {recent * 1e3:.0f} ms each: it would not "
+                f"{ahead} computations are ahead of this one, one done every {recent * 1e3:.0f} ms: it would not "
                 f"finish within its deadline of {deadline:g} s; retry later"
             )
         return ProblemError(503, detail, headers={"Retry-After": str(s.retry_after_seconds)})

@@ -64,8 +64,7 @@ class Server:
 def servers() -> Iterator[dict[str, Server]]:
     started = {
         "default": Server({}),
-        "strict": Server({"STANCE_REGION_DEADLINE_SECONDS": "0.001", "STANCE_REGION_MAX_IN_FLIGHT": "1",
-                          "STANCE_REGION_RETRY_AFTER_SECONDS": "3"}),
+        "strict": Server({"STANCE_REGION_DEADLINE_SECONDS": "0.001"}),
     }
     try:
         for s in started.values():
@@ -167,14 +166,12 @@ def test_healthz_answers_while_a_slow_solve_runs(http, paper_stance):
     assert health < result["t"] / 2, (health, result["t"])
 
 
-def test_deadline_504_then_saturated_503(servers, paper_stance):
+def test_deadline_504(servers, paper_stance):
+    """Past its deadline: 504, and the server answers at once (503 under a flood: tests/test_faults.py)."""
     with httpx.Client(base_url=servers["strict"].url, timeout=30) as c:
         slow = {**paper_stance, "tolerance": 1e-9, "method": "socp"}  # ~0.5 s of solves, deadline 1 ms
-        problem(c.post("/v1/regions", json=slow), 504)
-        # the abandoned computation still holds the only in-flight slot
-        r = c.post("/v1/regions", json=paper_stance)
-        problem(r, 503)
-        assert r.headers["retry-after"] == "3"
+        body = problem(c.post("/v1/regions", json=slow), 504)
+        assert "deadline" in body["detail"]
         assert c.get("/healthz").status_code == 200
 
 

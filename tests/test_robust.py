@@ -265,6 +265,9 @@ def test_admission_sheds_only_what_would_miss_the_deadline():
     idle.recent_seconds = 10.0
     assert idle._admit(2.0, 1) is None and idle._admit(2.0, 1) is None
     assert idle._admit(2.0, 1) == "overloaded"
+    slow_loop = _service(threads=2)  # fast computations, but one finishes only every 200 ms (a busy machine)
+    slow_loop.recent_seconds, slow_loop.unit_interval = 0.001, 0.2
+    assert [slow_loop._admit(2.0, 1) for _ in range(11)][-2:] == [None, "overloaded"]  # 10 ahead: 2.2 s
     capped = _service(threads=2, max_in_flight=3)
     capped.recent_seconds = 1e-6
     assert [capped._admit(2.0, 1) for _ in range(4)] == [None, None, None, "saturated"]
