@@ -43,7 +43,11 @@ the stance model, gravity and pyramids are ours):
 
 Timing: both sides start from the request's JSON dict (pypoman's side builds its matrices with
 numpy from it; ours parses it with ``Stance.from_dict`` inside ``compute_region``); ours is timed
-without and with ``to_dict()`` (the JSON the service returns).
+without and with ``to_dict()`` (the JSON the service returns). Each call is timed twice, by the
+wall clock and by this process's CPU time (``time.process_time``; both sides are single-threaded):
+on a shared, overloaded machine preemption makes wall-clock medians of millisecond calls swing by
+2-3x, while CPU time measures the work itself, so the verdict uses the CPU-time ratio and the
+wall-clock one is printed beside it.
 """
 
 from __future__ import annotations
@@ -161,17 +165,20 @@ def pypoman_region(data: dict[str, Any], edges: int, outer: bool) -> np.ndarray:
 # --- the run -----------------------------------------------------------------------------------
 
 
-def interleaved_medians(fns: dict[str, Callable[[], object]], repeat: int) -> dict[str, float]:
-    """Median ms of each function, timed in rounds that call every function once (after a warm-up)."""
-    times: dict[str, list[float]] = {name: [] for name in fns}
+def interleaved_medians(fns: dict[str, Callable[[], object]], repeat: int) -> tuple[dict[str, float], dict[str, float]]:
+    """Median wall and CPU ms of each function, timed in rounds that call every function once (after a warm-up)."""
+    wall: dict[str, list[float]] = {name: [] for name in fns}
+    cpu: dict[str, list[float]] = {name: [] for name in fns}
     for fn in fns.values():
         fn()
     for _ in range(repeat):
         for name, fn in fns.items():
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             fn()
-            times[name].append(time.perf_counter() - t)
-    return {name: 1e3 * statistics.median(ts) for name, ts in times.items()}
+            cpu[name].append(time.process_time() - c)
+            wall[name].append(time.perf_counter() - t)
+    return ({name: 1e3 * statistics.median(ts) for name, ts in wall.items()},
+            {name: 1e3 * statistics.median(ts) for name, ts in cpu.items()})
 
 
 def run_case(name: str, data: dict[str, Any], repeat: int) -> list[float]:
@@ -189,18 +196,21 @@ def run_case(name: str, data: dict[str, Any], repeat: int) -> list[float]:
         fns[label] = lambda m=m, outer=outer: pypoman_region(data, m, outer)
         fns["ours@" + label] = lambda tol=errors[label]: compute_region(data, tolerance=tol, method="socp")
         fns["ours+json@" + label] = lambda tol=errors[label]: compute_region(data, tolerance=tol, method="socp").to_dict()
-    med = interleaved_medians(fns, repeat)
-    print(f"{'peer':20s} {'vertices':>8s} {'error mm':>9s} {'peer ms':>8s} | {'ours solves':>11s} {'bound mm':>9s} "
-          f"{'error mm':>9s} {'ours ms':>8s} {'+JSON ms':>9s} {'peer/ours':>9s}")
+    wall, cpu = interleaved_medians(fns, repeat)
+    print("times: median CPU ms (median wall ms)")
+    print(f"{'peer':18s} {'vertices':>8s} {'error mm':>8s} {'peer ms':>14s} | {'solves':>6s} {'bound mm':>8s} "
+          f"{'error mm':>8s} {'ours ms':>14s} {'+JSON ms':>14s} | {'peer/ours':>14s}")
     ratios = []
     for label, (m, outer) in peers.items():
         mine = compute_region(data, tolerance=ours_tol[label], method="socp")
-        ratio = med[label] / med["ours@" + label]
+        ours, js = "ours@" + label, "ours+json@" + label
+        ratio, ratio_wall = cpu[label] / cpu[ours], wall[label] / wall[ours]
         if m == 16:
             ratios.append(ratio)
-        print(f"{label:20s} {len(pypoman_region(data, m, outer)):8d} {1e3 * errors[label]:9.3f} {med[label]:8.3f} | "
-              f"{mine.socp.solves:11d} {1e3 * mine.socp.hausdorff_bound:9.4f} {1e3 * hausdorff(mine.polygon, ref):9.4f} "
-              f"{med['ours@' + label]:8.3f} {med['ours+json@' + label]:9.3f} {ratio:9.2f}")
+        print(f"{label:18s} {len(pypoman_region(data, m, outer)):8d} {1e3 * errors[label]:8.3f} "
+              f"{cpu[label]:6.3f} ({wall[label]:6.3f}) | {mine.socp.solves:6d} {1e3 * mine.socp.hausdorff_bound:8.4f} "
+              f"{1e3 * hausdorff(mine.polygon, ref):8.4f} {cpu[ours]:6.3f} ({wall[ours]:6.3f}) "
+              f"{cpu[js]:6.3f} ({wall[js]:6.3f}) | {ratio:6.2f} ({ratio_wall:5.2f})")
     return ratios
 
 
@@ -229,8 +239,8 @@ def main() -> int:
     for name, file in (("paper stance (3 contacts)", "paper_stance.json"), ("uneven6 (6 contacts)", "uneven6.json")):
         ratios += run_case(name, json.loads((ROOT / "examples" / file).read_text()), args.repeat)
     verdict = "meets" if min(ratios) >= 2 else "misses"
-    print(f"\npypoman-16 time / ours at pypoman-16's accuracy: {', '.join(f'{r:.2f}x' for r in ratios)} "
-          f"(inner, outer per stance) -> {verdict} the >= 2x target")
+    print(f"\npypoman-16 CPU time / ours at pypoman-16's accuracy: {', '.join(f'{r:.2f}x' for r in ratios)} "
+          f"(inner, outer; paper, uneven6) -> {verdict} the >= 2x target")
     return 0
 
 
