@@ -204,6 +204,56 @@ def test_in_place_updates_match_a_fresh_solver_per_ray(stance: Stance) -> None:
     assert shared.solves >= 5
 
 
+class _FakeSolver:
+    """Stands in for clarabel.DefaultSolver: replays statuses, records the updates it gets."""
+
+    def __init__(self, statuses: list[str], x: list[float]) -> None:
+        self.statuses, self.x, self.updates = list(statuses), x, 0
+
+    def update(self, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        self.updates += 1
+
+    def solve(self):  # type: ignore[no-untyped-def]
+        from types import SimpleNamespace
+
+        return SimpleNamespace(status=self.statuses.pop(0), x=self.x, iterations=1)
+
+
+@pytest.mark.parametrize(
+    ("first", "second", "outcome"),
+    [
+        (["Solved"], [], "bounded"),
+        (["DualInfeasible"], [], "unbounded"),
+        (["AlmostSolved"], ["Solved"], "bounded"),  # inaccurate: one retry with the stricter solver
+        (["MaxIterations"], ["NumericalError"], "failure"),  # still inaccurate after the retry: never a solution
+        (["InsufficientProgress"], ["DualInfeasible"], "unbounded"),
+        (["PrimalInfeasible"], [], "origin"),
+        (["Unsolved"], [], "failure"),
+    ],
+)
+def test_ray_status_mapping_without_solving(stance: Stance, first: list[str], second: list[str], outcome: str) -> None:
+    from solver.errors import SolverFailure
+    from solver.rays import _OriginFails
+
+    x = [0.0] * (3 * stance.k) + [0.1, 0.0]  # the normalised COM of a fake optimum
+    rs = RaySolver(stance)
+    rs._solvers = {False: _FakeSolver(first, x), True: _FakeSolver(second, x)}
+    origin = stance.centroid[:2]
+    if outcome == "failure":
+        with pytest.raises(SolverFailure):
+            rs.query(0.0, origin)
+    elif outcome == "origin":
+        with pytest.raises(_OriginFails):
+            rs.query(0.0, origin)
+    else:
+        r = rs.query(0.0, origin)
+        assert r.status == outcome
+        if outcome == "bounded":
+            assert r.distance == pytest.approx(0.1 * stance.scale)
+    assert rs.solves == len(first) + len(second)
+    assert rs._solvers[False].updates == rs._solvers[True].updates == 1  # both solvers follow the angle
+
+
 def test_paper_experiment_example_file(stance: Stance) -> None:
     from tests.stances import ROOT
 
@@ -379,6 +429,8 @@ def test_committed_spec_declares_rays_and_band() -> None:
     assert angles["maxItems"] == MAX_RAYS
     assert "mu_band" in schemas["StanceRequest"]["properties"] and "band" in schemas["RegionResponse"]["properties"]
     assert "mu_band" not in schemas["EquilibriumRequest"]["properties"]
+    example = op["requestBody"]["content"]["application/json"]["examples"]["paper"]["value"]
+    assert example == json.loads((ROOT / "examples" / "paper_experiment.json").read_text())
 
 
 # ---------------------------------------------------------------------- CLI
