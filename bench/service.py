@@ -24,6 +24,13 @@ the request dict, on the same mu distribution, without ``to_dict`` (the stricter
 ratio; with ``to_dict`` is printed too), and ``SupportSolver.hold`` on one reused solver at
 random COM positions (what the service does per equilibrium request).
 
+CPU columns (Linux ``/proc``): the server's CPU time per request (uvicorn's parent and worker
+processes, user + system, over the measured slices) and the in-process CPU time per call
+(``time.process_time``). Throughput on this shared machine moves with other processes' load;
+CPU time per request moves much less, so it is the figure to read for where a request's cost
+goes (server CPU per request minus the in-process CPU of the same library work is the service's
+own cost: framework, validation, threads, JSON).
+
 The machine is shared, so load changes during a run. Every measurement is therefore cut into
 ``--rounds`` slices, run round-robin (one slice of every in-process rate and every scenario per
 round, after one 1 s warm-up per scenario), and the slices are summed: each ratio compares
@@ -124,6 +131,27 @@ def drive(port: int, scenario: str, seconds: float, clients: int, max_requests: 
     return lat, sum(r[1] for r in results), max(r[2] for r in results)
 
 
+def tree_cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` and its children (``/proc``; NaN elsewhere)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    try:
+        entries = os.listdir("/proc")
+    except OSError:
+        return float("nan")
+    total = 0
+    for e in entries:
+        if not e.isdigit():
+            continue
+        try:
+            with open(f"/proc/{e}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()  # after the command name, which may hold spaces
+        except OSError:
+            continue  # the process ended meanwhile
+        if int(e) == pid or int(fields[1]) == pid:
+            total += int(fields[11]) + int(fields[12])  # utime, stime
+    return total / tick
+
+
 def in_process_work() -> dict[str, Callable[[int], object]]:
     """The library work behind each scenario, as ``fn(index)`` (imports here: the server has its own)."""
     from solver import Stance, compute_region
@@ -140,12 +168,12 @@ def in_process_work() -> dict[str, Callable[[int], object]]:
     }
 
 
-def run_for(fn: Callable[[int], object], seconds: float, first: int) -> tuple[int, float]:
-    n, t0 = 0, time.perf_counter()
+def run_for(fn: Callable[[int], object], seconds: float, first: int) -> tuple[int, float, float]:
+    n, t0, c0 = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < seconds:
         fn(first + n)
         n += 1
-    return n, time.perf_counter() - t0
+    return n, time.perf_counter() - t0, time.process_time() - c0
 
 
 def wait_ready(port: int) -> bool:
@@ -196,36 +224,44 @@ def main() -> int:
             fn(0)  # warm-up
         for k, scenario in enumerate(SCENARIOS):
             drive(port, scenario, 1.0, args.clients, args.max_requests, base=(10 + k) * args.clients * SLICE_INDEX)
-        inproc = {name: [0, 0.0] for name in work}
-        http_res: dict[str, dict[str, list[float]]] = {s: {"lat": [], "errors": [], "time": []} for s in SCENARIOS}
+        inproc = {name: [0, 0.0, 0.0] for name in work}
+        http_res: dict[str, dict[str, list[float]]] = {
+            s: {"lat": [], "errors": [], "time": [], "cpu": []} for s in SCENARIOS
+        }
         for rnd in range(args.rounds):
             for name, fn in work.items():
-                n, t = run_for(fn, inproc_s, first=(rnd + 1) * SLICE_INDEX + inproc[name][0])
+                n, t, c = run_for(fn, inproc_s, first=(rnd + 1) * SLICE_INDEX + int(inproc[name][0]))
                 inproc[name][0] += n
                 inproc[name][1] += t
+                inproc[name][2] += c
             for scenario in SCENARIOS:
                 base = (100 + rnd) * args.clients * SLICE_INDEX  # distinct mu in every slice: misses stay misses
+                c0 = tree_cpu_seconds(server.pid)
                 lat, errors, t = drive(port, scenario, slice_s, args.clients, args.max_requests, base)
+                http_res[scenario]["cpu"].append(tree_cpu_seconds(server.pid) - c0)
                 http_res[scenario]["lat"] += lat
                 http_res[scenario]["errors"].append(errors)
                 http_res[scenario]["time"].append(t)
-        ip_rate = {name: n / t for name, (n, t) in inproc.items()}
+        ip_rate = {name: n / t for name, (n, t, _) in inproc.items()}
+        ip_cpu = {name: 1e3 * c / n for name, (n, _, c) in inproc.items()}
         rate = {s: len(r["lat"]) / sum(r["time"]) for s, r in http_res.items()}
         print(f"in-process, one core ({min(3.0, args.seconds):g} s each, same rounds):")
-        print(f"  compute_region, method both           {ip_rate['regions-miss']:9.1f} regions/s")
-        print(f"  compute_region, method socp           {ip_rate['regions-miss-socp']:9.1f} regions/s")
-        print(f"  compute_region, method socp + to_dict {ip_rate['socp+to_dict']:9.1f} regions/s")
-        print(f"  SupportSolver.hold (reused solver)    {ip_rate['equilibrium']:9.1f} solves/s")
+        for name, label, unit in (("regions-miss", "compute_region, method both", "regions/s"),
+                                  ("regions-miss-socp", "compute_region, method socp", "regions/s"),
+                                  ("socp+to_dict", "compute_region, method socp + to_dict", "regions/s"),
+                                  ("equilibrium", "SupportSolver.hold (reused solver)", "solves/s ")):
+            print(f"  {label:37s} {ip_rate[name]:9.1f} {unit}  CPU {ip_cpu[name]:7.3f} ms each")
         print(f"{'HTTP scenario':26s} {'req/s':>8s} {'p50 ms':>7s} {'p99 ms':>7s} {'errors':>15s} "
-              f"{'in-process/s':>12s} {'x in-proc':>9s} {'x healthz':>9s}")
+              f"{'CPU ms/req':>10s} {'in-process/s':>12s} {'x in-proc':>9s} {'x healthz':>9s}")
         health = rate["healthz"]
         for scenario, r in http_res.items():
             lat = np.asarray(r["lat"])
             ip = ip_rate.get(scenario)
             ip_txt = f"{ip:12.1f} {rate[scenario] / ip:9.2f}" if ip else f"{'-':>12s} {'-':>9s}"
+            cpu = 1e3 * sum(r["cpu"]) / len(lat)
             print(f"{NAMES[scenario]:26s} {rate[scenario]:8.1f} {1e3 * np.percentile(lat, 50):7.2f} "
-                  f"{1e3 * np.percentile(lat, 99):7.2f} {int(sum(r['errors'])):>6d} of {len(lat):<6d} {ip_txt} "
-                  f"{rate[scenario] / health:9.2f}")
+                  f"{1e3 * np.percentile(lat, 99):7.2f} {int(sum(r['errors'])):>6d} of {len(lat):<6d} "
+                  f"{cpu:10.3f} {ip_txt} {rate[scenario] / health:9.2f}")
         socp_ratio = rate["regions-miss-socp"] / ip_rate["regions-miss-socp"]
         eq_ratio = rate["equilibrium"] / health
         print(f"target: computed socp regions over HTTP ({args.workers} workers) / in-process socp on one core = "
