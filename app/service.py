@@ -235,6 +235,12 @@ class RegionService:
         self.cancelled = Counter(
             "stance_region_cancelled", "Computations stopped by their cancel flag after a 504.", registry=registry
         )
+        self.cache_gauge = Gauge(
+            "stance_region_cache_bytes", "Bytes held by the region caches.", registry=registry, multiprocess_mode="livesum"
+        )
+        self.cache_entries = Gauge(
+            "stance_region_cache_entries", "Regions in the caches.", registry=registry, multiprocess_mode="livesum"
+        )
         self.inflight_gauge = Gauge(
             "stance_region_in_flight", "Computations running or queued.", registry=registry, multiprocess_mode="livesum"
         )
@@ -399,8 +405,13 @@ class RegionService:
             self.solves.inc(region.socp.solves)
         self.regions.inc()
         entry = RegionEntry.of(d)
-        self.cache.put(key, entry)
+        self._keep(key, entry)
         return entry
+
+    def _keep(self, key: Any, entry: RegionEntry) -> None:
+        self.cache.put(key, entry)
+        self.cache_gauge.set(self.cache.nbytes)
+        self.cache_entries.set(len(self.cache))
 
     @staticmethod
     def _key(stance: Stance, request: Mapping[str, Any], method: str | None, detail: str | None) -> tuple[Any, ...]:
@@ -444,7 +455,7 @@ class RegionService:
             stance = Stance.from_dict(solver_request(request))
             # the request draws contacts, normals and cones
             entry.svg = region_svg(entry.region, solver_request(request))
-            self.cache.put(self._key(stance, request, None, None), entry)  # re-measured with its picture
+            self._keep(self._key(stance, request, None, None), entry)  # re-measured with its picture
         return entry.svg
 
     def equilibrium(self, request: Mapping[str, Any], cancel: threading.Event | None = None) -> dict[str, Any]:

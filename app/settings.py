@@ -62,9 +62,9 @@ class Settings(BaseSettings):
     threads: int = Field(2, ge=1, description="Worker threads per process that run the solver.")
     retry_after_seconds: int = Field(1, ge=0, description="Retry-After sent with 503 (s).")
     # ---- memory
-    cache_size: int = Field(256, ge=0, description="Regions kept per process in the LRU cache (0: no cache).")
+    cache_size: int = Field(128, ge=0, description="Regions kept per process in the LRU cache (0: no cache).")
     cache_bytes: int = Field(
-        32 << 20, ge=0, description="Bytes of region JSON (and pictures) kept per process in the cache, at most."
+        16 << 20, ge=0, description="Bytes of region JSON (and pictures) kept per process in the cache, at most."
     )
     warm: bool = Field(True, description="Compute the paper example once at start-up before /readyz says ready.")
 
