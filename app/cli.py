@@ -51,7 +51,7 @@ def solve_request(data: Any, method: str | None = None, tolerance: float | None 
     if req.get("mu_band") is not None and "band" not in out:  # the friction band (issue 10)
         from solver.band import mu_band
 
-        out["band"] = mu_band(solver_request(req), req["mu_band"], req.get("tolerance")).to_dict()
+        out["band"] = mu_band(solver_request(req), req["mu_band"], req.get("tolerance"), req.get("directions")).to_dict()
     return out
 
 

@@ -400,7 +400,7 @@ class RegionService:
             raise
         d = region_dict(region, key[-1])
         if request.get("mu_band") is not None and "band" not in d:  # TEMPORARY: until compute_region(mu_band=)
-            d["band"] = mu_band(stance, request["mu_band"], request.get("tolerance")).to_dict()
+            d["band"] = mu_band(stance, request["mu_band"], request.get("tolerance"), request.get("directions")).to_dict()
         if region.socp is not None:
             self.solves.inc(region.socp.solves)
         self.regions.inc()

@@ -94,7 +94,9 @@ class MuBand:
         }
 
 
-def mu_band(stance: Stance | Mapping[str, Any], sigma: Any, tolerance: float | None = None) -> MuBand:
+def mu_band(
+    stance: Stance | Mapping[str, Any], sigma: Any, tolerance: float | None = None, directions: int | None = None
+) -> MuBand:
     r"""The regions for :math:`\mu_i (1 - \sigma)` and :math:`\mu_i (1 + \sigma)`.
 
     Parameters
@@ -103,9 +105,9 @@ def mu_band(stance: Stance | Mapping[str, Any], sigma: Any, tolerance: float | N
         The stance (or its request JSON object).
     sigma
         Relative spread of every contact's friction coefficient, ``0 <= sigma < 1``.
-    tolerance
-        Target certified Hausdorff bound (m) of both regions; default as in
-        :func:`~solver.region.compute_region`.
+    tolerance, directions
+        As in :func:`~solver.region.compute_region` (the same options as the nominal region, so
+        that the three regions are computed alike).
 
     Returns
     -------
@@ -126,6 +128,6 @@ def mu_band(stance: Stance | Mapping[str, Any], sigma: Any, tolerance: float | N
     s = validate_sigma(sigma)
     if not isinstance(stance, Stance):
         stance = Stance.from_dict({k: v for k, v in stance.items() if k != "mu_band"})
-    lower = compute_region(scaled_stance(stance, 1.0 - s), tolerance, method="socp")
-    upper = compute_region(scaled_stance(stance, 1.0 + s), tolerance, method="socp")
+    lower = compute_region(scaled_stance(stance, 1.0 - s), tolerance, directions, method="socp")
+    upper = compute_region(scaled_stance(stance, 1.0 + s), tolerance, directions, method="socp")
     return MuBand(s, lower, upper)

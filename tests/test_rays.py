@@ -114,6 +114,16 @@ def test_three_regions_are_nested_within_their_bounds(regions: dict) -> None:
     assert regions["lower"]["area"] < regions["nominal"]["area"] < regions["upper"]["area"]
 
 
+def test_band_takes_the_region_options(client) -> None:  # type: ignore[no-untyped-def]
+    """The band regions are computed like the nominal one: a fixed direction count stays fixed."""
+    band = mu_band(PAPER, SIGMA, directions=8).to_dict()
+    assert band["lower"]["solves"] == band["upper"]["solves"] == 8
+    r = client.post("/v1/regions", json={**PAPER, "method": "socp", "directions": 3, "tolerance": 5e-324, "mu_band": 0.0})
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["socp"]["solves"] == body["band"]["lower"]["solves"] == body["band"]["upper"]["solves"] == 3
+
+
 def test_band_sigma_zero_and_invalid(stance: Stance) -> None:
     zero = mu_band(stance, 0.0).to_dict()
     assert zero["mu_scale"] == [1.0, 1.0] and zero["lower"]["polygon"] == zero["upper"]["polygon"]
