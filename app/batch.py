@@ -24,6 +24,7 @@ from __future__ import annotations
 import importlib
 import io
 import json
+import logging
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, CancelledError, Executor, Future, wait
@@ -87,7 +88,7 @@ def line_id(lineno: int, raw: bytes) -> LineId:
     return lineno
 
 
-def _solve(raw: bytes) -> tuple[bool, dict[str, Any]]:
+def _solve(raw: bytes) -> dict[str, Any]:
     from pydantic import ValidationError
 
     from app.cli import solve_request
@@ -97,23 +98,24 @@ def _solve(raw: bytes) -> tuple[bool, dict[str, Any]]:
     try:
         data = _loads(raw)
     except ValueError as exc:  # UnicodeDecodeError is one too
-        return False, problem(400, f"the line is not valid JSON: {exc}")
+        return problem(400, f"the line is not valid JSON: {exc}")
     if isinstance(data, dict) and "id" in data:
         data = dict(data)
         given = data.pop("id")
         if not _is_id(given):
             detail = f"id must be a non-empty string or a 64-bit integer, got {json.dumps(given)[:80]}"
-            return False, problem(422, f"/id: {detail}", errors=[{"pointer": "/id", "detail": detail}])
+            return problem(422, f"/id: {detail}", errors=[{"pointer": "/id", "detail": detail}])
     try:
-        return True, solve_request(data)
+        return solve_request(data)
     except ValidationError as exc:
-        return False, validation_problem(exc.errors())
+        return validation_problem(exc.errors())
     except StanceError as exc:
-        return False, stance_problem(exc)
+        return stance_problem(exc)
     except SolverFailure as exc:
-        return False, solver_problem(exc)
+        return solver_problem(exc)
     except Exception as exc:  # a bug: the line still gets its record, as the HTTP API answers 500
-        return False, problem(500, f"an internal error occurred ({type(exc).__name__}); this is a bug")
+        logging.getLogger("stance_region").exception("unhandled error in a batch line")
+        return problem(500, f"an internal error occurred ({type(exc).__name__}); this is a bug")
 
 
 def solve_chunk(items: Sequence[tuple[LineId, bytes]]) -> list[bytes]:
@@ -124,18 +126,26 @@ def solve_chunk(items: Sequence[tuple[LineId, bytes]]) -> list[bytes]:
     >>> solve_chunk([(7, b"not json")])[0][:68]
     b'{"id":7,"type":"/problems/malformed-request","title":"Malformed requ'
     """
-    return [_record(ident, _solve(raw)[1]) for ident, raw in items]
+    return [_record(ident, _solve(raw)) for ident, raw in items]
+
+
+def _head(record: bytes) -> tuple[LineId, bool] | None:
+    """A record's id and whether it is a problem, read from its start only; None if it is not a record."""
+    if not record.startswith(_PREFIX):
+        return None
+    try:
+        text = record.decode("utf-8")
+        ident, end = json.JSONDecoder().raw_decode(text, len(_PREFIX))
+    except ValueError:
+        return None
+    if not _is_id(ident) or text[end:end + 1] not in (",", "}"):
+        return None
+    return ident, text.startswith(_PROBLEM, end)
 
 
 def _failed(record: bytes) -> bool:
-    if not record.startswith(_PREFIX):
-        return False
-    text = record.decode("utf-8", "replace")
-    try:
-        _, end = json.JSONDecoder().raw_decode(text, len(_PREFIX))
-    except ValueError:
-        return False
-    return text.startswith(_PROBLEM, end)
+    head = _head(record)
+    return head is not None and head[1]
 
 
 @dataclass(frozen=True)
@@ -196,16 +206,12 @@ def scan_output(path: Path) -> tuple[set[LineId], int, bool]:
                 partial = True
                 break
             pos += len(raw)
-            try:
-                text = raw.decode("utf-8")
-                ident, end = json.JSONDecoder().raw_decode(text, len(_PREFIX)) if raw.startswith(_PREFIX) else (None, 0)
-            except ValueError:
-                ident = None
-            if not _is_id(ident) or text[end] not in ",}":
+            head = _head(raw)
+            if head is None:
                 raise BatchError(f"{path} line {n} is not a result record of stance-region batch; "
                                  "choose another output file or remove it to start over")
-            done.add(ident)  # type: ignore[arg-type]  # _is_id checked it
-            failed += text.startswith(_PROBLEM, end)
+            done.add(head[0])
+            failed += head[1]
         if partial:
             f.truncate(pos)
     return done, failed, partial

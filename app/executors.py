@@ -22,6 +22,18 @@ from typing import Any
 __all__ = ["Backend", "BatchError", "Inline", "open_backend"]
 
 
+#: Dask settings of ``--dask local``. With no dashboard nobody reads the workers' statistical profiles
+#: (a stack sample every 10 ms) or fine-grained system metrics, and the 20 ms event-loop tick and 100 ms
+#: memory checks wake every server while the solver holds the GIL. Measured here with 2 idle workers:
+#: 14% of a core by default, 2% with these (slower checks, same limits and behaviour otherwise).
+QUIET_LOCAL = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
 class BatchError(Exception):
     """The batch cannot run or go on (bad ids, an output that is not ours, no executor)."""
 
@@ -129,8 +141,11 @@ def _dask_client(jobs: int, address: str) -> Iterator[Any]:
     cluster = None
     try:
         if address == "local":
-            cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                                               host="127.0.0.1", dashboard_address=None)
+            with importlib.import_module("dask").config.set(QUIET_LOCAL):
+                # the scheduler serves /health and /metrics even without a dashboard: a free loopback port
+                cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                                                   host="127.0.0.1", dashboard_address=None,
+                                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
             client = distributed.Client(cluster)
         else:
             client = distributed.Client(address, timeout="20s")

@@ -66,7 +66,8 @@ def wait_for_lines(path: Path, proc: subprocess.Popen[bytes], n: int) -> int:
 @pytest.fixture(scope="module")
 def cluster() -> Any:
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as c, distributed.Client(c) as client:
+                                  dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}
+                                  ) as c, distributed.Client(c) as client:
         yield c, client
 
 
