@@ -1,22 +1,24 @@
-r"""Or & Rimon's analytic boundary of :math:`\tilde{\mathcal R}` for tame stances (section IV, VI).
+r"""Or & Rimon's analytic boundary of :math:`\tilde{\mathcal R}` for tame stances, certified (sections IV, VI).
 
 For a tame 3-contact stance every boundary point of :math:`\tilde{\mathcal R}` lies on a
-candidate curve of Corollary IV.3 (:mod:`solver.analytic_curves`):
+candidate curve of Corollary IV.3 (:mod:`solver.analytic_curves`): type-1 segments (tipping,
+Lemma IV.1.2), type-2 segments (two contacts sliding, eq. (6)) and type-3 curves (all three
+sliding, eqs. (3) and (7)). Every candidate point is *feasible* (its forces are in the cones and
+balance gravity), and carries the outward normal of its piece: a straight piece's own normal, or,
+on a type-3 curve, the normal of the curve's tangent (:meth:`Type3Curve.tangents`).
 
-* type 1 (tipping, Lemma IV.1.2): one force zero, exact segments on the edges;
-* type 2 (two contacts sliding, rolling about the third, equation (6)): exact segments;
-* type 3 (all three sliding, equations (3) and (7)): sampled curves, refined where the hull
-  chords are long (new points projected onto the curve until the chordal error estimate is
-  below ``tol``).
+The region is the hull of the candidates. Its vertices, each with the supporting line of the
+piece it lies on, form a :class:`~solver.certified.BoundaryRing`, certified exactly like the SOCP
+region's: the ``hausdorff_bound`` bounds the distance between the analytic polygon and the
+analytic boundary (the paper's curves). Each type-3 arc is refined along its own parameter, new
+angles projected onto the curve, until that bound is at most the request's tolerance. A hull
+vertex's normal is used only where its line supports the hull; whether the curves are
+:math:`\tilde{\mathcal R}` at all is what the cross-check tests.
 
-Every candidate kept is *feasible* (its forces are in the cones and balance gravity), so
-:math:`\tilde{\mathcal R}` = conv(candidates) up to the sampling of type-3 curves. For
-*k* > 3 tame stances section VI states that :math:`\tilde{\mathcal R}` is the hull of the
-triplets' regions; we compute that hull and flag it ``inner_bound_only``.
-
-Sign convention: :math:`\tilde x = J E^T \tau / w`, :math:`J = [[0, -1], [1, 0]]` (the paper
-prints :math:`J^T`); one vertical force *w* at (a, b, 0) gives :math:`\tilde x = (a, b)`.
-No conic solver is used here.
+For *k* > 3 tame stances section VI states that :math:`\tilde{\mathcal R}` is the hull of the
+triplets' regions; that hull is computed (an inner bound, flagged ``inner_bound_only``), skipping
+every tame triplet whose support triangle lies inside the hull already found (its region lies in
+its triangle, Theorem 1). No conic solver is used here.
 """
 
 from __future__ import annotations
@@ -32,86 +34,104 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from solver.analytic_curves import Candidate, Type3Curve, type1_candidates, type2_candidates
+from solver.certified import STATE_NAMES, BoundaryRing, CertifiedRegion, certify, finish
 from solver.stance import Stance
 
-__all__ = ["AnalyticRegion", "analytic_region", "DEFAULT_SAMPLES", "DEFAULT_TOL"]
+__all__ = ["AnalyticRegion", "analytic_region", "DEFAULT_SAMPLES", "FLOOR"]
 
 FloatArray = NDArray[np.float64]
-#: Samples of each type-3 parametrisation (three parametrisations are used) before refinement.
-DEFAULT_SAMPLES = 64
-#: Target chordal error of the type-3 chords, relative to the stance scale (see ``tol``).
-DEFAULT_TOL = 1e-4
-#: Refinement rounds (each: hull, split the chords whose error estimate exceeds ``tol``).
-_REFINE_ROUNDS = 3
-#: Chords are split into ``_OVERSPLIT * sqrt(err / tol)`` pieces (the error falls as length^2).
-_OVERSPLIT = 1.5
-#: Most new points per chord and round.
+#: Samples of each of the three parametrisations of a type-3 curve before refinement.
+DEFAULT_SAMPLES = 24
+#: What the analytic method certifies at best, in stance scales (closed forms and Newton to ~1e-12).
+FLOOR = 1e-9
+#: Coincidence of candidate points (stance scales): parametrisations and double roots repeat points.
+_EPS = 1e-9
+#: Refinement limits: rounds, points, and pieces one arc is split into per round.
+_MAX_ROUNDS = 40
+_MAX_POINTS = 20000
 _MAX_SPLIT = 24
+#: Tries at one edge (even split, then guesses crowded towards the ends).
+_ATTEMPTS = 3
 _FRICTIONLESS = 1e-6
+_CODE = {name: i for i, name in enumerate(STATE_NAMES)}
 
 
-@dataclass(frozen=True)
-class AnalyticRegion:
-    r"""The analytic :math:`\tilde{\mathcal R}` of a stance (or why it is not applicable).
+@dataclass(eq=False)
+class AnalyticRegion(CertifiedRegion):
+    """The analytic region: a :class:`~solver.certified.CertifiedRegion` and its candidates.
 
     Attributes
     ----------
-    status
-        ``"bounded"``, ``"empty"``, ``"degenerate"`` (a point or a segment) or ``"not_applicable"``.
-    reason
-        Why not applicable (empty string otherwise).
-    polygon
-        CCW vertices (m, 2), starting at the lexicographically smallest.
-    boundary
-        Pieces ``{"type": 1|2|3|None, "points": (n, 2), "contact_states": [...], "exact": bool}``;
-        ``None`` only for *k* > 3 bridges between different triplets.
-    area, seconds, sampling_error
-        Area (m^2), wall time (s) and an estimate of the chordal error (m) of the type-3 chords.
     candidate_points, candidate_forces, candidate_types
-        Every feasible candidate (n, 2), its forces (n, k, 3) in N and its curve type (n,).
+        Every feasible candidate (n, 2) in m, its forces (n, k, 3) in N and its curve type (n,).
     inner_bound_only, skipped_triplets
-        For *k* > 3: always True, and the triplets that are not tame (not included).
+        For *k* > 3: always True, and the triplets that are not tame (their type-1 segments only).
     """
 
-    status: str
-    reason: str = ""
-    polygon: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
-    boundary: list[dict[str, Any]] = field(default_factory=list)
-    area: float = 0.0
-    seconds: float = 0.0
-    sampling_error: float = 0.0
     candidate_points: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     candidate_forces: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 3)))
     candidate_types: NDArray[np.int_] = field(default_factory=lambda: np.zeros(0, int))
     inner_bound_only: bool = False
     skipped_triplets: list[tuple[int, int, int]] = field(default_factory=list)
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON fields matching the ``socp`` block of a region.
 
-        Examples
-        --------
-        >>> st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, 0.5)
-        >>> d = analytic_region(st).to_dict()
-        >>> d["status"], d["polygon"], [p["type"] for p in d["boundary"]]
-        ('bounded', [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], [1, 1, 1])
-        """
-        if self.status == "not_applicable":
-            return {"status": self.status, "reason": self.reason}
-        out: dict[str, Any] = {
-            "status": self.status,
-            "polygon": [[float(a), float(b)] for a, b in self.polygon],
-            "boundary": [
-                {**p, "points": [[float(a), float(b)] for a, b in p["points"]]} for p in self.boundary
-            ],
-            "area": self.area,
-            "seconds": self.seconds,
-            "sampling_error": self.sampling_error,
-        }
-        if self.inner_bound_only:
-            out["inner_bound_only"] = True
-            out["skipped_triplets"] = [list(t) for t in self.skipped_triplets]
-        return out
+@dataclass
+class _Piece:
+    """Candidate points of one curve, in the normalised frame of the whole stance."""
+
+    kind: int  # 1, 2, 3; 0 for a quasi-flat contact's own point
+    curve: int  # straight pieces: an id shared by their two end points; -1 otherwise
+    triplet: int  # index of the type-3 curve its angles belong to (-1: none)
+    points: FloatArray  # (n, 2)
+    forces: FloatArray  # (n, k, 3) in weights
+    states: NDArray[np.int8]  # (k,)
+    phi: FloatArray | None  # (n, 3) angles of (5) on the triplet's contacts
+    normals: FloatArray  # (n, 2) unit, unoriented; NaN where none
+
+
+def _perp(v: FloatArray) -> FloatArray:
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = np.stack((v[..., 1], -v[..., 0]), axis=-1) / np.hypot(v[..., 0], v[..., 1])[..., None]
+    return np.asarray(n)
+
+
+def _globalise(c: Candidate, idx: tuple[int, ...], k: int) -> tuple[FloatArray, NDArray[np.int8]]:
+    forces = np.zeros((len(c.points), k, 3))
+    states = np.zeros(k, np.int8)
+    for local, g in enumerate(idx):
+        forces[:, g] = c.forces[:, local]
+        states[g] = _CODE[c.states[local]]
+    return forces, states
+
+
+def _triplet_pieces(st: Stance, idx: tuple[int, int, int], samples: int, curve0: int,
+                    curves: list[tuple[Type3Curve, tuple[int, ...]]]) -> list[_Piece]:
+    """All candidate pieces of the sub-stance ``idx`` (normalised frame of the whole stance)."""
+    sel = list(idx)
+    x = (st.positions[sel] - st.centroid) / st.scale
+    n, mu = st.normals[sel], st.mu[sel]
+    s, t = st.tangents[0][sel], st.tangents[1][sel]
+    out: list[_Piece] = []
+    m = len(curves)
+    cur = Type3Curve(x, n, s, t, mu, _frame(x))
+    curves.append((cur, idx))
+    for c in type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10):
+        forces, states = _globalise(c, idx, st.k)
+        nrm = np.broadcast_to(_perp(c.points[-1] - c.points[0]), (len(c.points), 2)).copy()
+        out.append(_Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, nrm))
+    piece = _type3_piece(cur, cur.sample(samples), idx, st.k, m)
+    if piece is not None:
+        out.append(piece)
+    return out
+
+
+def _type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, m: int) -> _Piece | None:
+    c3 = cur.candidate(phi)
+    if c3 is None:
+        return None
+    forces, states = _globalise(c3, idx, k)
+    assert c3.phi is not None
+    return _Piece(3, -1, m, c3.points, forces, states, c3.phi, _perp(cur.tangents(c3.phi)[1]))
 
 
 def _frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -132,104 +152,26 @@ def _frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
             np.array([n0, n1, n2]))
 
 
-@dataclass
-class _Curves:
-    """Type-3 curves of the triplets, for refinement: the curve, its triplet and its curve id."""
-
-    items: list[tuple[Type3Curve, tuple[int, int, int], int]] = field(default_factory=list)
+def _not_applicable(st: Stance, reason: str, t0: float, tol: float) -> AnalyticRegion:
+    return AnalyticRegion("not_applicable", st.scale, st.weight, reason=reason, tolerance=tol,
+                          seconds=time.perf_counter() - t0)
 
 
-def _triplet(st: Stance, idx: tuple[int, int, int], origin: FloatArray, scale: float,
-             samples: int, curve0: int, curves: _Curves) -> list[tuple[Candidate, tuple[int, int, int]]]:
-    """All candidates of the sub-stance ``idx`` (normalised frame of the whole stance)."""
-    x = (st.positions[list(idx)] - origin) / scale
-    n = st.normals[list(idx)]
-    s, t = st.tangents[0][list(idx)], st.tangents[1][list(idx)]
-    mu = st.mu[list(idx)]
-    cands = type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10)
-    cur = Type3Curve(x, n, s, t, mu, _frame(x))
-    curves.items.append((cur, idx, curve0 + 99))
-    c3 = cur.candidate(cur.sample(samples))
-    if c3 is not None:
-        cands.append(Candidate(3, curve0 + 99, c3.points, c3.forces, c3.states, c3.phi))
-    return [(c, idx) for c in cands]
-
-
-def _refine(cands: list[tuple[Candidate, tuple[int, ...]]], curves: _Curves, tol: float) -> ConvexHull | None:
-    r"""Add type-3 points where hull chords of type-3 curves have an error estimate above ``tol``.
-
-    Each round takes the hull of all candidates; for every edge whose ends carry angles from
-    the same triplet (type-3 samples, type-2 end points) and that is not an exact segment, it
-    estimates the chordal error (:func:`_chord_errors`) and splits the chord into
-    :math:`p = \lceil 1.5\sqrt{\text{err}/\text{tol}}\rceil` pieces (sagitta ~ length^2): the
-    angles are interpolated and projected onto the curve (:meth:`Type3Curve.project`). New
-    points are feasible by construction, so the hull can only grow towards the region.
-    Returns the hull of the final candidates when it was computed (else None).
-    """
-    owner = {idx: m for m, (_, idx, _) in enumerate(curves.items)}
-    tried: set[tuple[int, int]] = set()
-    for _ in range(_REFINE_ROUNDS if cands and curves.items else 0):
-        pts = np.concatenate([c.points for c, _ in cands])
-        if len(pts) < 3:
-            return None
-        phi = np.concatenate([c.phi if c.phi is not None else np.full((len(c.points), 3), np.nan) for c, _ in cands])
-        counts = [len(c.points) for c, _ in cands]
-        trip = np.repeat([owner.get(tuple(idx), -1) for _, idx in cands], counts)  # type: ignore[arg-type]
-        exact = np.repeat([c.curve if c.kind in (1, 2) else -1 for c, _ in cands], counts)
-        try:
-            hull = ConvexHull(pts)
-        except QhullError:
-            return None
-        verts = np.asarray(hull.vertices)
-        v0, v1 = verts, np.concatenate((verts[1:], verts[:1]))
-        err = _chord_errors(pts[verts], np.zeros(len(verts), bool))
-        a, b = phi[v0], phi[v1]
-        a, b = np.where(np.isnan(a), b, a), np.where(np.isnan(b), a, b)  # a lifted contact: the other end
-        ok = ((trip[v0] == trip[v1]) & (trip[v0] >= 0) & np.all(np.isfinite(a) & np.isfinite(b), axis=1)
-              & ~((exact[v0] == exact[v1]) & (exact[v0] >= 0)) & (err > tol))
-        e = [j for j in np.flatnonzero(ok).tolist() if (int(v0[j]), int(v1[j])) not in tried]
-        if not e:
-            return hull
-        tried.update((int(v0[j]), int(v1[j])) for j in e)
-        pieces = np.minimum(np.ceil(_OVERSPLIT * np.sqrt(err[e] / tol)), _MAX_SPLIT).astype(int)
-        pieces = np.maximum(pieces, 2)
-        rep = np.repeat(np.arange(len(e)), pieces - 1)
-        frac = (np.arange(len(rep)) - np.repeat(np.cumsum(pieces - 1) - (pieces - 1), pieces - 1) + 1) / pieces[rep]
-        a, b = a[e][rep], b[e][rep]
-        guess = a + frac[:, None] * ((b - a + np.pi) % (2 * np.pi) - np.pi)
-        which = trip[v0[e]][rep]
-        added = False
-        for m in sorted(set(which.tolist())):
-            cur, idx, curve = curves.items[m]
-            new_phi, conv = cur.project(guess if len(curves.items) == 1 else guess[which == m])
-            c3 = cur.candidate(new_phi[conv])
-            if c3 is not None:
-                cands.append((Candidate(3, curve, c3.points, c3.forces, c3.states, c3.phi), idx))
-                added = True
-        if not added:
-            return hull
-    return None
-
-
-def _not_applicable(reason: str, t0: float) -> AnalyticRegion:
-    return AnalyticRegion("not_applicable", reason, seconds=time.perf_counter() - t0)
-
-
-def analytic_region(stance: Stance, samples: int = DEFAULT_SAMPLES, tol: float = DEFAULT_TOL) -> AnalyticRegion:
-    r"""The analytic feasible COM region :math:`\tilde{\mathcal R}` (Or & Rimon, Corollary IV.3).
+def analytic_region(stance: Stance, tolerance: float | None = None, samples: int = DEFAULT_SAMPLES) -> AnalyticRegion:
+    r"""The analytic feasible COM region :math:`\tilde{\mathcal R}` (Or & Rimon, Corollary IV.3), certified.
 
     Parameters
     ----------
     stance
-        The stance; *k* = 3 tame stances are exact up to type-3 sampling, *k* > 3 tame stances
-        give the hull of the tame triplets' regions plus the two-contact segments and the
-        quasi-flat contacts' own points (section VI; an inner bound).
+        The stance; *k* = 3 tame stances are exact up to the certified bound, *k* > 3 tame
+        stances give the hull of the tame triplets' regions plus the two-contact segments and
+        the quasi-flat contacts' own points (section VI; an inner bound).
+    tolerance
+        Target certified bound (m) between the analytic polygon and the paper's curves; default
+        ``1e-4`` times the stance diameter. Below :data:`FLOOR` stance scales the refinement stops
+        there, with ``converged`` false and a warning.
     samples
         Samples of each of the three parametrisations of the type-3 curves (before refinement).
-    tol
-        Target chordal error of the type-3 chords relative to :attr:`Stance.scale`: chords
-        whose error estimate exceeds it are split by projecting new points onto the curve
-        (a few rounds; ``sampling_error`` reports what is left).
 
     Returns
     -------
@@ -237,154 +179,144 @@ def analytic_region(stance: Stance, samples: int = DEFAULT_SAMPLES, tol: float =
         Status ``not_applicable`` (with a reason) for *k* < 3, non-tame stances, collinear
         contacts and frictionless contacts; never a wrong polygon.
 
-    Notes
-    -----
-    Candidates are feasible by construction; the region is their convex hull. Each hull edge
-    takes the type of a curve both its end points lie on (exact type-1/2 segments first),
-    else type 3 (a chord of a sampled type-3 curve). ``sampling_error`` is the largest height
-    of the triangle between a non-exact chord and the extensions of its neighbouring edges:
-    for a convex boundary through the hull vertices the arc lies in that triangle.
-
     Examples
     --------
     >>> st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, 0.5)
     >>> r = analytic_region(st)
-    >>> r.status, round(r.area, 12)
-    ('bounded', 0.5)
+    >>> r.status, round(r.area, 12), r.hausdorff_bound
+    ('bounded', 0.5, 0.0)
     >>> analytic_region(Stance([[0, 0, 0], [1, 0, 0]], [[0, 0, 1]] * 2)).reason
     'needs at least 3 contacts (got 2)'
     """
     t0 = time.perf_counter()
     k = stance.k
+    tol = 1e-4 * stance.diameter if tolerance is None else float(tolerance)
     if k < 3:
-        return _not_applicable(f"needs at least 3 contacts (got {k})", t0)
+        return _not_applicable(stance, f"needs at least 3 contacts (got {k})", t0, tol)
     if np.any(stance.mu < _FRICTIONLESS):
-        return _not_applicable("frictionless contacts (mu = 0) are outside the boundary parametrisation (5)", t0)
+        return _not_applicable(stance, "frictionless contacts (mu = 0) are outside the boundary parametrisation (5)",
+                               t0, tol)
     if k == 3 and stance.base_plane is None:
-        return _not_applicable("degenerate base plane: the three contacts are collinear", t0)
+        return _not_applicable(stance, "degenerate base plane: the three contacts are collinear", t0, tol)
     if not stance.tame:
-        return _not_applicable("stance is not tame" if k == 3 else f"k={k} > 3 stance is not tame", t0)
-    origin, scale = stance.centroid, stance.scale
-    cands: list[tuple[Candidate, tuple[int, ...]]] = []
+        return _not_applicable(stance, "stance is not tame" if k == 3 else f"k={k} > 3 stance is not tame", t0, tol)
+    pieces: list[_Piece] = []
+    curves: list[tuple[Type3Curve, tuple[int, ...]]] = []
     skipped: list[tuple[int, int, int]] = []
-    curves = _Curves()
     if k == 3:
-        cands = list(_triplet(stance, (0, 1, 2), origin, scale, samples, 0, curves))
+        pieces = _triplet_pieces(stance, (0, 1, 2), samples, 0, curves)
     else:
-        for m, idx in enumerate(itertools.combinations(range(k), 3)):
-            sub = Stance(stance.positions[list(idx)], stance.normals[list(idx)], stance.mu[list(idx)])
-            if sub.base_plane is None or not sub.tame:
-                skipped.append(idx)
-                # its type-1 segments (two-contact problems) are still valid candidates
-                x = (stance.positions[list(idx)] - origin) / scale
-                cands += [(c, idx) for c in type1_candidates(x, sub.normals, sub.mu, 1000 * m)]
-                continue
-            cands += _triplet(stance, idx, origin, scale, samples, 1000 * m, curves)
-    # A quasi-flat contact holds the body alone: its own projection is feasible.
-    for i in np.flatnonzero(stance.quasi_flat_contacts):
-        f = np.zeros((1, 3, 3))
-        f[0, 0, 2] = 1.0
-        x0 = (stance.positions[i, :2] - origin[:2]) / scale
-        cands.append((Candidate(1, -10 - int(i), x0[None, :], f, ("sticking", "lifted", "lifted")),
-                      (int(i), -1, -1)))
-    hull = _refine(cands, curves, tol)
-    return _assemble(stance, cands, origin, scale, skipped, t0, hull)
+        pieces, skipped = _many(stance, samples, curves)
+    for i in np.flatnonzero(stance.quasi_flat_contacts):  # a quasi-flat contact holds the body alone
+        f = np.zeros((1, k, 3))
+        f[0, i, 2] = 1.0
+        states = np.zeros(k, np.int8)
+        states[i] = _CODE["sticking"]
+        x0 = (stance.positions[i, :2] - stance.centroid[:2]) / stance.scale
+        pieces.append(_Piece(0, -10 - int(i), -1, x0[None, :], f, states, None, np.full((1, 2), np.nan)))
+    region = _certified(stance, pieces, curves, tol)
+    region.inner_bound_only = k > 3
+    region.skipped_triplets = skipped
+    if k > 3:
+        region.extras.update(inner_bound_only=True, skipped_triplets=[list(t) for t in skipped])
+    region.seconds = time.perf_counter() - t0
+    return region
 
 
-def _assemble(st: Stance, cands: list[tuple[Candidate, tuple[int, ...]]], origin: FloatArray, scale: float,
-              skipped: list[tuple[int, int, int]], t0: float, hull: ConvexHull | None = None) -> AnalyticRegion:
-    """Region, boundary pieces and candidates; ``hull`` is the hull of ``cands`` if already known."""
-    k = st.k
-    if not cands:
-        return AnalyticRegion("empty", seconds=time.perf_counter() - t0, inner_bound_only=k > 3,
-                              skipped_triplets=skipped)
-    pts = np.concatenate([c.points for c, _ in cands])
-    counts = [len(c.points) for c, _ in cands]
-    kinds = np.repeat([c.kind for c, _ in cands], counts)
-    curves = np.repeat([c.curve for c, _ in cands], counts)
-    forces = np.zeros((len(pts), k, 3))
-    states: list[list[str]] = []
-    row = 0
-    for c, idx in cands:
-        st_k = ["lifted"] * k
-        for local, g in enumerate(idx):
-            if g >= 0:
-                forces[row : row + len(c.points), g] = c.forces[:, local]
-                st_k[g] = c.states[local]
-        states += [st_k] * len(c.points)
-        row += len(c.points)
-    world = origin[:2] + scale * pts
-    common: dict[str, Any] = dict(candidate_points=world, candidate_forces=forces * st.weight, candidate_types=kinds,
-                  inner_bound_only=k > 3, skipped_triplets=skipped)
-    try:
+def _many(st: Stance, samples: int, curves: list[tuple[Type3Curve, tuple[int, ...]]]) -> tuple[list[_Piece], list[tuple[int, int, int]]]:
+    """Pieces of every triplet whose triangle is not inside the hull found so far (largest first)."""
+    p = (st.positions[:, :2] - st.centroid[:2]) / st.scale
+    trips = list(itertools.combinations(range(st.k), 3))
+    a = [abs(np.cross(p[j] - p[i], p[m] - p[i])) for i, j, m in trips]
+    pieces: list[_Piece] = []
+    skipped: list[tuple[int, int, int]] = []
+    hull_eq: FloatArray | None = None
+    for order, t in enumerate(sorted(range(len(trips)), key=lambda i: -a[i])):
+        idx = trips[t]
+        if hull_eq is not None and np.all(p[list(idx)] @ hull_eq[:, :2].T + hull_eq[:, 2] <= 1e-12):
+            continue  # Theorem 1: a tame triplet's region lies in its triangle, already inside
+        sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)])
+        if sub.base_plane is None or not sub.tame:
+            skipped.append(idx)  # its type-1 segments (two-contact problems) are still valid candidates
+            x = (st.positions[list(idx)] - st.centroid) / st.scale
+            for c in type1_candidates(x, sub.normals, sub.mu, 1000 * order):
+                forces, states = _globalise(c, idx, st.k)
+                nrm = np.broadcast_to(_perp(c.points[-1] - c.points[0]), (len(c.points), 2)).copy()
+                pieces.append(_Piece(1, c.curve, -1, c.points, forces, states, None, nrm))
+        else:
+            pieces += _triplet_pieces(st, idx, samples, 1000 * order, curves)
+        pts = np.concatenate([q.points for q in pieces]) if pieces else np.zeros((0, 2))
+        if len(pts) >= 3:
+            try:
+                hull_eq = ConvexHull(pts).equations
+            except QhullError:
+                hull_eq = None
+    return sorted(pieces, key=lambda q: q.kind), sorted(skipped)
+
+
+@dataclass
+class _Hull:
+    """The hull of all candidates: vertices, their coincident rows, the ring built on them."""
+
+    verts: NDArray[np.intp]
+    ring: BoundaryRing
+    rows: NDArray[np.intp]  # (2m,) candidate row of each ring entry
+    edge_gap: FloatArray  # (m,) gap of each hull edge
+    edge_exact: NDArray[np.bool_]
+    outer: FloatArray
+    slack: float
+
+
+def _certified(st: Stance, pieces: list[_Piece], curves: list[tuple[Type3Curve, tuple[int, ...]]], tol: float) -> AnalyticRegion:
+    """Hull, ring and certificate of the candidates, refining type-3 arcs until the bound is met."""
+    scale = st.scale
+    target = max(tol, 2 * FLOOR * scale) / scale
+    tried: dict[tuple[int, int], int] = {}
+    hull: _Hull | None = None
+    for _ in range(_MAX_ROUNDS):
+        flat = _flatten(pieces)
+        hull = _hull(st, flat)
         if hull is None:
-            hull = ConvexHull(pts)
-        verts = np.asarray(hull.vertices)
-        area = float(hull.volume) * scale**2
-    except QhullError:
-        verts, area = np.array([], int), 0.0
-    if len(verts) < 3 or area <= 1e-14 * scale**2:
-        d = pts - pts.mean(axis=0)
-        ext = np.unique([int(np.argmin(d[:, 0] + 1e-3 * d[:, 1])), int(np.argmax(d[:, 0] + 1e-3 * d[:, 1]))])
-        return AnalyticRegion("degenerate", polygon=world[ext], seconds=time.perf_counter() - t0, **common)
-    # Merge hull vertices closer than eps (the parametrisations and double roots repeat points).
-    eps = 1e-7
-    vp = pts[verts].tolist()
-    keep = [0]
-    for j in range(1, len(vp)):
-        if math.hypot(vp[j][0] - vp[keep[-1]][0], vp[j][1] - vp[keep[-1]][1]) > eps:
-            keep.append(j)
-    if len(keep) > 1 and math.hypot(vp[keep[0]][0] - vp[keep[-1]][0], vp[keep[0]][1] - vp[keep[-1]][1]) <= eps:
-        keep.pop()
-    verts = verts[keep]
-    start = int(np.lexsort((world[verts, 1], world[verts, 0]))[0])
-    verts = np.concatenate((verts[start:], verts[:start]))
-    m = len(verts)
-    vi, ci = _near_pairs(pts, verts, eps)
-    member: list[set[tuple[int, int]]] = [set() for _ in range(m)]
-    for a, kc in zip(vi.tolist(), zip(kinds[ci].tolist(), curves[ci].tolist(), strict=True), strict=True):
-        member[a].add(kc)
-    exact_of = [{c for c in mem if c[0] in (1, 2) and c[1] > -10} for mem in member]
-    has3 = [any(c[0] == 3 for c in mem) for mem in member]
-    edges: list[tuple[int | None, int, bool]] = []  # (type, curve, exact) per edge v_a -> v_{a+1}
-    for a in range(m):
-        b = (a + 1) % m
-        common_ids = exact_of[a] & exact_of[b] if exact_of[a] and exact_of[b] else None
-        if common_ids:
-            e_typ, e_curve = min(common_ids)
-            edges.append((e_typ, e_curve, True))
-        elif has3[a] or has3[b]:
-            edges.append((3, -1, False))
-        else:
-            edges.append((None, -2, False))
-    poly = pts[verts]
-    err = _sampling_error(poly, [e[2] for e in edges]) * scale
-    boundary: list[dict[str, Any]] = []
-    for a, (typ, curve, exact) in enumerate(edges):
-        if boundary and boundary[-1]["_key"] == (typ, curve):
-            boundary[-1]["_idx"].append((a + 1) % m)
-        else:
-            boundary.append({"_key": (typ, curve), "_idx": [a, (a + 1) % m], "type": typ, "exact": exact})
-    if len(boundary) > 1 and boundary[0]["_key"] == boundary[-1]["_key"] and boundary[0]["_key"][0] == 3:
-        last = boundary.pop()
-        boundary[0]["_idx"] = last["_idx"][:-1] + boundary[0]["_idx"]
-    first: dict[tuple[int, int], int] = {}  # first candidate row of each (type, curve); (3, -1): any type 3
-    row = 0
-    for c, _ in cands:
-        first.setdefault((c.kind, c.curve), row)
-        if c.kind == 3:
-            first.setdefault((3, -1), row)
-        row += len(c.points)
-    out = []
-    for p in boundary:
-        typ, curve = p["_key"]
-        r0 = first.get((typ, curve)) if typ is not None else None
-        cs = states[r0] if r0 is not None else None
-        if typ == 3 and k > 3:
-            cs = states[int(verts[p["_idx"][len(p["_idx"]) // 2]])]
-        out.append({"type": typ, "points": world[verts[p["_idx"]]], "contact_states": cs, "exact": p["exact"]})
-    return AnalyticRegion("bounded", polygon=world[verts], boundary=out, area=area,
-                          seconds=time.perf_counter() - t0, sampling_error=err, **common)
+            break
+        todo = [j for j in np.flatnonzero((hull.edge_gap > target) & ~hull.edge_exact).tolist()]
+        new = _refine(flat, hull, todo, target, curves, tried, st.k)
+        if not new or sum(len(q.points) for q in pieces) > _MAX_POINTS:
+            break
+        pieces += new
+    flat = _flatten(pieces)
+    common: dict[str, Any] = dict(
+        candidate_points=st.centroid[:2] + scale * flat["points"],
+        candidate_forces=flat["forces"] * st.weight,
+        candidate_types=flat["kind"],
+        tolerance=tol,
+    )
+    if len(flat["points"]) == 0:
+        return AnalyticRegion("empty", scale, st.weight, **common)
+    if hull is None:
+        from solver.polygon import canonical_polygon
+
+        poly = canonical_polygon(common["candidate_points"])
+        return AnalyticRegion("degenerate", scale, st.weight, polygon=poly, hausdorff_bound=0.0, **common)
+    out = AnalyticRegion("bounded", scale, st.weight, ring=hull.ring, **common)
+    gaps = np.concatenate([hull.edge_gap[:, None], np.zeros((len(hull.edge_gap), 1))], axis=1).ravel()
+    finish(out, scale * gaps + hull.slack * scale, scale * hull.outer + st.centroid[:2], FLOOR * scale * 2)
+    return out
+
+
+def _flatten(pieces: list[_Piece]) -> dict[str, Any]:
+    counts = [len(q.points) for q in pieces]
+    k = pieces[0].forces.shape[1] if pieces else 0
+    phi = [q.phi if q.phi is not None else np.full((len(q.points), 3), np.nan) for q in pieces]
+    return {
+        "points": np.concatenate([q.points for q in pieces]) if pieces else np.zeros((0, 2)),
+        "normals": np.concatenate([q.normals for q in pieces]) if pieces else np.zeros((0, 2)),
+        "forces": np.concatenate([q.forces for q in pieces]) if pieces else np.zeros((0, k, 3)),
+        "states": np.repeat(np.array([q.states for q in pieces], np.int8).reshape(-1, k), counts, axis=0),
+        "kind": np.repeat([q.kind for q in pieces], counts).astype(int),
+        "curve": np.repeat([q.curve for q in pieces], counts).astype(int),
+        "triplet": np.repeat([q.triplet for q in pieces], counts).astype(int),
+        "phi": np.concatenate(phi) if pieces else np.zeros((0, 3)),
+    }
 
 
 def _near_pairs(pts: FloatArray, verts: NDArray[np.intp], eps: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -402,30 +334,172 @@ def _near_pairs(pts: FloatArray, verts: NDArray[np.intp], eps: float) -> tuple[N
     return vi[ok], ci[ok]
 
 
-def _chord_errors(poly: FloatArray, exact: NDArray[np.bool_]) -> FloatArray:
-    """Per edge ``poly[a] -> poly[a+1]``: height of the triangle chord / neighbouring-edge extensions.
+def _hull(st: Stance, flat: dict[str, Any]) -> _Hull | None:
+    """The ring of the candidates' hull: each vertex with the supporting line of each edge's piece.
 
-    The fallback, when the extensions do not meet beyond the chord, is the chord length;
-    exact edges get 0.
+    Every vertex carries the normals of the candidates that coincide with it, oriented outward
+    and kept only where their line supports the hull (a tolerance of :data:`_EPS`, added to the
+    bound as ``slack``). An edge that lies on one straight piece (type 1 or 2) is exact and takes
+    that piece's normal at both ends; any other edge takes, at its start, the valid normal just
+    before its own and, at its end, the one just after: the tightest lines that certify it.
     """
-    ext = poly[np.arange(-1, len(poly) + 2) % len(poly)]  # cyclic neighbours without np.roll
-    p0, p1, p2, p3 = ext[:-3], ext[1:-2], ext[2:-1], ext[3:]
-    cx, cy = (p2 - p1).T
-    length = np.hypot(cx, cy)
-    d1x, d1y = (p1 - p0).T
-    d2x, d2y = (p2 - p3).T
-    det = d2x * d1y - d1x * d2y  # det [d1, -d2]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sp = (d2x * cy - cx * d2y) / det
-        tp = (d1x * cy - d1y * cx) / det
-        height = np.abs(cx * d1y - cy * d1x) * sp / length
-    meet = (np.abs(det) > 1e-15) & (sp >= 0) & (tp >= 0)
-    out = np.where(meet, height, length)
-    return np.where(exact | (length == 0), 0.0, out)
+    pts = flat["points"]
+    if len(pts) < 3:
+        return None
+    try:
+        h = ConvexHull(pts)
+    except QhullError:
+        return None
+    if h.volume <= 1e-14:
+        return None
+    verts = np.asarray(h.vertices)
+    vp = pts[verts]
+    step = np.hypot(*(vp - np.roll(vp, 1, axis=0)).T)
+    verts = verts[step > _EPS] if np.any(step > _EPS) else verts[:1]
+    m = len(verts)
+    if m < 3:
+        return None
+    vp = pts[verts]
+    centre = vp.mean(axis=0)
+    vi, ci = _near_pairs(pts, verts, _EPS)
+    nrm = flat["normals"][ci]
+    nrm = np.where(((nrm * (vp[vi] - centre)).sum(axis=1) < 0)[:, None], -nrm, nrm)
+    viol = np.max(nrm @ vp.T - (nrm * vp[vi]).sum(axis=1)[:, None], axis=1)
+    valid = np.isfinite(viol) & (viol <= _EPS)
+    slack = float(np.max(viol[valid], initial=0.0))
+    kind, curve = flat["kind"][ci], flat["curve"][ci]
+    rows_of: list[list[int]] = [[] for _ in range(m)]
+    for a, r in zip(vi.tolist(), range(len(ci)), strict=True):
+        rows_of[a].append(r)
+    nxt = np.roll(np.arange(m), -1)
+    e = vp[nxt] - vp
+    edge_n = _perp(e)
+    ring_n = np.full((2 * m, 2), np.nan)
+    ring_rows = np.zeros(2 * m, np.intp)
+    edge_type = np.zeros(2 * m, np.int8)
+    edge_states = np.full((2 * m, st.k), -1, np.int8)
+    exact = np.zeros(2 * m, bool)
+    ang = np.arctan2(nrm[:, 1], nrm[:, 0])
+    for a in range(m):
+        b = int(nxt[a])
+        ra, rb = rows_of[a], rows_of[b]
+        straight = {(int(kind[r]), int(curve[r])) for r in ra if kind[r] in (1, 2)}
+        shared = sorted(straight & {(int(kind[r]), int(curve[r])) for r in rb if kind[r] in (1, 2)})
+        base = math.atan2(edge_n[a, 1], edge_n[a, 0])
+        if shared:
+            typ, cid = shared[0]
+            sa = next(r for r in ra if (kind[r], curve[r]) == (typ, cid))
+            sb = next(r for r in rb if (kind[r], curve[r]) == (typ, cid))
+            if valid[sa] and valid[sb]:
+                ring_n[2 * a], ring_n[2 * a + 1] = nrm[sa], nrm[sb]
+            ring_rows[2 * a], ring_rows[2 * a + 1] = ci[sa], ci[sb]
+            edge_type[2 * a], exact[2 * a] = typ, True
+            edge_states[2 * a] = flat["states"][ci[sa]]
+            continue
+        sa, sb = _closest(ra, valid, ang, base, -1), _closest(rb, valid, ang, base, +1)
+        if sa is not None:
+            ring_n[2 * a] = nrm[sa]
+        if sb is not None:
+            ring_n[2 * a + 1] = nrm[sb]
+        three = [r for r in ra + rb if kind[r] == 3]
+        ring_rows[2 * a] = ci[sa if sa is not None else ra[0]]
+        ring_rows[2 * a + 1] = ci[sb if sb is not None else rb[0]]
+        if three:
+            edge_type[2 * a] = 3
+            edge_states[2 * a] = flat["states"][ci[three[0]]]
+    points = np.repeat(vp, 2, axis=0)
+    points[1::2] = vp[nxt]
+    values = (ring_n * points).sum(axis=1)
+    forces = flat["forces"][ring_rows] * st.weight
+    ring = BoundaryRing(points, ring_n, values, forces, flat["states"][ring_rows], edge_type, edge_states, exact)
+    gaps, outer = certify(ring, 0.0)
+    gaps = np.where(np.isfinite(gaps), gaps, np.inf)
+    # World coordinates for the region; the refinement reads the normalised gaps.
+    world = BoundaryRing(st.centroid[:2] + st.scale * points, ring_n, st.scale * values + ring_n @ st.centroid[:2],
+                         forces, ring.states, edge_type, edge_states, exact)
+    return _Hull(verts, world, ring_rows, gaps[0::2], exact[0::2], outer, slack)
 
 
-def _sampling_error(poly: FloatArray, exact: list[bool]) -> float:
-    """Largest height of the triangles chord / neighbouring-edge extensions over non-exact edges."""
-    if len(poly) == 0:
-        return 0.0
-    return float(np.max(_chord_errors(poly, np.asarray(exact, bool)), initial=0.0))
+def _closest(rows: list[int], valid: NDArray[np.bool_], ang: FloatArray, base: float, side: int) -> int | None:
+    """The valid normal at a vertex nearest the edge's own normal, from the edge's ``side`` (-1 before, +1 after)."""
+    best, pick = math.inf, None
+    for r in rows:
+        if not valid[r]:
+            continue
+        off = ((ang[r] - base + math.pi) % (2 * math.pi)) - math.pi
+        off = side * off
+        if off >= -1e-12 and off < best:
+            best, pick = off, r
+    return pick
+
+
+def _refine(flat: dict[str, Any], hull: _Hull, todo: list[int], target: float, curves: list[tuple[Type3Curve, tuple[int, ...]]],
+            tried: dict[tuple[int, int], int], k: int) -> list[_Piece]:
+    """New type-3 points on the arcs of the edges ``todo``, by interpolated angles projected onto the curve.
+
+    An edge is refined when both ends carry angles of the same triplet's curve (type-3 points,
+    type-2 end points, type-1 end points with the lifted contact's angle taken from the other
+    end); the arc is split into :math:`\\lceil 1.2\\sqrt{\\text{gap}/\\text{tol}}\\rceil` pieces.
+    """
+    phi, trip = flat["phi"], flat["triplet"]
+    guesses: dict[int, list[FloatArray]] = {}
+    values: dict[int, list[list[FloatArray]]] = {}
+    for j in todo:
+        ra, rb = int(hull.rows[2 * j]), int(hull.rows[2 * j + 1])
+        attempt = tried.get((ra, rb), 0)
+        if attempt >= _ATTEMPTS or (trip[ra] < 0 and trip[rb] < 0):
+            continue
+        tried[(ra, rb)] = attempt + 1
+        a, b = phi[ra], phi[rb]
+        if trip[ra] != trip[rb]:  # a bridge between two triplets' regions: walk each curve towards it
+            for start, end in ((ra, rb), (rb, ra)):
+                if flat["kind"][start] == 3:
+                    chord = flat["points"][end] - flat["points"][start]
+                    dist = float(np.hypot(*chord)) * 0.5 ** np.arange(2, 8)
+                    _walk(curves, int(trip[start]), phi[start], chord, dist, guesses)
+            continue
+        both = np.isfinite(a) & np.isfinite(b)
+        if not np.any(both):
+            continue
+        gap = float(hull.edge_gap[j])
+        pieces = 2 if not math.isfinite(gap) else int(min(_MAX_SPLIT, max(2, math.ceil(1.2 * math.sqrt(gap / target)))))
+        frac = np.arange(1, pieces)[:, None] / pieces
+        delta = (b - a + np.pi) % (2 * np.pi) - np.pi
+        t = int(trip[ra])
+        if attempt == 0 and np.all(both):  # two points of the curve: interpolate, then project
+            guesses.setdefault(t, []).append(a + frac * delta)
+            continue
+        # A junction or a missed branch: step along the curve's tangent from an end that is a curve
+        # point, a COM distance at a time (near a junction the COM moves fast in angle space) ...
+        for start, end in ((ra, rb), (rb, ra)):
+            if flat["kind"][start] == 3:
+                chord = flat["points"][end] - flat["points"][start]
+                _walk(curves, t, phi[start], chord, frac[:, 0] * float(np.hypot(*chord)) / max(attempt, 1), guesses)
+        # ... and every curve point at interpolated values of an angle both ends know.
+        ax = int(np.argmax(np.where(both, np.abs(delta), -1.0)))
+        per_axis = values.setdefault(t, [[], [], []])
+        per_axis[ax].append(a[ax] + frac[:, 0] * delta[ax])
+    out: list[_Piece] = []
+    for t in sorted(set(guesses) | set(values)):
+        cur, idx = curves[t]
+        parts = []
+        if t in guesses:
+            new_phi, ok = cur.project(np.concatenate(guesses[t]))
+            parts.append(new_phi[ok])
+        if t in values:
+            parts.append(cur.sample_at([np.concatenate(v) if v else np.zeros(0) for v in values[t]]))
+        piece = _type3_piece(cur, np.concatenate(parts), idx, k, t)
+        if piece is not None:
+            out.append(piece)
+    return out
+
+
+def _walk(curves: list[tuple[Type3Curve, tuple[int, ...]]], t: int, phi: FloatArray, chord: FloatArray,
+          dist: FloatArray, guesses: dict[int, list[FloatArray]]) -> None:
+    """Guesses along curve ``t``'s tangent at ``phi``, the COM moving ``dist`` towards ``chord``'s side."""
+    tphi, dx = curves[t][0].tangents(phi[None])
+    speed = float(np.hypot(*dx[0]))
+    if not (speed > 0 and math.isfinite(speed)):
+        return
+    sign = 1.0 if float(dx[0] @ chord) >= 0 else -1.0
+    guesses.setdefault(t, []).append(phi + sign * (dist / speed)[:, None] * tphi[0])

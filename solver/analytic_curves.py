@@ -305,6 +305,15 @@ def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     return out
 
 
+def _solve3(cols: FloatArray, rhs: FloatArray) -> FloatArray:
+    r"""Solve :math:`\sum_i c_i\, \text{cols}_i = \text{rhs}` for many 3 x 3 systems (Cramer's rule, NaN if singular)."""
+    a, b, c = cols[:, 0], cols[:, 1], cols[:, 2]
+    bc, ca, ab = _cross(b, c), _cross(c, a), _cross(a, b)
+    det = (a * bc).sum(axis=1)
+    out = np.stack([(rhs * bc).sum(axis=1), (rhs * ca).sum(axis=1), (rhs * ab).sum(axis=1)], axis=1)
+    return np.asarray(out / det[:, None])
+
+
 def _trig_vec(phi: FloatArray) -> FloatArray:
     r""":math:`P = (\cos\phi, \sin\phi, 1)`, shape ``(..., 3)``."""
     out = np.ones((*phi.shape, 3))
@@ -460,21 +469,29 @@ class Type3Curve:
         refined by Newton (:func:`_all_roots`). Finally :math:`\phi_c` is re-solved from (3)
         in closed form (so :math:`\tau_z = 0` to rounding) and kept where (7) holds.
         """
-        nb, nc = [1, 2, 0], [2, 0, 1]
-        kb, kc, lb, lc = self.k_mat[nb], self.k_mat[nc], self.l_mat[nb], self.l_mat[nc]
         phi_a = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
+        return self.sample_at([phi_a, phi_a, phi_a])
+
+    def sample_at(self, values: list[FloatArray]) -> FloatArray:
+        """All curve points with :math:`\phi_a` at the given values, for each axis ``a`` (see :meth:`sample`)."""
+        nb, nc = [1, 2, 0], [2, 0, 1]
+        axis = np.concatenate([np.full(len(v), a, np.intp) for a, v in enumerate(values)])
+        phi_a = np.concatenate([np.asarray(v, float) for v in values])
+        if len(phi_a) == 0:
+            return np.zeros((0, 3))
+        kb, kc, lb, lc = self.k_mat[nb], self.k_mat[nc], self.l_mat[nb], self.l_mat[nc]
         pa = _trig_vec(phi_a)
-        wa = (pa @ self.k_mat.transpose(0, 2, 1)).reshape(-1, 3)  # (3N, 3): H_a u_a, a-major
-        va = (pa @ self.l_mat.transpose(0, 2, 1)).reshape(-1, 3)
+        wa = (pa[:, None, :] * self.k_mat[axis]).sum(axis=2)  # (N, 3): H_a u_a
+        va = (pa[:, None, :] * self.l_mat[axis]).sum(axis=2)
         # A[n, j, k] = det[wa, K_b[:, j], K_c[:, k]] (and B likewise)
         ck = _cross(kb.transpose(0, 2, 1)[:, :, None, :], kc.transpose(0, 2, 1)[:, None, :, :]).reshape(3, 9, 3)
         cl = _cross(lb.transpose(0, 2, 1)[:, :, None, :], lc.transpose(0, 2, 1)[:, None, :, :]).reshape(3, 9, 3)
-        amat = (wa.reshape(3, samples, 3) @ ck.transpose(0, 2, 1)).reshape(-1, 3, 3)
-        bmat = (va.reshape(3, samples, 3) @ cl.transpose(0, 2, 1)).reshape(-1, 3, 3)
-        q = _cross(_P9 @ amat, _P9 @ bmat)  # (3N, 9, 3)
+        amat = np.einsum("nk,njk->nj", wa, ck[axis]).reshape(-1, 3, 3)
+        bmat = np.einsum("nk,njk->nj", va, cl[axis]).reshape(-1, 3, 3)
+        q = _cross(_P9 @ amat, _P9 @ bmat)  # (N, 9, 3)
         f = q[..., 0] ** 2 + q[..., 1] ** 2 - q[..., 2] ** 2
         rows, phi_b = _all_roots(f @ _FIT)
-        ar = rows // samples
+        ar = axis[rows]
         pbv = _trig_vec(phi_b)
         gb = (pbv[:, :, None] * bmat[rows]).sum(axis=1)  # G = gb . P_c
         # (3) in closed form: alpha cos + beta sin + gamma = 0; keep the solutions of (7).
@@ -492,7 +509,7 @@ class Type3Curve:
         a_i = ar[ii]
         out = np.empty((len(ii), 3))
         at = np.arange(len(ii))
-        out[at, a_i] = phi_a[rows[ii] % samples]
+        out[at, a_i] = phi_a[rows[ii]]
         out[at, (a_i + 1) % 3] = phi_b[ii]
         out[at, (a_i + 2) % 3] = cand[ii, jj]
         return out
@@ -555,6 +572,31 @@ class Type3Curve:
         tau_z = (self.x[:, 0] * f[..., 1]).sum(axis=1) - (self.x[:, 1] * f[..., 0]).sum(axis=1)
         keep &= np.abs(tau_z) <= TAU_TOL
         return com_of(self.x, f), f, keep
+
+    def tangents(self, phi: FloatArray) -> tuple[FloatArray, FloatArray]:
+        r"""Tangents of the curve at points ``phi (n, 3)``: in angle space ``(n, 3)`` and of the COM ``(n, 2)``.
+
+        The curve's tangent in angle space is :math:`t_\phi = \nabla D \times \nabla G`. Along
+        it :math:`f_i = c_i u_i` moves by :math:`df_i = dc_i\, u_i + c_i t_i u_i'` with
+        :math:`U\, dc = -\sum_i t_i c_i u_i'` (differentiating :math:`U c = e`), and the COM by
+        the linear map :func:`com_of` of :math:`df`: closed form, no finite differences.
+        """
+        m0, m1, m2 = self._kl_cols
+        cs, sn = np.cos(phi)[None, :, :, None], np.sin(phi)[None, :, :, None]
+        w = m0 * cs + m1 * sn + m2
+        dw = m1 * cs - m0 * sn
+        xs = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])
+        grad = (dw * xs).sum(axis=3)  # (2, n, 3): dD/dphi_i and dG/dphi_i
+        tphi = _cross(grad[0], grad[1])  # (n, 3)
+        u0, u1, u2 = self._u_cols
+        c3, s3 = np.cos(phi)[:, :, None], np.sin(phi)[:, :, None]
+        u = c3 * u0 + s3 * u1 + u2  # (n, contact, 3)
+        du = c3 * u1 - s3 * u0
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            c = _solve3(u, np.broadcast_to([0.0, 0.0, 1.0], (len(phi), 3)))
+            dc = -_solve3(u, (tphi[:, :, None] * c[:, :, None] * du).sum(axis=1))
+            df = dc[:, :, None] * u + (c * tphi)[:, :, None] * du
+        return tphi, com_of(self.x, df)
 
     def candidate(self, phi: FloatArray) -> Candidate | None:
         """The feasible curve points of ``phi`` as a type-3 :class:`Candidate` (None if none)."""

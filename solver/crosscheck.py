@@ -1,230 +1,210 @@
-r"""Compare the SOCP region with the analytic region of :mod:`solver.analytic`.
+r"""Two certified regions compared: Hausdorff distance by support functions, labels along the boundary.
 
-Both sides are given as the JSON blocks of :meth:`Region.to_dict()["socp"]` and
-:meth:`AnalyticRegion.to_dict`: ``polygon`` (CCW), ``boundary`` pieces with ``type`` and
-``points``, and ``hausdorff_bound`` (SOCP) / ``sampling_error`` (analytic).
-:func:`socp_reference_block` builds such an SOCP block from plain support queries, for tests.
+For convex sets the Hausdorff distance is :math:`\max_{\|d\|=1} |h_A(d) - h_B(d)|`
+(:func:`solver.polygon.hausdorff`, exact for polygons, no clipping). If both methods are right,
+each polygon is within its own certified bound of the same region, so
+
+.. math:: d_H(P_{socp}, P_{analytic}) \le b_{socp} + b_{analytic} + \text{slack},
+
+with a numerical slack of :data:`SLACK` stance scales. Labels are compared along the boundary,
+not by direction (a straight piece is a single direction): each typed piece of one method is
+sampled away from its ends and the other method's label is read at the nearest boundary point,
+both ways; corners (within :func:`margin` of a piece's end) are not judged.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from shapely.geometry import LineString, Point, Polygon
 
-from solver.boundary import boundary_type
-from solver.socp import ContactState, SupportSolver, SupportStatus
-from solver.stance import Stance
+from solver.certified import CertifiedRegion
+from solver.polygon import nearest_on_segments, support_difference
+from solver.util import round12, round_fixed
 
-__all__ = ["crosscheck", "socp_reference_block", "state_type"]
+__all__ = ["Crosscheck", "crosscheck", "SLACK"]
 
 FloatArray = NDArray[np.float64]
-
-
-def state_type(states: Any) -> int | None:
-    """Boundary type implied by contact states: 1 lifted -> 1, 2 sliding + 1 sticking -> 2, 3 sliding -> 3.
-
-    Examples
-    --------
-    >>> state_type(["sliding", "sticking", "sliding"]), state_type(["lifted", "sticking", "sliding"])
-    (2, 1)
-    """
-    s = [ContactState(getattr(v, "value", v)) for v in states]
-    return boundary_type(s) if len(s) == 3 else None
-    if s.count("lifted") == 1:
-        return 1
-    if s.count("sliding") == 3:
-        return 3
-    if s.count("sliding") == 2 and s.count("sticking") == 1:
-        return 2
-    return None
-
-
-def socp_reference_block(stance: Stance, directions: int = 360) -> dict[str, Any]:
-    """An SOCP block from ``directions`` uniform support queries (reference for tests).
-
-    The inner polygon is the hull of the support points, the outer one the intersection of
-    the support half-planes; ``hausdorff_bound`` is the largest distance from an outer vertex
-    to the inner polygon. Long edges are queried once more along their normal: if the answer
-    lies on the edge (a flat face), the edge takes the type of the contact states there;
-    otherwise an edge takes its end points' common type, or ``None``.
-
-    Examples
-    --------
-    >>> st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, 0.5)
-    >>> b = socp_reference_block(st, 36)
-    >>> b["status"], sorted({p["type"] for p in b["boundary"]} - {None})
-    ('bounded', [1])
-    """
-    solver = SupportSolver(stance)
-    ang = np.linspace(0.0, 2 * np.pi, directions, endpoint=False)
-    dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    res = [solver.query(d) for d in dirs]
-    if any(r.status is SupportStatus.INFEASIBLE for r in res):
-        return {"status": "empty"}
-    if any(r.status is not SupportStatus.OPTIMAL for r in res):
-        return {"status": "failed"}
-    pts = np.array([r.point for r in res])
-    vals = np.array([r.value for r in res])
-    types = [state_type(r.states) for r in res]
-    inner = Polygon(pts).convex_hull
-    # outer polygon: consecutive support lines intersect
-    outer = []
-    for a in range(directions):
-        b = (a + 1) % directions
-        m = np.array([dirs[a], dirs[b]])
-        outer.append(np.linalg.solve(m, [vals[a], vals[b]]))
-    outer_arr = np.array(outer)
-    bound = max(inner.exterior.distance(Point(p)) for p in outer_arr)
-    # ordered distinct support points (CCW by direction) -> edges
-    order: list[int] = []
-    for a in range(directions):
-        if not order or np.linalg.norm(pts[a] - pts[order[-1]]) > 1e-9 * stance.diameter:
-            order.append(a)
-    if len(order) > 1 and np.linalg.norm(pts[order[0]] - pts[order[-1]]) <= 1e-9 * stance.diameter:
-        order.pop()
-    scale = stance.diameter
-    boundary: list[dict[str, Any]] = []
-    for a, b in zip(order, order[1:] + order[:1], strict=True):
-        p, q = pts[a], pts[b]
-        typ = types[a] if types[a] == types[b] else None
-        length = float(np.linalg.norm(q - p))
-        if length > 1e-3 * scale:  # one more query along the chord's normal: a point inside the arc
-            nrm = np.array([q[1] - p[1], p[0] - q[0]]) / length
-            r = solver.query(nrm)
-            typ = None  # a long chord: its end points' states say nothing about its middle
-            if r.status is SupportStatus.OPTIMAL and r.point is not None and state_type(r.states) is not None:
-                if abs(r.value - nrm @ p) <= 1e-7 * scale:
-                    typ = state_type(r.states)  # a flat face: the interior states
-                boundary.append({"type": state_type(r.states), "points": [r.point.tolist()], "probe": True})
-        if boundary and boundary[-1]["type"] == typ and len(boundary[-1]["points"]) > 1:
-            boundary[-1]["points"].append(q.tolist())
-        else:
-            boundary.append({"type": typ, "points": [p.tolist(), q.tolist()]})
-    for a in order:  # every support point as a labelled point
-        if types[a] is not None:
-            boundary.append({"type": types[a], "points": [pts[a].tolist()], "probe": True})
-    poly = np.asarray(inner.exterior.coords)[:-1]
-    return {"status": "bounded", "polygon": poly.tolist(), "outer_polygon": outer_arr.tolist(),
-            "hausdorff_bound": float(bound), "area": float(inner.area), "boundary": boundary,
-            "solves": solver.solves}
-
-
-#: Label samples per boundary piece, at most (the cross-check's cost is linear in them).
+#: Numerical slack of the comparison, in stance scales (both methods' rounding, not their bounds).
+SLACK = 5e-9
+#: Label samples per boundary piece, at most.
 MAX_SAMPLES = 40
 
 
-def _pieces(block: dict[str, Any]) -> list[tuple[Any, LineString]]:
-    out = []
-    for p in block.get("boundary", []):
-        pts = np.asarray(p["points"], dtype=float)
-        if len(pts) >= 2:
-            out.append((p["type"], LineString(pts)))
-        elif len(pts) == 1:
-            out.append((p["type"], Point(pts[0])))
-    return out
+@dataclass(frozen=True)
+class Crosscheck:
+    """The comparison of the SOCP and the analytic region.
 
-
-def _label_mismatches(src: list[tuple[Any, Any]], dst: list[tuple[Any, Any]], margin: float,
-                      step: float, reach: float) -> list[dict[str, Any]]:
-    """Sample each typed piece of ``src`` and compare it with the nearest ``dst`` line.
-
-    ``src`` pieces are points, or lines sampled away from their ends; compared
-    with the nearest ``dst`` line within ``reach`` (skipped when that one is untyped); ``dst``
-    lines count only away from their ends (``margin``), so that corners are not judged.
+    Attributes
+    ----------
+    status
+        ``compared`` or ``not_applicable`` (with ``reason``).
+    hausdorff, direction
+        :math:`\\max_d |h_{socp}(d) - h_{analytic}(d)|` (m) and the direction where it is reached.
+    allowed
+        The two certified bounds plus the slack (m): ``agree`` needs ``hausdorff <= allowed``.
+    analytic_excess
+        :math:`\\max_d (h_{analytic} - h_{socp})` (m): how far the analytic polygon reaches
+        outside the SOCP one (for *k* > 3 the triplet hull must stay inside).
+    labels_agree, label_mismatches, labels_compared
+        Whether the boundary types agree where both are known, the first disagreements, and the
+        number of points compared.
     """
-    import shapely
 
+    status: str
+    agree: bool
+    reason: str = ""
+    socp_status: str = ""
+    analytic_status: str = ""
+    hausdorff: float = math.nan
+    direction: FloatArray = field(default_factory=lambda: np.zeros(2))
+    allowed: float = math.nan
+    analytic_excess: float = math.nan
+    area_relative_difference: float = math.nan
+    labels_agree: bool = True
+    label_mismatches: list[dict[str, Any]] = field(default_factory=list)
+    labels_compared: int = 0
+    inner_bound_only: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``crosscheck`` block of a region's JSON."""
+        if self.status == "not_applicable":
+            return {"status": self.status, "reason": self.reason}
+        out: dict[str, Any] = {"status": self.status, "socp_status": self.socp_status,
+                               "analytic_status": self.analytic_status, "agree": self.agree}
+        if math.isfinite(self.hausdorff):
+            out.update(
+                hausdorff=round12(self.hausdorff),
+                direction=round_fixed(self.direction),
+                allowed=round12(self.allowed),
+                analytic_excess=round12(self.analytic_excess),
+                area_relative_difference=round12(self.area_relative_difference),
+                labels_agree=self.labels_agree,
+                labels_compared=self.labels_compared,
+                label_mismatches=self.label_mismatches,
+            )
+        if self.inner_bound_only:
+            out["inner_bound_only"] = True
+        return out
+
+
+def margin(a: CertifiedRegion, b: CertifiedRegion) -> float:
+    """How far from a piece's ends labels are not judged (m): the junctions are known that well."""
+    return 3.0 * max(a.tolerance, a.hausdorff_bound + b.hausdorff_bound)
+
+
+def _segments(r: CertifiedRegion) -> tuple[FloatArray, FloatArray, NDArray[np.intp], FloatArray, FloatArray, list[Any]]:
+    """Every boundary segment: start, end, piece, arc length at its start, and each piece's length and type."""
+    starts, ends, piece, along, lengths, types = [], [], [], [], [], []
+    for i, p in enumerate(r.boundary):
+        pts = p.points
+        seg = np.hypot(*np.diff(pts, axis=0).T)
+        starts.append(pts[:-1])
+        ends.append(pts[1:])
+        piece.append(np.full(len(seg), i))
+        along.append(np.concatenate(([0.0], np.cumsum(seg)[:-1])))
+        lengths.append(float(seg.sum()))
+        types.append(p.type)
+    if not starts:
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, np.intp), np.zeros(0), np.zeros(0), []
+    return (np.concatenate(starts), np.concatenate(ends), np.concatenate(piece), np.concatenate(along),
+            np.array(lengths), types)
+
+
+def _samples(points: FloatArray, m: float, step: float) -> FloatArray:
+    """Points along a polyline, from ``m`` after its start to ``m`` before its end."""
+    seg = np.hypot(*np.diff(points, axis=0).T)
+    cum = np.concatenate(([0.0], np.cumsum(seg)))
+    length = cum[-1]
+    if length <= 2 * m:
+        return np.zeros((0, 2))
+    n = int(min(max(2, length / step), MAX_SAMPLES))
+    s = np.linspace(m, length - m, n)
+    j = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(seg[j] > 0, (s - cum[j]) / seg[j], 0.0)
+    return np.asarray(points[j] + t[:, None] * (points[j + 1] - points[j]))
+
+
+def _label_mismatches(src: CertifiedRegion, dst: CertifiedRegion, m: float, step: float, reach: float,
+                      src_name: str) -> tuple[list[dict[str, Any]], int]:
+    """Sample the typed pieces of ``src`` and read ``dst``'s label at the nearest boundary point."""
+    starts, ends, piece, along, lengths, types = _segments(dst)
+    if len(starts) == 0:
+        return [], 0
     bad: list[dict[str, Any]] = []
-    lines = [(t, g) for t, g in dst if not isinstance(g, Point)]
-    for typ, geom in src:
-        if typ in (None, "clip"):
+    compared = 0
+    for p in src.boundary:
+        if p.type not in (1, 2, 3):
             continue
-        if isinstance(geom, Point):
-            samples = np.array([[geom.x, geom.y]])
-        elif geom.length <= 2 * margin:
+        pts = _samples(p.points, m, step)
+        if len(pts) == 0:
             continue
-        else:
-            n = min(max(2, int(geom.length / step)), MAX_SAMPLES)
-            at = shapely.line_interpolate_point(geom, np.linspace(margin, geom.length - margin, n))
-            samples = shapely.get_coordinates(at)
-        pts = shapely.points(samples)
-        best_d = np.full(len(samples), np.inf)
-        best_t: list[Any] = [None] * len(samples)
-        lo, hi = samples.min(axis=0) - reach, samples.max(axis=0) + reach
-        for t, other in lines:  # vectorised over the samples, one dst line at a time
-            x0, y0, x1, y1 = other.bounds
-            if x0 > hi[0] or y0 > hi[1] or x1 < lo[0] or y1 < lo[1]:
-                continue  # farther than reach from every sample
-            d = shapely.distance(other, pts)
-            proj = shapely.line_locate_point(other, pts)
-            ok = (d <= reach) & (proj >= margin) & (proj <= other.length - margin) & (d < best_d)
-            best_d = np.where(ok, d, best_d)
-            for j in np.flatnonzero(ok).tolist():
-                best_t[j] = t
-        for i, t in enumerate(best_t):
-            if t is not None and t not in (None, "clip") and t != typ:
-                bad.append({"point": [float(samples[i, 0]), float(samples[i, 1])], "type": typ, "other": t})
-    return bad
+        seg, dist, t = nearest_on_segments(pts, starts, ends)
+        at = along[seg] + t
+        owner = piece[seg]
+        judged = (dist <= reach) & (at >= m) & (at <= lengths[owner] - m)
+        for q, o in zip(pts[judged].tolist(), owner[judged].tolist(), strict=True):
+            other = types[o]
+            if other not in (1, 2, 3):
+                continue
+            compared += 1
+            if other != p.type:
+                bad.append({"point": [round12(q[0]), round12(q[1])], "method": src_name, "type": p.type,
+                            "other": other})
+    return bad, compared
 
 
-def crosscheck(socp_block: dict[str, Any], analytic_block: dict[str, Any], tolerance: float,
-               slack: float | None = None) -> dict[str, Any]:
-    r"""Compare an SOCP block and an analytic block (both as JSON dicts).
+def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | None = None) -> Crosscheck:
+    r"""Compare the SOCP region with the analytic one; never raises on two valid regions.
 
     Parameters
     ----------
-    socp_block
-        ``{"status", "polygon", "boundary", "hausdorff_bound", ...}`` (the region's ``socp`` field
-        or :func:`socp_reference_block`).
-    analytic_block
-        :meth:`AnalyticRegion.to_dict`.
-    tolerance
-        Length (m) below which pieces are "short"; labels are compared only farther than
-        ``3 * tolerance`` from piece ends.
+    socp, analytic
+        The two methods' certified regions.
     slack
-        Extra allowance on the Hausdorff distance (default ``1e-6`` times the SOCP polygon's
-        diameter).
+        Numerical allowance (m) beyond the two bounds; default :data:`SLACK` stance scales.
 
     Returns
     -------
-    dict
-        ``hausdorff`` (between the boundaries), ``area_relative_difference`` (symmetric
-        difference / SOCP area), ``allowed`` (the SOCP bound + sampling error + slack),
-        ``labels_agree``, ``label_mismatches``, ``agree``; or ``{"status": "not_applicable",
-        "reason"}`` / ``{"status": <socp status>}`` when there is nothing to compare.
+    Crosscheck
+        ``agree`` holds when the regions have the same status and, when bounded, the Hausdorff
+        distance is within the two bounds plus the slack and the labels agree.
 
     Examples
     --------
-    >>> sq = {"status": "bounded", "polygon": [[0, 0], [1, 0], [1, 1], [0, 1]], "hausdorff_bound": 0.0,
-    ...       "boundary": [{"type": 1, "points": [[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]}]}
-    >>> an = {"status": "bounded", "polygon": [[0, 0], [1, 0], [1, 1], [0, 1]], "sampling_error": 0.0,
-    ...       "boundary": [{"type": 1, "points": [[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]}]}
-    >>> c = crosscheck(sq, an, 1e-3)
-    >>> c["agree"], c["hausdorff"]
-    (True, 0.0)
+    >>> from solver import Stance
+    >>> from solver.analytic import analytic_region
+    >>> from solver.refine import support_region
+    >>> st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, 0.5)
+    >>> c = crosscheck(support_region(st), analytic_region(st))
+    >>> c.agree, c.hausdorff < 1e-7, c.labels_compared > 0
+    (True, True, True)
     """
-    if analytic_block.get("status") == "not_applicable":
-        return {"status": "not_applicable", "reason": analytic_block.get("reason", "")}
-    if socp_block.get("status") != "bounded" or analytic_block.get("status") != "bounded":
-        same = socp_block.get("status") == analytic_block.get("status")
-        return {"status": "compared", "socp_status": socp_block.get("status"),
-                "analytic_status": analytic_block.get("status"), "agree": same}
-    ps = Polygon(socp_block["polygon"])
-    pa = Polygon(analytic_block["polygon"])
-    haus = float(ps.exterior.hausdorff_distance(pa.exterior))
-    area_rel = float(ps.symmetric_difference(pa).area / ps.area) if ps.area > 0 else math.inf
-    diam = float(np.max(np.ptp(np.asarray(socp_block["polygon"]), axis=0)))
+    if analytic.status == "not_applicable":
+        return Crosscheck("not_applicable", False, reason=analytic.reason)
+    common = dict(socp_status=socp.status, analytic_status=analytic.status,
+                  inner_bound_only=bool(analytic.extras.get("inner_bound_only", False)))
+    if socp.status not in ("bounded", "degenerate") or analytic.status not in ("bounded", "degenerate"):
+        return Crosscheck("compared", socp.status == analytic.status, **common)  # type: ignore[arg-type]
+    hi, u_hi, lo, u_lo = support_difference(socp.polygon, analytic.polygon)
+    haus, u = (hi, u_hi) if hi >= -lo else (-lo, u_lo)
     if slack is None:
-        slack = 1e-6 * diam
-    allowed = float(socp_block.get("hausdorff_bound", 0.0)) + float(analytic_block.get("sampling_error", 0.0)) + slack
-    sp, ap = _pieces(socp_block), _pieces(analytic_block)
-    step = max(diam / 200, tolerance)
-    reach = haus + 3 * tolerance
-    bad = _label_mismatches(ap, sp, 3 * tolerance, step, reach) + _label_mismatches(sp, ap, 3 * tolerance, step, reach)
-    return {"status": "compared", "hausdorff": haus, "allowed": allowed, "area_relative_difference": area_rel,
-            "labels_agree": not bad, "label_mismatches": bad[:20], "agree": haus <= allowed and not bad,
-            "socp_area": float(ps.area), "analytic_area": float(pa.area)}
+        slack = SLACK * socp.scale
+    allowed = socp.hausdorff_bound + analytic.hausdorff_bound + slack
+    a_s, a_a = socp.area, analytic.area
+    area_rel = abs(a_s - a_a) / a_s if a_s > 0 else (0.0 if a_a == 0 else math.inf)
+    m = margin(socp, analytic)
+    scale = max(float(np.max(np.ptp(socp.polygon, axis=0))), socp.scale * 1e-12)
+    step = max(scale / 200, socp.tolerance)
+    reach = haus + allowed + 3 * socp.tolerance
+    bad1, n1 = _label_mismatches(analytic, socp, m, step, reach, "analytic")
+    bad2, n2 = _label_mismatches(socp, analytic, m, step, reach, "socp")
+    bad = bad1 + bad2
+    agree = haus <= allowed and not bad and socp.status == analytic.status
+    return Crosscheck("compared", bool(agree), hausdorff=haus, direction=u, allowed=allowed,  # type: ignore[arg-type]
+                      analytic_excess=-lo, area_relative_difference=area_rel, labels_agree=not bad,
+                      label_mismatches=bad[:20], labels_compared=n1 + n2, **common)

@@ -6,7 +6,7 @@ so a caller can catch one type; third-party errors are wrapped with ``raise ... 
 
 from __future__ import annotations
 
-__all__ = ["StanceRegionError", "StanceError", "SolverFailure"]
+__all__ = ["StanceRegionError", "StanceError", "SolverFailure", "Cancelled"]
 
 
 class StanceRegionError(Exception):
@@ -32,3 +32,7 @@ class StanceError(StanceRegionError, ValueError):
 
 class SolverFailure(StanceRegionError, RuntimeError):
     """The conic solver could not produce a trustworthy answer (after one retry)."""
+
+
+class Cancelled(StanceRegionError):
+    """The caller cancelled the computation (its ``cancel`` event was set between two solves)."""

@@ -449,16 +449,45 @@ class SupportSolver:
                 solver.update(b=self._b)
         return self._run(np.zeros(self.n_vars), 0.0, 0.0)
 
-    def _run(self, q: FloatArray, dx: float, dy: float) -> SupportResult:
-        sol: Any = None
+    def _solve(self, q: FloatArray) -> tuple[SupportStatus, Any]:
+        """Solve with objective ``q``; an inaccurate answer is retried once with other settings."""
         retry = False
         while True:
             sol = self._solver(retry, q).solve()
             self.solves += 1
             status = map_status(str(sol.status), retry)
             if status is not SupportStatus.RETRY:
-                break
+                return status, sol
             retry = True
+
+    def solve_angle(self, theta: float) -> tuple[SupportStatus, FloatArray | None, FloatArray | None]:
+        """The support query at angle ``theta`` as one flat row, for the adaptive loop.
+
+        Returns
+        -------
+        tuple
+            The status; for ``optimal`` the row ``(dx, dy, h, px, py, *z)`` (direction, support
+            value and point in metres, then the raw solution: forces in weights, normalised COM);
+            for ``unbounded`` a unit recession ray with ``d . r > 0`` if the certificate gives one.
+        """
+        dx, dy = math.cos(theta), math.sin(theta)
+        q = self._q
+        q[-2], q[-1] = -dx, -dy
+        status, sol = self._solve(q)
+        if status is SupportStatus.OPTIMAL:
+            z = sol.x
+            px = self._ox + self.scale * z[-2]
+            py = self._oy + self.scale * z[-1]
+            return status, np.array([dx, dy, dx * px + dy * py, px, py, *z]), None
+        if status is SupportStatus.UNBOUNDED:
+            rx, ry = sol.x[-2], sol.x[-1]
+            norm = math.hypot(rx, ry)
+            ok = norm > 0 and dx * rx + dy * ry > 0
+            return status, None, np.array((rx / norm, ry / norm)) if ok else None
+        return status, None, None
+
+    def _run(self, q: FloatArray, dx: float, dy: float) -> SupportResult:
+        status, sol = self._solve(q)
         d = np.array((dx, dy))
         iters = sol.iterations
         if status is SupportStatus.OPTIMAL:

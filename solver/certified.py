@@ -1,0 +1,359 @@
+r"""The certified polygon shared by both methods: a ring of boundary points with supporting lines.
+
+Either method (support queries, or the paper's analytic curves) hands over the same value, a
+:class:`BoundaryRing`: boundary points :math:`p_i` counter-clockwise, each with an outward unit
+normal :math:`n_i` whose line :math:`n_i \cdot x = h_i` supports the region, the forces that
+hold the body there and each contact's state, and a label for every edge :math:`p_i p_{i+1}`.
+
+The region is convex (Proposition II.1), so between two consecutive points its boundary lies in
+the triangle of :math:`p_i`, :math:`p_{i+1}` and the crossing of their supporting lines. The
+height of that triangle is the edge's *gap*; the largest gap bounds the Hausdorff distance
+between the inner polygon (the points) and the region, and the crossings form the outer polygon.
+:func:`certify` computes both, vectorised over the ring.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solver.polygon import area, ring_polygon
+from solver.util import round12, round_fixed
+
+__all__ = [
+    "BoundaryPiece",
+    "BoundaryRing",
+    "CertifiedRegion",
+    "CLIP",
+    "LIFTED",
+    "SLIDING",
+    "STATE_NAMES",
+    "STICKING",
+    "certify",
+    "point_types",
+    "state_codes",
+]
+
+FloatArray = NDArray[np.float64]
+Codes = NDArray[np.int8]
+
+#: Contact-state codes of :attr:`BoundaryRing.states` (the names of :class:`solver.socp.ContactState`).
+LIFTED, SLIDING, STICKING = 0, 1, 2
+STATE_NAMES = ("lifted", "sliding", "sticking")
+#: Edge label of a side of the clip box of an unbounded region (types 1-3 are the paper's; 0: none).
+CLIP = 4
+#: A contact is lifted when its force is at most this fraction of the weight.
+LIFT_TOL = 1e-5
+#: Sliding when :math:`\mu f\cdot n - \|f_t\| \le \max(` SLIDE_TOL :math:`\|f\|,` SLIDE_ABS :math:`)`
+#: (forces in weights). With Clarabel's default tolerances a force on its cone boundary comes back
+#: with a relative margin up to ~1e-5, hence 1e-4 and not the solver's 1e-8.
+SLIDE_TOL = 1e-4
+SLIDE_ABS = 1e-6
+
+
+def state_codes(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> Codes:
+    r"""Contact-state codes of forces ``(..., k, 3)`` in weights (see :data:`LIFTED` ...).
+
+    ``lifted``: :math:`\|f\| \le` :data:`LIFT_TOL`; ``sliding``: on the cone boundary within
+    :data:`SLIDE_TOL` (a frictionless contact with a force always slides); ``sticking`` otherwise.
+
+    Examples
+    --------
+    >>> n = np.array([[0, 0, 1.0]] * 3)
+    >>> state_codes(np.array([[0, 0, 1.0], [0.5, 0, 1.0], [0, 0, 0]]), n, np.full(3, 0.5)).tolist()
+    [2, 1, 0]
+    """
+    fn = np.einsum("...ij,ij->...i", forces, normals)
+    norm2 = np.einsum("...ij,...ij->...i", forces, forces)
+    norm = np.sqrt(norm2)
+    ft = np.sqrt(np.maximum(norm2 - fn * fn, 0.0))
+    sliding = mu * fn - ft <= np.maximum(SLIDE_TOL * norm, SLIDE_ABS)
+    return np.where(norm <= LIFT_TOL, LIFTED, np.where(sliding, SLIDING, STICKING)).astype(np.int8)
+
+
+def point_types(states: Codes) -> NDArray[np.int8]:
+    """The paper's boundary type of each row of state codes (0 where none fits), see :mod:`solver.boundary`."""
+    k = states.shape[-1]
+    nonzero = k - np.count_nonzero(states == LIFTED, axis=-1)
+    sliding = np.count_nonzero(states == SLIDING, axis=-1)
+    out = np.where(nonzero == 2, 1, np.where(nonzero == 3, np.where(sliding == 2, 2, np.where(sliding == 3, 3, 0)), 0))
+    return out.astype(np.int8)
+
+
+@dataclass(frozen=True, eq=False)
+class BoundaryRing:
+    """Boundary points of a convex region, counter-clockwise, each with its supporting line.
+
+    Attributes
+    ----------
+    points
+        ``(n, 2)`` boundary points (m).
+    normals
+        ``(n, 2)`` outward unit normals: :math:`n_i \\cdot x \\le h_i` holds on the region.
+    values
+        ``(n,)`` support values :math:`h_i` (m); :math:`n_i \\cdot p_i` up to the method's accuracy.
+    forces
+        ``(n, k, 3)`` contact forces (N) that hold the body at each point.
+    states
+        ``(n, k)`` contact-state codes (:data:`LIFTED`, :data:`SLIDING`, :data:`STICKING`).
+    edge_type
+        ``(n,)`` label of the edge ``p_i -> p_{i+1}``: 1, 2, 3, :data:`CLIP`, or 0 (unknown).
+    edge_states
+        ``(n, k)`` the contact states along that edge, ``-1`` where unknown.
+    edge_exact
+        ``(n,)`` the edge is a straight piece of the boundary (to the method's accuracy).
+    """
+
+    points: FloatArray
+    normals: FloatArray
+    values: FloatArray
+    forces: FloatArray
+    states: Codes
+    edge_type: NDArray[np.int8]
+    edge_states: Codes
+    edge_exact: NDArray[np.bool_]
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+
+def certify(ring: BoundaryRing, noise: float) -> tuple[FloatArray, FloatArray]:
+    """The gap of every edge and the outer polygon's vertices (crossings of consecutive lines).
+
+    ``noise`` (m) is the accuracy of the points and support values; it is added to every gap.
+    The gap is also capped by the height of the largest triangle the edge's span allows,
+    :math:`|e| \\tan(\\text{span}/2)/2`, plus ``noise``, because for nearly parallel lines the
+    crossing amplifies the values' noise by :math:`1/\\sin(\\text{span})`. A span of half a turn
+    or more certifies nothing (``inf``).
+
+    Examples
+    --------
+    >>> sq = np.array([[1.0, 0], [0, 1], [-1, 0], [0, -1]])
+    >>> nrm = sq.copy()
+    >>> r = BoundaryRing(sq, nrm, np.ones(4), np.zeros((4, 1, 3)), np.zeros((4, 1), np.int8),
+    ...                  np.zeros(4, np.int8), np.zeros((4, 1), np.int8), np.zeros(4, bool))
+    >>> gaps, outer = certify(r, 0.0)
+    >>> np.round(gaps, 12).tolist(), np.round(outer, 12).tolist()[0]
+    ([0.707106781187, 0.707106781187, 0.707106781187, 0.707106781187], [1.0, 1.0])
+    """
+    p, nrm, h = ring.points, ring.normals, ring.values
+    n = len(p)
+    j = np.arange(1, n + 1) % n
+    pa, pb, na, nb, ha, hb = p, p[j], nrm, nrm[j], h, h[j]
+    cross = na[:, 0] * nb[:, 1] - na[:, 1] * nb[:, 0]
+    dot = na[:, 0] * nb[:, 0] + na[:, 1] * nb[:, 1]
+    span = np.arctan2(cross, dot) % (2 * math.pi)
+    span = np.where(span > 2 * math.pi - 1e-12, 0.0, span)  # the same direction, up to rounding
+    e = pb - pa
+    ee = np.einsum("ij,ij->i", e, e)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        qx = (ha * nb[:, 1] - hb * na[:, 1]) / cross
+        qy = (na[:, 0] * hb - nb[:, 0] * ha) / cross
+        t = np.clip(((qx - pa[:, 0]) * e[:, 0] + (qy - pa[:, 1]) * e[:, 1]) / ee, 0.0, 1.0)
+    t = np.where(ee > 0, t, 0.0)
+    gap = np.hypot(qx - pa[:, 0] - t * e[:, 0], qy - pa[:, 1] - t * e[:, 1])
+    cap = np.sqrt(ee) * np.tan(np.minimum(span, math.pi - 1e-12) / 2) / 2 + noise
+    gap = np.where(np.isfinite(gap), np.minimum(gap, cap), cap)
+    parallel = span <= 1e-12  # one direction twice: both points lie on its line
+    gap = np.where(parallel, np.minimum(np.sqrt(ee), noise), gap)
+    wide = span >= math.pi - 1e-12
+    gap = np.where(wide, math.inf, gap)
+    point = ee <= 0.0  # one point twice (a corner between two pieces): nothing between them
+    gap, wide = np.where(point, 0.0, gap) + noise, wide & ~point
+    outer = np.where((parallel | point | ~np.isfinite(qx) | ~np.isfinite(qy))[:, None], pb, np.stack((qx, qy), axis=1))
+    return gap, outer[~wide]
+
+
+@dataclass(frozen=True)
+class BoundaryPiece:
+    """A run of the boundary with one label: its type, the contact states along it and its points."""
+
+    type: int | str | None
+    contact_states: tuple[str, ...] | None
+    exact: bool
+    points: FloatArray
+
+
+@dataclass(eq=False)
+class CertifiedRegion:
+    """A region as one method computed it: status, ring, inner and outer polygon and the bound.
+
+    Attributes
+    ----------
+    status
+        ``bounded``, ``empty``, ``unbounded`` or ``degenerate`` (and ``not_applicable`` for a
+        method that does not apply, with ``reason``).
+    ring
+        The boundary ring, or ``None`` when there is no boundary (empty, not applicable).
+    polygon, outer_polygon
+        The inner polygon (CCW from the lexicographically smallest vertex) and the outer one.
+    hausdorff_bound
+        Certified Hausdorff distance between :attr:`polygon` and the region the method computes.
+    tolerance, converged
+        The requested bound and whether it was reached.
+    warnings
+        Why the bound falls short of the tolerance, when it does.
+    extras
+        Method-specific fields of the JSON block (``solves``, ``inner_bound_only``, ...).
+    """
+
+    status: str
+    scale: float
+    weight: float
+    ring: BoundaryRing | None = None
+    polygon: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    outer_polygon: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    hausdorff_bound: float = math.nan
+    tolerance: float = math.nan
+    converged: bool = True
+    reason: str = ""
+    warnings: list[str] = field(default_factory=list)
+    clip_box: tuple[float, float, float, float] | None = None
+    recession_directions: list[FloatArray] = field(default_factory=list)
+    seconds: float = 0.0
+    extras: dict[str, Any] = field(default_factory=dict)
+    _pieces: list[BoundaryPiece] | None = field(default=None, repr=False)
+
+    @property
+    def area(self) -> float:
+        """Area of the inner polygon (m^2)."""
+        return area(self.polygon)
+
+    @property
+    def boundary(self) -> list[BoundaryPiece]:
+        """The labelled pieces along the ring, counter-clockwise (computed once)."""
+        if self._pieces is None:
+            self._pieces = [] if self.ring is None else boundary_pieces(self.ring, self.scale, self.tolerance)
+        return self._pieces
+
+    def halfplanes(self) -> list[list[float]]:
+        """Supporting half-planes ``[a, b, c]`` meaning ``a x + b y <= c``, one per ring point."""
+        if self.ring is None:
+            return []
+        ab: list[list[float]] = round_fixed(self.ring.normals)
+        c: list[float] = round_fixed(self.ring.values, self.scale)
+        return [[a, b, cc] for (a, b), cc in zip(ab, c, strict=True)]
+
+    def to_dict(self, detail: str = "full") -> dict[str, Any]:
+        """The JSON block of this method (``"summary"`` leaves out the per-vertex forces)."""
+        out: dict[str, Any] = {"status": self.status}
+        if self.status == "not_applicable":
+            out["reason"] = self.reason
+            return out
+        unit = self.scale
+        if self.ring is not None and self.status in ("bounded", "unbounded", "degenerate"):
+            out.update(
+                polygon=round_fixed(self.polygon.reshape(-1, 2), unit),
+                outer_polygon=round_fixed(self.outer_polygon.reshape(-1, 2), unit),
+                halfplanes=self.halfplanes(),
+                hausdorff_bound=round12(self.hausdorff_bound),
+                tolerance=round12(self.tolerance),
+                converged=self.converged,
+                area=round12(self.area),
+                boundary=[
+                    {"type": p.type, "contact_states": None if p.contact_states is None else list(p.contact_states),
+                     "exact": p.exact, "points": round_fixed(p.points, unit)}
+                    for p in self.boundary
+                ],
+            )
+            if detail == "full":
+                out["vertices"] = _vertices(self.ring, unit, self.weight)
+        elif self.status == "degenerate":
+            out["polygon"] = round_fixed(self.polygon.reshape(-1, 2), unit)
+        if self.warnings:
+            out["warnings"] = list(self.warnings)
+        if self.status == "unbounded":
+            out["recession_directions"] = round_fixed(np.array(self.recession_directions).reshape(-1, 2))
+            assert self.clip_box is not None
+            out["clip_box"] = [round12(v) for v in self.clip_box]
+        out.update(self.extras)
+        out["seconds"] = round12(self.seconds)
+        return out
+
+
+def _vertices(ring: BoundaryRing, unit: float, weight: float) -> list[dict[str, Any]]:
+    """Each distinct ring point with its normal, forces, contact states and type."""
+    p = ring.points
+    step = np.abs(np.diff(p, axis=0, prepend=p[-1:] + 1.0)).sum(axis=1)
+    keep = np.flatnonzero(step > 1e-7 * unit)
+    if len(keep) == 0:
+        keep = np.array([0])
+    points = round_fixed(p[keep], unit)
+    dirs = round_fixed(ring.normals[keep])
+    forces = round_fixed(ring.forces[keep], weight)
+    names = [[STATE_NAMES[c] for c in row] for row in ring.states[keep].tolist()]
+    types = point_types(ring.states[keep]).tolist()
+    return [
+        {"point": pt, "direction": d, "forces": f, "contact_states": s, "type": t or None}
+        for pt, d, f, s, t in zip(points, dirs, forces, names, types, strict=True)
+    ]
+
+
+def boundary_pieces(ring: BoundaryRing, scale: float, min_length: float = 0.0) -> list[BoundaryPiece]:
+    """Merge consecutive edges of one label into pieces, counter-clockwise.
+
+    Untyped edges no longer than ``min_length`` (corner slivers within the tolerance) join the
+    piece before them instead of standing alone; zero-length edges are skipped.
+    """
+    eps = 1e-7 * scale
+    n = len(ring)
+    p = ring.points
+    e = np.concatenate((p[1:], p[:1])) - p
+    length = np.hypot(e[:, 0], e[:, 1]).tolist()
+    types = ring.edge_type.tolist()
+    exact = ring.edge_exact.tolist()
+    states = [tuple(r) for r in ring.edge_states.tolist()]
+    pts = p.tolist()
+    pieces: list[list[Any]] = []  # [type, states, exact, points]
+    carry: list[float] | None = None
+    for i in range(n):
+        if length[i] <= eps:
+            continue
+        t, s, ex = types[i], states[i], exact[i]
+        a, b = pts[i], pts[(i + 1) % n]
+        if t == 0 and length[i] <= min_length:
+            if pieces:
+                pieces[-1][3].append(b)
+            elif carry is None:
+                carry = a
+            continue
+        if carry is not None:
+            a, carry = carry, None
+        if pieces and pieces[-1][:3] == [t, s, ex]:
+            pieces[-1][3].append(b)
+            continue
+        if pieces and pieces[-1][3][-1] != a:
+            a = pieces[-1][3][-1]  # keep the chain connected across absorbed slivers
+        pieces.append([t, s, ex, [a, b]])
+    if len(pieces) > 1 and pieces[0][:3] == pieces[-1][:3]:
+        pieces[-1][3].extend(pieces[0][3][1:])
+        pieces.pop(0)
+    out = []
+    for t, s, ex, points in pieces:
+        label: int | str | None = "clip" if t == CLIP else (t or None)
+        names = None if t in (0, CLIP) or min(s, default=-1) < 0 else tuple(STATE_NAMES[c] for c in s)
+        out.append(BoundaryPiece(label, names, bool(ex or t == CLIP), np.array(points)))
+    return out
+
+
+def finish(region: CertifiedRegion, gaps: FloatArray, outer: FloatArray, floor: float) -> None:
+    """Set the polygons, the bound, ``converged`` and the warning of a region from its ring's gaps.
+
+    ``floor`` (m) is what the method can certify at best; a tolerance below it is answered with
+    the bound reached, ``converged`` false and a warning, never an error.
+    """
+    assert region.ring is not None
+    eps = 1e-7 * region.scale
+    region.polygon = ring_polygon(region.ring.points, eps)
+    region.outer_polygon = ring_polygon(outer, eps) if len(outer) else outer.reshape(-1, 2)
+    region.hausdorff_bound = float(np.max(gaps, initial=0.0))
+    region.converged = region.hausdorff_bound <= region.tolerance
+    if not region.converged and region.tolerance < floor:
+        region.warnings.append(
+            f"the tolerance {region.tolerance:.3g} m is below what this method can certify for this stance "
+            f"(about {floor:.3g} m, its numerical accuracy at the stance's scale); the bound reached is "
+            f"{region.hausdorff_bound:.3g} m")

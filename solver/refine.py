@@ -1,0 +1,310 @@
+r"""The adaptive support-query loop: which directions to ask, until the certified bound is met.
+
+Support points in direction order form a :class:`~solver.certified.BoundaryRing` whose normals are
+the query directions. Each round computes every edge's gap at once (:func:`~solver.certified.certify`)
+and queries new directions only where the gap exceeds the tolerance:
+
+* an edge between points of different contact states, or of a straight type (1 or 2), is asked
+  along its own outward normal: on a straight piece the answer lands on the face and closes both
+  halves at once;
+* a curved (type-3) arc is split into :math:`m = \lceil\sqrt{g/\text{tol}}\rceil` equal angles at
+  once, since the gap of an arc falls with the square of its angular width.
+
+Label settling then asks the normal of each long edge whose end states differ, a few rounds, so
+that a transition between pieces is placed to within a few tolerances; it stops as soon as no
+edge is left undecided. An edge is *exact* (a straight piece of the boundary) when one end's
+supporting line carries the other end.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solver.certified import (
+    CLIP,
+    SLIDING,
+    BoundaryRing,
+    CertifiedRegion,
+    certify,
+    finish,
+    point_types,
+    state_codes,
+)
+from solver.errors import Cancelled, SolverFailure
+from solver.polygon import canonical_polygon, width
+from solver.socp import SupportSolver, SupportStatus
+from solver.stance import Stance
+
+__all__ = ["support_region", "INITIAL_DIRECTIONS", "MAX_SOLVES", "CLIP_DIAMETERS"]
+
+FloatArray = NDArray[np.float64]
+_TWO_PI = 2 * math.pi
+
+#: Directions of the first pass; fixed so results are reproducible.
+INITIAL_DIRECTIONS = 8
+#: Clip box half-width for unbounded regions, in stance diameters around the contacts.
+CLIP_DIAMETERS = 10.0
+#: Upper bound on support queries for one region.
+MAX_SOLVES = 4000
+#: A support point within this many stance scales of another's supporting line makes the edge
+#: between them exact (well above Clarabel's ~1e-9 accuracy, well below any curve's sagitta that
+#: matters): a fixed fraction of the stance, not of the tolerance, so that near a smooth junction a
+#: curve within a loose tolerance of its tangent does not pass for a straight piece.
+EXACT_TOL = 1e-7
+#: Accuracy of a support point and value, in stance scales. Clarabel's tolerances are 1e-8 relative;
+#: against a solve at 1e-12 the default answers differ by up to 4e-8 scales (1200 random queries).
+NOISE = 1e-7
+#: Rounds of label settling, and the edge length (in tolerances) worth a query.
+SETTLE_ROUNDS = 3
+SETTLE_LENGTH = 10.0
+#: Most directions one arc is split into in one round.
+MAX_SPLIT = 16
+
+
+class _Ring:
+    """The support results so far, in direction order, as parallel Python lists (cheap inserts)."""
+
+    def __init__(self) -> None:
+        self.ang: list[float] = []
+        self.rows: list[FloatArray] = []  # (dx, dy, h, px, py, *z) per result
+
+    def add(self, rows: list[FloatArray]) -> None:
+        self.rows += rows
+        self.rows.sort(key=lambda r: math.atan2(r[1], r[0]) % _TWO_PI)
+
+    def arrays(self) -> FloatArray:
+        return np.array(self.rows)
+
+
+def _query(solver: SupportSolver, theta: float) -> tuple[SupportStatus, FloatArray | None, FloatArray | None]:
+    """One support query at angle ``theta``, retried at two slightly rotated angles if Clarabel fails."""
+    for nudge in (0.0, 1e-7, -1e-7):
+        status, row, ray = solver.solve_angle(theta + nudge)
+        if status is not SupportStatus.FAILED:
+            return status, row, ray
+    raise SolverFailure(
+        f"Clarabel failed on the support query at angle {theta:.9g} rad after retries; the stance may be "
+        "badly conditioned (check for near-duplicate contacts or extreme mu)"
+    )
+
+
+def _codes(stance: Stance, a: FloatArray) -> NDArray[np.int8]:
+    k = stance.k
+    return state_codes(a[:, 5 : 5 + 3 * k].reshape(len(a), k, 3), stance.normals, stance.mu)
+
+
+def _carry(a: FloatArray, etol: float) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Whether each point's supporting line carries the next point, and the previous one."""
+    d, h, p = a[:, 0:2], a[:, 2], a[:, 3:5]
+    nxt = h - np.einsum("ij,ij->i", d, np.roll(p, -1, axis=0)) <= etol
+    prv = h - np.einsum("ij,ij->i", d, np.roll(p, 1, axis=0)) <= etol
+    return nxt, prv
+
+
+def _gaps(a: FloatArray, noise: float) -> FloatArray:
+    n = len(a)
+    ring = BoundaryRing(a[:, 3:5], a[:, 0:2], a[:, 2], np.zeros((n, 0, 3)), np.zeros((n, 0), np.int8),
+                        np.zeros(n, np.int8), np.zeros((n, 0), np.int8), np.zeros(n, bool))
+    return certify(ring, noise)[0]
+
+
+def _edge_angles(a: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per edge: the start angle, the angular span, and the outward normal's angle (NaN if none)."""
+    ang = np.arctan2(a[:, 1], a[:, 0]) % _TWO_PI
+    span = (np.roll(ang, -1) - ang) % _TWO_PI
+    e = np.roll(a[:, 3:5], -1, axis=0) - a[:, 3:5]
+    normal = np.arctan2(-e[:, 0], e[:, 1]) % _TWO_PI
+    off = (normal - ang) % _TWO_PI
+    ok = (np.hypot(e[:, 0], e[:, 1]) > 0) & (off > 1e-9) & (off < span - 1e-9)
+    return ang, span, np.where(ok, normal, np.nan)
+
+
+def _plan(a: FloatArray, codes: NDArray[np.int8], gaps: FloatArray, target: float) -> list[float]:
+    """New directions for the edges whose gap exceeds ``target`` (see the module's docstring)."""
+    ang, span, normal = _edge_angles(a)
+    j = np.roll(np.arange(len(a)), -1)
+    same = np.all(codes == codes[j], axis=1)
+    curved = same & np.all(codes == SLIDING, axis=1)
+    out: list[float] = []
+    for i in np.flatnonzero(gaps > target).tolist():
+        if curved[i]:
+            m = min(MAX_SPLIT, max(2, math.ceil(math.sqrt(gaps[i] / target))))
+            out += (ang[i] + span[i] * np.arange(1, m) / m).tolist()
+        elif math.isfinite(normal[i]):
+            out.append(float(normal[i]))
+        else:
+            out.append(float(ang[i] + span[i] / 2))
+    return out
+
+
+def _settle(a: FloatArray, codes: NDArray[np.int8], etol: float, min_length: float) -> list[float]:
+    """Normals of the long edges whose labels the sampling left open.
+
+    That is a curved chord between points of different states (a transition, or a straight
+    piece hidden between a corner and a curve), or a straight edge with no face point to label
+    it. The query along its normal either lands on its face or finds a point between.
+    """
+    nxt, prv = _carry(a, etol)
+    face = nxt & prv
+    j = np.roll(np.arange(len(a)), -1)
+    e = a[j, 3:5] - a[:, 3:5]
+    long = np.hypot(e[:, 0], e[:, 1]) > min_length
+    same = np.all(codes == codes[j], axis=1)
+    exact = nxt | prv[j]
+    ask = long & np.where(exact, ~(face | face[j] | same), ~same)
+    _, _, normal = _edge_angles(a)
+    return [float(t) for t in normal[ask] if math.isfinite(t)]
+
+
+def _ring_of(stance: Stance, a: FloatArray, etol: float, clip_box: tuple[float, float, float, float] | None
+             ) -> BoundaryRing:
+    """The certified ring of support results ``a`` (rows of :class:`_Ring`), with edge labels.
+
+    An exact edge takes the states of a face point (a support point whose line carries both
+    its neighbours: the answer to a query along that face's normal); failing that, of two ends
+    that agree; otherwise it is straight but unlabelled. A sampled edge takes the states of its
+    two ends when they agree, else it is a transition (unlabelled).
+    """
+    k, n = stance.k, len(a)
+    codes = _codes(stance, a)
+    types = point_types(codes)
+    nxt, prv = _carry(a, etol)
+    face = nxt & prv
+    j = np.roll(np.arange(n), -1)
+    exact = nxt | prv[j]
+    same = np.all(codes == codes[j], axis=1)
+    src = np.where(exact & face, np.arange(n), np.where(exact & face[j], j, np.where(same, np.arange(n), -1)))
+    edge_states = np.where((src >= 0)[:, None], codes[np.maximum(src, 0)], -1).astype(np.int8)
+    edge_type = np.where(src >= 0, types[np.maximum(src, 0)], 0).astype(np.int8)
+    if clip_box is not None:
+        p, q = a[:, 3:5], a[j, 3:5]
+        tol = 1e-9 * max(1.0, abs(clip_box[2] - clip_box[0]))
+        on = np.zeros(n, bool)
+        for axis, value in ((0, clip_box[0]), (0, clip_box[2]), (1, clip_box[1]), (1, clip_box[3])):
+            on |= (np.abs(p[:, axis] - value) <= tol) & (np.abs(q[:, axis] - value) <= tol)
+        edge_type = np.where(on, CLIP, edge_type).astype(np.int8)
+        edge_states[on] = -1
+    forces = a[:, 5 : 5 + 3 * k].reshape(n, k, 3) * stance.weight
+    return BoundaryRing(a[:, 3:5].copy(), a[:, 0:2].copy(), a[:, 2].copy(), forces, codes,
+                        edge_type, edge_states, exact)
+
+
+def support_region(stance: Stance, tolerance: float | None = None, directions: int | None = None,
+                   max_solves: int = MAX_SOLVES, cancel: threading.Event | None = None) -> CertifiedRegion:
+    r"""Compute :math:`\tilde{\mathcal R}` by support queries (the SOCP method).
+
+    Parameters
+    ----------
+    stance
+        The stance.
+    tolerance
+        Target Hausdorff bound in metres (default ``1e-4`` times the stance diameter). Below
+        what the solver can certify (:data:`NOISE` stance scales, twice over) the loop stops
+        there and says so in ``warnings``.
+    directions
+        If given, query exactly this many uniform directions (no refinement); the bound is
+        then whatever those directions certify.
+    max_solves
+        Safety cap on the number of queries; if reached, ``converged`` is false.
+    cancel
+        Checked between rounds of queries: once set, :class:`~solver.errors.Cancelled` is raised.
+
+    Returns
+    -------
+    CertifiedRegion
+        With ``extras["solves"]``; statuses ``bounded``, ``empty``, ``unbounded`` (clipped to a
+        box of :data:`CLIP_DIAMETERS` stance diameters, recession rays from the certificates)
+        or ``degenerate`` (no interior at the tolerance).
+
+    Examples
+    --------
+    >>> st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, 0.5)
+    >>> reg = support_region(st)
+    >>> reg.status, round(reg.area, 6), reg.hausdorff_bound <= 1e-4
+    ('bounded', 0.5, True)
+    """
+    t0 = time.perf_counter()
+    tol = 1e-4 * stance.diameter if tolerance is None else float(tolerance)
+    scale, weight = stance.scale, stance.weight
+    noise, etol = NOISE * scale, EXACT_TOL * scale
+    target = max(tol, 2 * noise)
+    n0 = INITIAL_DIRECTIONS if directions is None else int(directions)
+    solver = SupportSolver(stance)
+
+    def region(status: str, **kw: object) -> CertifiedRegion:
+        out = CertifiedRegion(status, scale, weight, tolerance=tol, **kw)  # type: ignore[arg-type]
+        out.extras["solves"] = solver.solves + spent
+        return out
+
+    spent = 0
+    angles = (_TWO_PI * np.arange(n0) / n0).tolist()
+    status, row, ray = _query(solver, angles[0])
+    if status is SupportStatus.INFEASIBLE:
+        r = region("empty")
+        r.seconds = time.perf_counter() - t0
+        return r
+    first = [(status, row, ray)] + [_query(solver, t) for t in angles[1:]]
+    rays = [r for s, _, r in first if s is SupportStatus.UNBOUNDED and r is not None]
+    box = None
+    if any(s is SupportStatus.UNBOUNDED for s, _, _ in first):
+        spent = solver.solves
+        half = CLIP_DIAMETERS * stance.diameter
+        c = stance.centroid
+        box = (float(c[0] - half), float(c[1] - half), float(c[0] + half), float(c[1] + half))
+        solver = SupportSolver(stance, box=half)
+        first = [_query(solver, t) for t in angles]
+    ring = _Ring()
+    ring.add(_optimal(first))
+    cap = max_solves if directions is None else n0
+    a = ring.arrays()
+    settle_left = SETTLE_ROUNDS
+    while directions is None:
+        if cancel is not None and cancel.is_set():
+            raise Cancelled("the region computation was cancelled")
+        codes = _codes(stance, a)
+        todo = _plan(a, codes, _gaps(a, noise), target)
+        if not todo and settle_left > 0:
+            settle_left -= 1
+            todo = _settle(a, codes, etol, SETTLE_LENGTH * tol)
+        if not todo or solver.solves + spent + len(todo) > cap:
+            break
+        res = [_query(solver, t) for t in todo]
+        if any(s is not SupportStatus.OPTIMAL for s, _, _ in res):  # boundedness was settled by the first pass
+            bad = next(s for s, _, _ in res if s is not SupportStatus.OPTIMAL)
+            raise SolverFailure(f"a support query returned {bad.value} during refinement")
+        ring.add(_optimal(res))
+        a = ring.arrays()
+    out = region("unbounded" if box is not None else "bounded", clip_box=box,
+                 recession_directions=_dedupe_rays(rays))
+    out.ring = _ring_of(stance, a, etol, box)
+    gaps, outer = certify(out.ring, noise)
+    finish(out, gaps, outer, 2 * noise)
+    if box is None and width(out.polygon) <= tol:
+        # No interior at this tolerance: report the point or the segment, not a sliver.
+        out.status = "degenerate"
+        ends = canonical_polygon(out.polygon)
+        if len(ends) > 2:
+            ends = canonical_polygon(ends[[0, int(np.argmax(np.linalg.norm(ends - ends[0], axis=1)))]])
+        if len(ends) == 2 and np.linalg.norm(ends[1] - ends[0]) <= tol:
+            ends = ends.mean(axis=0, keepdims=True)
+        out.polygon = np.asarray(ends)
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def _optimal(res: list[tuple[SupportStatus, FloatArray | None, FloatArray | None]]) -> list[FloatArray]:
+    return [row for s, row, _ in res if s is SupportStatus.OPTIMAL and row is not None]
+
+
+def _dedupe_rays(rays: list[FloatArray]) -> list[FloatArray]:
+    out: list[FloatArray] = []
+    for r in sorted(rays, key=lambda v: math.atan2(v[1], v[0]) % _TWO_PI):
+        a = math.atan2(r[1], r[0])
+        if not out or abs(((a - math.atan2(out[-1][1], out[-1][0]) + math.pi) % _TWO_PI) - math.pi) > 1e-6:
+            out.append(r)
+    return out
