@@ -367,48 +367,47 @@ def _hull(st: Stance, flat: dict[str, Any]) -> _Hull | None:
     viol = np.max(nrm @ vp.T - (nrm * vp[vi]).sum(axis=1)[:, None], axis=1)
     valid = np.isfinite(viol) & (viol <= _EPS)
     slack = float(np.max(viol[valid], initial=0.0))
-    kind, curve = flat["kind"][ci], flat["curve"][ci]
+    kind, curve = flat["kind"][ci].tolist(), flat["curve"][ci].tolist()
     rows_of: list[list[int]] = [[] for _ in range(m)]
-    for a, r in zip(vi.tolist(), range(len(ci)), strict=True):
+    for r, a in enumerate(vi.tolist()):
         rows_of[a].append(r)
-    nxt = np.roll(np.arange(m), -1)
-    e = vp[nxt] - vp
-    edge_n = _perp(e)
-    ring_n = np.full((2 * m, 2), np.nan)
-    ring_rows = np.zeros(2 * m, np.intp)
-    edge_type = np.zeros(2 * m, np.int8)
-    edge_states = np.full((2 * m, st.k), -1, np.int8)
-    exact = np.zeros(2 * m, bool)
-    ang = np.arctan2(nrm[:, 1], nrm[:, 0])
+    e = np.roll(vp, -1, axis=0) - vp
+    base = np.arctan2(-e[:, 0], e[:, 1]).tolist()  # each edge's outward normal
+    ang = np.arctan2(nrm[:, 1], nrm[:, 0]).tolist()
+    ok = valid.tolist()
+    pick = [-1] * (2 * m)  # the near pair whose normal each ring entry takes (-1: none)
+    rep = [0] * (2 * m)  # the near pair whose forces and states it shows
+    typ_of = [0] * (2 * m)
+    label = [-1] * (2 * m)  # the near pair whose states label the edge
+    exact_l = [False] * (2 * m)
     for a in range(m):
-        b = int(nxt[a])
+        b = a + 1 if a + 1 < m else 0
         ra, rb = rows_of[a], rows_of[b]
-        straight = {(int(kind[r]), int(curve[r])) for r in ra if kind[r] in (1, 2)}
-        shared = sorted(straight & {(int(kind[r]), int(curve[r])) for r in rb if kind[r] in (1, 2)})
-        base = math.atan2(edge_n[a, 1], edge_n[a, 0])
+        at_b = {(kind[r], curve[r]): r for r in rb if kind[r] in (1, 2)}
+        shared = sorted((kind[r], curve[r], r) for r in ra if (kind[r], curve[r]) in at_b)
         if shared:
-            typ, cid = shared[0]
-            sa = next(r for r in ra if (kind[r], curve[r]) == (typ, cid))
-            sb = next(r for r in rb if (kind[r], curve[r]) == (typ, cid))
-            if valid[sa] and valid[sb]:
-                ring_n[2 * a], ring_n[2 * a + 1] = nrm[sa], nrm[sb]
-            ring_rows[2 * a], ring_rows[2 * a + 1] = ci[sa], ci[sb]
-            edge_type[2 * a], exact[2 * a] = typ, True
-            edge_states[2 * a] = flat["states"][ci[sa]]
+            t, cid, sa = shared[0]
+            sb = at_b[(t, cid)]
+            if ok[sa] and ok[sb]:
+                pick[2 * a], pick[2 * a + 1] = sa, sb
+            rep[2 * a], rep[2 * a + 1], label[2 * a] = sa, sb, sa
+            typ_of[2 * a], exact_l[2 * a] = t, True
             continue
-        sa, sb = _closest(ra, valid, ang, base, -1), _closest(rb, valid, ang, base, +1)
-        if sa is not None:
-            ring_n[2 * a] = nrm[sa]
-        if sb is not None:
-            ring_n[2 * a + 1] = nrm[sb]
+        sa, sb = _closest(ra, ok, ang, base[a], -1), _closest(rb, ok, ang, base[a], +1)
+        pick[2 * a], pick[2 * a + 1] = sa, sb
+        rep[2 * a], rep[2 * a + 1] = (sa if sa >= 0 else ra[0]), (sb if sb >= 0 else rb[0])
         three = [r for r in ra + rb if kind[r] == 3]
-        ring_rows[2 * a] = ci[sa if sa is not None else ra[0]]
-        ring_rows[2 * a + 1] = ci[sb if sb is not None else rb[0]]
         if three:
-            edge_type[2 * a] = 3
-            edge_states[2 * a] = flat["states"][ci[three[0]]]
+            typ_of[2 * a], label[2 * a] = 3, three[0]
+    picked = np.array(pick)
+    ring_n = np.where((picked >= 0)[:, None], nrm[np.maximum(picked, 0)], np.nan)
+    ring_rows = ci[np.array(rep)]
+    lab = np.array(label)
+    edge_states = np.where((lab >= 0)[:, None], flat["states"][ci[np.maximum(lab, 0)]], -1).astype(np.int8)
+    edge_type = np.array(typ_of, np.int8)
+    exact = np.array(exact_l)
     points = np.repeat(vp, 2, axis=0)
-    points[1::2] = vp[nxt]
+    points[1::2] = np.roll(vp, -1, axis=0)
     values = (ring_n * points).sum(axis=1)
     forces = flat["forces"][ring_rows] * st.weight
     ring = BoundaryRing(points, ring_n, values, forces, flat["states"][ring_rows], edge_type, edge_states, exact)
@@ -420,16 +419,14 @@ def _hull(st: Stance, flat: dict[str, Any]) -> _Hull | None:
     return _Hull(verts, world, ring_rows, gaps[0::2], exact[0::2], outer, slack)
 
 
-def _closest(rows: list[int], valid: NDArray[np.bool_], ang: FloatArray, base: float, side: int) -> int | None:
+def _closest(rows: list[int], ok: list[bool], ang: list[float], base: float, side: int) -> int:
     """The valid normal at a vertex nearest the edge's own normal, from the edge's ``side`` (-1 before, +1 after)."""
-    best, pick = math.inf, None
+    best, pick = math.inf, -1
     for r in rows:
-        if not valid[r]:
-            continue
-        off = ((ang[r] - base + math.pi) % (2 * math.pi)) - math.pi
-        off = side * off
-        if off >= -1e-12 and off < best:
-            best, pick = off, r
+        if ok[r]:
+            off = side * (((ang[r] - base + math.pi) % (2 * math.pi)) - math.pi)
+            if -1e-12 <= off < best:
+                best, pick = off, r
     return pick
 
 

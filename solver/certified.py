@@ -219,6 +219,11 @@ class CertifiedRegion:
     _pieces: list[BoundaryPiece] | None = field(default=None, repr=False)
 
     @property
+    def solves(self) -> int:
+        """Conic solves used (0 for a method without a conic solver)."""
+        return int(self.extras.get("solves", 0))
+
+    @property
     def area(self) -> float:
         """Area of the inner polygon (m^2)."""
         return area(self.polygon)

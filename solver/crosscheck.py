@@ -96,66 +96,68 @@ def margin(a: CertifiedRegion, b: CertifiedRegion) -> float:
     return 3.0 * max(a.tolerance, a.hausdorff_bound + b.hausdorff_bound)
 
 
-def _segments(r: CertifiedRegion) -> tuple[FloatArray, FloatArray, NDArray[np.intp], FloatArray, FloatArray, list[Any]]:
-    """Every boundary segment: start, end, piece, arc length at its start, and each piece's length and type."""
-    starts, ends, piece, along, lengths, types = [], [], [], [], [], []
-    for i, p in enumerate(r.boundary):
-        pts = p.points
-        seg = np.hypot(*np.diff(pts, axis=0).T)
-        starts.append(pts[:-1])
-        ends.append(pts[1:])
-        piece.append(np.full(len(seg), i))
-        along.append(np.concatenate(([0.0], np.cumsum(seg)[:-1])))
-        lengths.append(float(seg.sum()))
-        types.append(p.type)
-    if not starts:
-        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, np.intp), np.zeros(0), np.zeros(0), []
-    return (np.concatenate(starts), np.concatenate(ends), np.concatenate(piece), np.concatenate(along),
-            np.array(lengths), types)
+@dataclass(frozen=True)
+class _Layout:
+    """A region's boundary as one polyline: segments, their piece, and arc lengths along the whole."""
+
+    starts: FloatArray
+    ends: FloatArray
+    cum: FloatArray  # arc length at each segment's start, along the whole boundary
+    seg: FloatArray  # each segment's length
+    piece: NDArray[np.intp]
+    piece_start: FloatArray  # arc length at each piece's start
+    piece_len: FloatArray
+    types: NDArray[np.int8]  # each piece's type, 0 when untyped or clip
 
 
-def _samples(points: FloatArray, m: float, step: float) -> FloatArray:
-    """Points along a polyline, from ``m`` after its start to ``m`` before its end."""
-    seg = np.hypot(*np.diff(points, axis=0).T)
-    cum = np.concatenate(([0.0], np.cumsum(seg)))
-    length = cum[-1]
-    if length <= 2 * m:
-        return np.zeros((0, 2))
-    n = int(min(max(2, length / step), MAX_SAMPLES))
-    s = np.linspace(m, length - m, n)
-    j = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+def _layout(r: CertifiedRegion) -> _Layout:
+    pieces = r.boundary
+    pts = [p.points for p in pieces]
+    starts = np.concatenate([q[:-1] for q in pts]) if pts else np.zeros((0, 2))
+    ends = np.concatenate([q[1:] for q in pts]) if pts else np.zeros((0, 2))
+    seg = np.hypot(*(ends - starts).T)
+    counts = [len(q) - 1 for q in pts]
+    piece = np.repeat(np.arange(len(pts)), counts)
+    cum = np.concatenate(([0.0], np.cumsum(seg)[:-1])) if len(seg) else np.zeros(0)
+    piece_len = np.bincount(piece, weights=seg, minlength=len(pts)) if len(seg) else np.zeros(len(pts))
+    piece_start = np.concatenate(([0.0], np.cumsum(piece_len)[:-1])) if len(pts) else np.zeros(0)
+    types = np.array([p.type if p.type in (1, 2, 3) else 0 for p in pieces], np.int8)
+    return _Layout(starts, ends, cum, seg, piece, piece_start, piece_len, types)
+
+
+def _samples(lay: _Layout, m: float, step: float) -> tuple[FloatArray, NDArray[np.int8]]:
+    """Points along every typed piece, from ``m`` after its start to ``m`` before its end, and their type."""
+    ok = (lay.types > 0) & (lay.piece_len > 2 * m)
+    if not np.any(ok):
+        return np.zeros((0, 2)), np.zeros(0, np.int8)
+    which = np.flatnonzero(ok)
+    n = np.clip((lay.piece_len[which] / step).astype(int), 2, MAX_SAMPLES)
+    owner = np.repeat(which, n)
+    j = np.arange(len(owner)) - np.repeat(np.cumsum(n) - n, n)
+    frac = j / np.repeat(n - 1, n)
+    at = lay.piece_start[owner] + m + frac * (lay.piece_len[owner] - 2 * m)
+    s = np.clip(np.searchsorted(lay.cum, at, side="right") - 1, 0, len(lay.cum) - 1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.where(seg[j] > 0, (s - cum[j]) / seg[j], 0.0)
-    return np.asarray(points[j] + t[:, None] * (points[j + 1] - points[j]))
+        t = np.where(lay.seg[s] > 0, (at - lay.cum[s]) / lay.seg[s], 0.0)
+    pts = lay.starts[s] + t[:, None] * (lay.ends[s] - lay.starts[s])
+    return np.asarray(pts), lay.types[owner]
 
 
-def _label_mismatches(src: CertifiedRegion, dst: CertifiedRegion, m: float, step: float, reach: float,
+def _label_mismatches(src: _Layout, dst: _Layout, m: float, step: float, reach: float,
                       src_name: str) -> tuple[list[dict[str, Any]], int]:
     """Sample the typed pieces of ``src`` and read ``dst``'s label at the nearest boundary point."""
-    starts, ends, piece, along, lengths, types = _segments(dst)
-    if len(starts) == 0:
+    pts, typ = _samples(src, m, step)
+    if len(pts) == 0 or len(dst.starts) == 0:
         return [], 0
-    bad: list[dict[str, Any]] = []
-    compared = 0
-    for p in src.boundary:
-        if p.type not in (1, 2, 3):
-            continue
-        pts = _samples(p.points, m, step)
-        if len(pts) == 0:
-            continue
-        seg, dist, t = nearest_on_segments(pts, starts, ends)
-        at = along[seg] + t
-        owner = piece[seg]
-        judged = (dist <= reach) & (at >= m) & (at <= lengths[owner] - m)
-        for q, o in zip(pts[judged].tolist(), owner[judged].tolist(), strict=True):
-            other = types[o]
-            if other not in (1, 2, 3):
-                continue
-            compared += 1
-            if other != p.type:
-                bad.append({"point": [round12(q[0]), round12(q[1])], "method": src_name, "type": p.type,
-                            "other": other})
-    return bad, compared
+    seg, dist, t = nearest_on_segments(pts, dst.starts, dst.ends)
+    owner = dst.piece[seg]
+    at = dst.cum[seg] + t - dst.piece_start[owner]
+    other = dst.types[owner]
+    judged = (dist <= reach) & (at >= m) & (at <= dst.piece_len[owner] - m) & (other > 0)
+    bad = np.flatnonzero(judged & (other != typ))
+    out = [{"point": [round12(float(pts[i, 0])), round12(float(pts[i, 1]))], "method": src_name,
+            "type": int(typ[i]), "other": int(other[i])} for i in bad[:MAX_SAMPLES].tolist()]
+    return out, int(np.count_nonzero(judged))
 
 
 def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | None = None) -> Crosscheck:
@@ -201,8 +203,9 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     scale = max(float(np.max(np.ptp(socp.polygon, axis=0))), socp.scale * 1e-12)
     step = max(scale / 200, socp.tolerance)
     reach = haus + allowed + 3 * socp.tolerance
-    bad1, n1 = _label_mismatches(analytic, socp, m, step, reach, "analytic")
-    bad2, n2 = _label_mismatches(socp, analytic, m, step, reach, "socp")
+    ls, la = _layout(socp), _layout(analytic)
+    bad1, n1 = _label_mismatches(la, ls, m, step, reach, "analytic")
+    bad2, n2 = _label_mismatches(ls, la, m, step, reach, "socp")
     bad = bad1 + bad2
     agree = haus <= allowed and not bad and socp.status == analytic.status
     return Crosscheck("compared", bool(agree), hausdorff=haus, direction=u, allowed=allowed,  # type: ignore[arg-type]
