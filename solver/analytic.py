@@ -87,6 +87,7 @@ class _Piece:
     states: NDArray[np.int8]  # (k,)
     phi: FloatArray | None  # (n, 3) angles of (5) on the triplet's contacts
     normals: FloatArray  # (n, 2) unit, unoriented; NaN where none
+    speed: FloatArray | None = None  # (n,) type 3: how fast the COM moves per unit angle along the curve
 
 
 def _perp(v: FloatArray) -> FloatArray:
@@ -131,7 +132,10 @@ def _type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int,
         return None
     forces, states = _globalise(c3, idx, k)
     assert c3.phi is not None
-    return _Piece(3, -1, m, c3.points, forces, states, c3.phi, _perp(cur.tangents(c3.phi)[1]))
+    tphi, dx = cur.tangents(c3.phi)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        speed = np.hypot(dx[:, 0], dx[:, 1]) / np.sqrt((tphi * tphi).sum(axis=1))
+    return _Piece(3, -1, m, c3.points, forces, states, c3.phi, _perp(dx), speed)
 
 
 def _frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -274,16 +278,17 @@ def _certified(st: Stance, pieces: list[_Piece], curves: list[tuple[Type3Curve, 
     tried: dict[tuple[int, int], int] = {}
     hull: _Hull | None = None
     for _ in range(_MAX_ROUNDS):
-        flat = _flatten(pieces)
+        flat = _flatten(pieces, st.k)
         hull = _hull(st, flat)
         if hull is None:
             break
         todo = [j for j in np.flatnonzero((hull.edge_gap > target) & ~hull.edge_exact).tolist()]
+        before = sum(tried.values())
         new = _refine(flat, hull, todo, target, curves, tried, st.k)
-        if not new or sum(len(q.points) for q in pieces) > _MAX_POINTS:
-            break
+        if sum(tried.values()) == before or sum(len(q.points) for q in pieces) > _MAX_POINTS:
+            break  # every open edge has had all its tries
         pieces += new
-    flat = _flatten(pieces)
+    flat = _flatten(pieces, st.k)
     common: dict[str, Any] = dict(
         candidate_points=st.centroid[:2] + scale * flat["points"],
         candidate_forces=flat["forces"] * st.weight,
@@ -303,9 +308,8 @@ def _certified(st: Stance, pieces: list[_Piece], curves: list[tuple[Type3Curve, 
     return out
 
 
-def _flatten(pieces: list[_Piece]) -> dict[str, Any]:
+def _flatten(pieces: list[_Piece], k: int) -> dict[str, Any]:
     counts = [len(q.points) for q in pieces]
-    k = pieces[0].forces.shape[1] if pieces else 0
     phi = [q.phi if q.phi is not None else np.full((len(q.points), 3), np.nan) for q in pieces]
     return {
         "points": np.concatenate([q.points for q in pieces]) if pieces else np.zeros((0, 2)),
@@ -316,6 +320,8 @@ def _flatten(pieces: list[_Piece]) -> dict[str, Any]:
         "curve": np.repeat([q.curve for q in pieces], counts).astype(int),
         "triplet": np.repeat([q.triplet for q in pieces], counts).astype(int),
         "phi": np.concatenate(phi) if pieces else np.zeros((0, 3)),
+        "speed": np.concatenate([q.speed if q.speed is not None else np.full(len(q.points), np.nan) for q in pieces])
+        if pieces else np.zeros(0),
     }
 
 
@@ -463,16 +469,24 @@ def _refine(flat: dict[str, Any], hull: _Hull, todo: list[int], target: float, c
         frac = np.arange(1, pieces)[:, None] / pieces
         delta = (b - a + np.pi) % (2 * np.pi) - np.pi
         t = int(trip[ra])
+        va, vb = flat["speed"][ra], flat["speed"][rb]
+        even = bool(np.isfinite(va) and np.isfinite(vb) and 0.25 <= va / vb <= 4.0)
         if attempt == 0 and np.all(both):  # two points of the curve: interpolate, then project
             guesses.setdefault(t, []).append(a + frac * delta)
-            continue
-        # A junction or a missed branch: step along the curve's tangent from an end that is a curve
-        # point, a COM distance at a time (near a junction the COM moves fast in angle space) ...
+            if even:
+                continue
+        # Where the COM moves much faster in angle space at one end than at the other, interpolated
+        # angles bunch up at the slow end: also step along the curve's tangent from each end that is
+        # a curve point, a COM distance at a time ...
         for start, end in ((ra, rb), (rb, ra)):
             if flat["kind"][start] == 3:
                 chord = flat["points"][end] - flat["points"][start]
-                _walk(curves, t, phi[start], chord, frac[:, 0] * float(np.hypot(*chord)) / max(attempt, 1), guesses)
-        # ... and every curve point at interpolated values of an angle both ends know.
+                steps = np.concatenate([frac[:, 0], 0.5 ** np.arange(2, 6)])  # short steps are accurate
+                _walk(curves, t, phi[start], chord, steps * float(np.hypot(*chord)) / max(attempt, 1), guesses)
+        if attempt == 0 and np.all(both):
+            continue
+        # ... and, at a junction or a missed branch, every curve point at interpolated values of an
+        # angle both ends know.
         ax = int(np.argmax(np.where(both, np.abs(delta), -1.0)))
         per_axis = values.setdefault(t, [[], [], []])
         per_axis[ax].append(a[ax] + frac[:, 0] * delta[ax])

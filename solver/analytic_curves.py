@@ -473,7 +473,7 @@ class Type3Curve:
         return self.sample_at([phi_a, phi_a, phi_a])
 
     def sample_at(self, values: list[FloatArray]) -> FloatArray:
-        """All curve points with :math:`\phi_a` at the given values, for each axis ``a`` (see :meth:`sample`)."""
+        r"""All curve points with :math:`\phi_a` at the given values, for each axis ``a`` (see :meth:`sample`)."""
         nb, nc = [1, 2, 0], [2, 0, 1]
         axis = np.concatenate([np.full(len(v), a, np.intp) for a, v in enumerate(values)])
         phi_a = np.concatenate([np.asarray(v, float) for v in values])

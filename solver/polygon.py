@@ -182,7 +182,7 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     --------
     >>> sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]])
     >>> hi, _, lo, _ = support_difference(sq, sq * 0.5)
-    >>> round(hi, 12), round(lo, 12)
+    >>> round(hi, 12), abs(round(lo, 12))
     (0.707106781187, 0.0)
     """
     pa, pb = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)

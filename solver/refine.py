@@ -134,7 +134,11 @@ def _plan(a: FloatArray, codes: NDArray[np.int8], gaps: FloatArray, target: floa
     for i in np.flatnonzero(gaps > target).tolist():
         if curved[i]:
             m = min(MAX_SPLIT, max(2, math.ceil(math.sqrt(gaps[i] / target))))
-            out += (ang[i] + span[i] * np.arange(1, m) / m).tolist()
+            split = (ang[i] + span[i] * np.arange(1, m) / m).tolist()
+            if math.isfinite(normal[i]):  # the chord's own normal instead of the nearest split: it finds faces
+                near = int(np.argmin(np.abs((np.array(split) - normal[i] + math.pi) % _TWO_PI - math.pi)))
+                split[near] = float(normal[i])
+            out += split
         elif math.isfinite(normal[i]):
             out.append(float(normal[i]))
         else:
@@ -156,8 +160,14 @@ def _settle(a: FloatArray, codes: NDArray[np.int8], etol: float, min_length: flo
     long = np.hypot(e[:, 0], e[:, 1]) > min_length
     same = np.all(codes == codes[j], axis=1)
     exact = nxt | prv[j]
-    ask = long & np.where(exact, ~(face | face[j] | same), ~same)
-    _, _, normal = _edge_angles(a)
+    # A straight edge between two junctions has the ends' states of the curves beyond, not its own:
+    # only a face point (the answer along its normal) labels it. A sampled chord that turns far
+    # less per length than its neighbours may hide such a face between two points of one curve.
+    _, span, normal = _edge_angles(a)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        turn = span / np.hypot(e[:, 0], e[:, 1])
+    flat = turn < 0.1 * np.minimum(np.roll(turn, 1), np.roll(turn, -1))
+    ask = long & np.where(exact, ~(face | face[j]), ~same | flat)
     return [float(t) for t in normal[ask] if math.isfinite(t)]
 
 
@@ -166,9 +176,10 @@ def _ring_of(stance: Stance, a: FloatArray, etol: float, clip_box: tuple[float, 
     """The certified ring of support results ``a`` (rows of :class:`_Ring`), with edge labels.
 
     An exact edge takes the states of a face point (a support point whose line carries both
-    its neighbours: the answer to a query along that face's normal); failing that, of two ends
-    that agree; otherwise it is straight but unlabelled. A sampled edge takes the states of its
-    two ends when they agree, else it is a transition (unlabelled).
+    its neighbours: the answer to a query along that face's normal); otherwise it is straight
+    but unlabelled, since its ends are junctions that carry the states of the pieces beyond. A
+    sampled edge takes the states of its two ends when they agree, else it is a transition
+    (unlabelled).
     """
     k, n = stance.k, len(a)
     codes = _codes(stance, a)
@@ -178,7 +189,7 @@ def _ring_of(stance: Stance, a: FloatArray, etol: float, clip_box: tuple[float, 
     j = np.roll(np.arange(n), -1)
     exact = nxt | prv[j]
     same = np.all(codes == codes[j], axis=1)
-    src = np.where(exact & face, np.arange(n), np.where(exact & face[j], j, np.where(same, np.arange(n), -1)))
+    src = np.where(exact, np.where(face, np.arange(n), np.where(face[j], j, -1)), np.where(same, np.arange(n), -1))
     edge_states = np.where((src >= 0)[:, None], codes[np.maximum(src, 0)], -1).astype(np.int8)
     edge_type = np.where(src >= 0, types[np.maximum(src, 0)], 0).astype(np.int8)
     if clip_box is not None:

@@ -15,7 +15,6 @@ JSON is made here, once, in :meth:`Region.to_dict`.
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Mapping
@@ -28,8 +27,9 @@ from numpy.typing import NDArray
 from solver.certified import CertifiedRegion
 from solver.crosscheck import Crosscheck, crosscheck
 from solver.errors import StanceError
+from solver.options import DETAILS, METHODS, check_options
 from solver.polygon import canonical_polygon, width
-from solver.refine import MAX_SOLVES, support_region
+from solver.refine import support_region
 from solver.stance import Stance
 from solver.util import round12
 
@@ -39,8 +39,6 @@ FloatArray = NDArray[np.float64]
 
 #: The SOCP region is a certified region like the analytic one (kept as a name of the public API).
 SocpRegion = CertifiedRegion
-METHODS = ("both", "socp", "analytic")
-DETAILS = ("full", "summary")
 #: Above this many contacts the analytic triplet hull (C(k, 3) triplet regions) is not attempted.
 ANALYTIC_MAX_CONTACTS = 8
 
@@ -124,21 +122,6 @@ def _dimension(block: CertifiedRegion) -> int | None:
     return 1 if extent > block.tolerance else 0
 
 
-def _check_options(tolerance: Any, directions: Any, method: Any) -> None:
-    if method not in METHODS:
-        raise StanceError(f"method must be one of {list(METHODS)}, got {method!r}", "/method")
-    if directions is not None:
-        if isinstance(directions, bool) or not isinstance(directions, int):
-            raise StanceError(f"directions must be an integer, got {directions!r}", "/directions")
-        if not 3 <= directions <= MAX_SOLVES:
-            raise StanceError(f"directions must be between 3 and {MAX_SOLVES}, got {directions}", "/directions")
-    if tolerance is not None:
-        if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)):
-            raise StanceError(f"tolerance must be a number of metres, got {tolerance!r}", "/tolerance")
-        if not (math.isfinite(tolerance) and tolerance > 0):
-            raise StanceError(f"tolerance must be a positive finite number of metres, got {tolerance}", "/tolerance")
-
-
 def compute_region(
     stance: Stance | Mapping[str, Any],
     tolerance: float | None = None,
@@ -196,7 +179,7 @@ def compute_region(
         mu_band = stance.get("mu_band") if mu_band is None else mu_band
         stance = Stance.from_dict(stance)
     method = "both" if method is None else method
-    _check_options(tolerance, directions, method)
+    check_options(tolerance, directions, method, mu_band=mu_band)
     tol = 1e-4 * stance.diameter if tolerance is None else float(tolerance)
     socp = analytic = check = None
     if method in ("both", "socp"):

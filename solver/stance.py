@@ -47,7 +47,7 @@ MAX_WEIGHT = 1.0e9
 #: Relative tolerance for geometric classification (collinearity, cone/plane tests).
 GEOMETRY_TOL = 1e-9
 
-_REQUEST_KEYS = {"contacts", "mu", "weight", "method", "tolerance", "directions", "com"}
+_REQUEST_KEYS = {"contacts", "mu", "weight", "method", "tolerance", "directions", "com", "mu_band", "detail"}
 _CONTACT_KEYS = {"position", "normal", "mu"}
 
 

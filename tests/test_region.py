@@ -377,7 +377,7 @@ def test_polygon_is_the_hull_of_the_support_points():
         reg = region(data)
         if reg.status != "bounded":
             continue
-        hull = MultiPoint([r.point for r in reg.socp.results]).convex_hull
+        hull = MultiPoint(reg.socp.ring.points.tolist()).convex_hull
         assert Polygon(reg.polygon).area == pytest.approx(hull.area, rel=1e-6, abs=1e-15)
         assert shapely.hausdorff_distance(Polygon(reg.polygon), hull) <= 1e-6 * st_diameter(data)
         checked += 1
