@@ -48,10 +48,13 @@ FLOOR = 1e-9
 _EPS = 1e-9
 #: Refinement limits: rounds, points, and pieces one arc is split into per round.
 _MAX_ROUNDS = 40
-_MAX_POINTS = 20000
+_MAX_POINTS = 3000
 _MAX_SPLIT = 24
 #: Tries at one edge (even split, then guesses crowded towards the ends).
 _ATTEMPTS = 3
+#: How far (rad) a vertex's normal may lie past an edge's own normal and still certify it (rounding of
+#: tangents: on a densely sampled arc the chord normals and the tangent normals differ by little).
+_SIDE = 1e-6
 _FRICTIONLESS = 1e-6
 _CODE = {name: i for i, name in enumerate(STATE_NAMES)}
 
@@ -231,16 +234,26 @@ def _many(st: Stance, samples: int, curves: list[tuple[Type3Curve, tuple[int, ..
     """Pieces of every triplet whose triangle is not inside the hull found so far (largest first)."""
     p = (st.positions[:, :2] - st.centroid[:2]) / st.scale
     trips = list(itertools.combinations(range(st.k), 3))
-    a = [abs(np.cross(p[j] - p[i], p[m] - p[i])) for i, j, m in trips]
+    a = [abs((p[j, 0] - p[i, 0]) * (p[m, 1] - p[i, 1]) - (p[j, 1] - p[i, 1]) * (p[m, 0] - p[i, 0])) for i, j, m in trips]
     pieces: list[_Piece] = []
     skipped: list[tuple[int, int, int]] = []
     hull_eq: FloatArray | None = None
     for order, t in enumerate(sorted(range(len(trips)), key=lambda i: -a[i])):
         idx = trips[t]
-        if hull_eq is not None and np.all(p[list(idx)] @ hull_eq[:, :2].T + hull_eq[:, 2] <= 1e-12):
-            continue  # Theorem 1: a tame triplet's region lies in its triangle, already inside
         sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)])
-        if sub.base_plane is None or not sub.tame:
+        tame = sub.base_plane is not None and sub.tame
+        if tame and hull_eq is not None:
+            depth = np.max(p[list(idx)] @ hull_eq[:, :2].T + hull_eq[:, 2], axis=1)
+            if np.all(depth < -1e-9):
+                continue  # Theorem 1: a tame triplet's region lies in its triangle, already inside
+            if np.all(depth <= 1e-12):  # inside, touching the hull: only its edges' segments can lie on it
+                x = (st.positions[list(idx)] - st.centroid) / st.scale
+                for c in type1_candidates(x, sub.normals, sub.mu, 1000 * order):
+                    forces, states = _globalise(c, idx, st.k)
+                    nrm = np.broadcast_to(_perp(c.points[-1] - c.points[0]), (len(c.points), 2)).copy()
+                    pieces.append(_Piece(1, c.curve, -1, c.points, forces, states, None, nrm))
+                continue
+        if not tame:
             skipped.append(idx)  # its type-1 segments (two-contact problems) are still valid candidates
             x = (st.positions[list(idx)] - st.centroid) / st.scale
             for c in type1_candidates(x, sub.normals, sub.mu, 1000 * order):
@@ -269,6 +282,7 @@ class _Hull:
     edge_exact: NDArray[np.bool_]
     outer: FloatArray
     slack: float
+    vertex_rows: list[list[int]]  # the candidate rows that coincide with each hull vertex
 
 
 def _certified(st: Stance, pieces: list[_Piece], curves: list[tuple[Type3Curve, tuple[int, ...]]], tol: float) -> AnalyticRegion:
@@ -282,11 +296,18 @@ def _certified(st: Stance, pieces: list[_Piece], curves: list[tuple[Type3Curve, 
         hull = _hull(st, flat)
         if hull is None:
             break
-        todo = [j for j in np.flatnonzero((hull.edge_gap > target) & ~hull.edge_exact).tolist()]
+        open_ = (hull.edge_gap > target) & ~hull.edge_exact
+        if not np.any(open_):
+            break
+        # Refine towards the target in steps, the worst edges first, so that a point budget spent
+        # before the target is reached leaves a bound that is even around the ring.
+        worst = float(np.max(np.where(open_ & np.isfinite(hull.edge_gap), hull.edge_gap, 0.0)))
+        level = max(target, worst / 16)
+        todo = np.flatnonzero(open_ & ~(hull.edge_gap <= level)).tolist()
         before = sum(tried.values())
-        new = _refine(flat, hull, todo, target, curves, tried, st.k)
+        new = _refine(flat, hull, todo, level, curves, tried, st.k)
         if sum(tried.values()) == before or sum(len(q.points) for q in pieces) > _MAX_POINTS:
-            break  # every open edge has had all its tries
+            break  # every open edge has had all its tries, or the budget is spent
         pieces += new
     flat = _flatten(pieces, st.k)
     common: dict[str, Any] = dict(
@@ -304,7 +325,9 @@ def _certified(st: Stance, pieces: list[_Piece], curves: list[tuple[Type3Curve, 
         return AnalyticRegion("degenerate", scale, st.weight, polygon=poly, hausdorff_bound=0.0, **common)
     out = AnalyticRegion("bounded", scale, st.weight, ring=hull.ring, **common)
     gaps = np.concatenate([hull.edge_gap[:, None], np.zeros((len(hull.edge_gap), 1))], axis=1).ravel()
-    finish(out, scale * gaps + hull.slack * scale, scale * hull.outer + st.centroid[:2], FLOOR * scale * 2)
+    limit = f"the budget of {_MAX_POINTS} candidate points" if len(flat["points"]) > _MAX_POINTS else ""
+    finish(out, scale * (gaps + hull.slack), scale * hull.outer + st.centroid[:2], 2 * FLOOR * scale,
+           1e-12 * scale, limit)
     return out
 
 
@@ -370,7 +393,14 @@ def _hull(st: Stance, flat: dict[str, Any]) -> _Hull | None:
     vi, ci = _near_pairs(pts, verts, _EPS)
     nrm = flat["normals"][ci]
     nrm = np.where(((nrm * (vp[vi] - centre)).sum(axis=1) < 0)[:, None], -nrm, nrm)
-    viol = np.max(nrm @ vp.T - (nrm * vp[vi]).sum(axis=1)[:, None], axis=1)
+    # A line supports a convex polygon at a vertex iff both neighbours lie below it; only lines
+    # that tilt within _EPS past a neighbour are checked against every vertex.
+    here = (nrm * vp[vi]).sum(axis=1)
+    local = np.maximum((nrm * vp[(vi - 1) % m]).sum(axis=1), (nrm * vp[(vi + 1) % m]).sum(axis=1)) - here
+    viol = np.where(local <= 0, 0.0, local)
+    near_edge = np.flatnonzero((local > 0) & (local <= _EPS))
+    if len(near_edge):
+        viol[near_edge] = np.max(nrm[near_edge] @ vp.T, axis=1) - here[near_edge]
     valid = np.isfinite(viol) & (viol <= _EPS)
     slack = float(np.max(viol[valid], initial=0.0))
     kind, curve = flat["kind"][ci].tolist(), flat["curve"][ci].tolist()
@@ -422,7 +452,9 @@ def _hull(st: Stance, flat: dict[str, Any]) -> _Hull | None:
     # World coordinates for the region; the refinement reads the normalised gaps.
     world = BoundaryRing(st.centroid[:2] + st.scale * points, ring_n, st.scale * values + ring_n @ st.centroid[:2],
                          forces, ring.states, edge_type, edge_states, exact)
-    return _Hull(verts, world, ring_rows, gaps[0::2], exact[0::2], outer, slack)
+    cands = ci.tolist()
+    return _Hull(verts, world, ring_rows, gaps[0::2], exact[0::2], outer, slack,
+                 [[cands[r] for r in rows] for rows in rows_of])
 
 
 def _closest(rows: list[int], ok: list[bool], ang: list[float], base: float, side: int) -> int:
@@ -431,7 +463,7 @@ def _closest(rows: list[int], ok: list[bool], ang: list[float], base: float, sid
     for r in rows:
         if ok[r]:
             off = side * (((ang[r] - base + math.pi) % (2 * math.pi)) - math.pi)
-            if -1e-12 <= off < best:
+            if -_SIDE <= off < best:
                 best, pick = off, r
     return pick
 
@@ -447,8 +479,9 @@ def _refine(flat: dict[str, Any], hull: _Hull, todo: list[int], target: float, c
     phi, trip = flat["phi"], flat["triplet"]
     guesses: dict[int, list[FloatArray]] = {}
     values: dict[int, list[list[FloatArray]]] = {}
+    walks: dict[int, list[tuple[FloatArray, FloatArray, FloatArray]]] = {}
     for j in todo:
-        ra, rb = int(hull.rows[2 * j]), int(hull.rows[2 * j + 1])
+        ra, rb = _pair(hull, j, flat)
         attempt = tried.get((ra, rb), 0)
         if attempt >= _ATTEMPTS or (trip[ra] < 0 and trip[rb] < 0):
             continue
@@ -459,7 +492,7 @@ def _refine(flat: dict[str, Any], hull: _Hull, todo: list[int], target: float, c
                 if flat["kind"][start] == 3:
                     chord = flat["points"][end] - flat["points"][start]
                     dist = float(np.hypot(*chord)) * 0.5 ** np.arange(2, 8)
-                    _walk(curves, int(trip[start]), phi[start], chord, dist, guesses)
+                    walks.setdefault(int(trip[start]), []).append((phi[start], chord, dist))
             continue
         both = np.isfinite(a) & np.isfinite(b)
         if not np.any(both):
@@ -482,7 +515,7 @@ def _refine(flat: dict[str, Any], hull: _Hull, todo: list[int], target: float, c
             if flat["kind"][start] == 3:
                 chord = flat["points"][end] - flat["points"][start]
                 steps = np.concatenate([frac[:, 0], 0.5 ** np.arange(2, 6)])  # short steps are accurate
-                _walk(curves, t, phi[start], chord, steps * float(np.hypot(*chord)) / max(attempt, 1), guesses)
+                walks.setdefault(t, []).append((phi[start], chord, steps * float(np.hypot(*chord)) / max(attempt, 1)))
         if attempt == 0 and np.all(both):
             continue
         # ... and, at a junction or a missed branch, every curve point at interpolated values of an
@@ -491,6 +524,8 @@ def _refine(flat: dict[str, Any], hull: _Hull, todo: list[int], target: float, c
         per_axis = values.setdefault(t, [[], [], []])
         per_axis[ax].append(a[ax] + frac[:, 0] * delta[ax])
     out: list[_Piece] = []
+    for t, todo_walks in walks.items():
+        _walk(curves[t][0], todo_walks, guesses.setdefault(t, []))
     for t in sorted(set(guesses) | set(values)):
         cur, idx = curves[t]
         parts = []
@@ -505,12 +540,33 @@ def _refine(flat: dict[str, Any], hull: _Hull, todo: list[int], target: float, c
     return out
 
 
-def _walk(curves: list[tuple[Type3Curve, tuple[int, ...]]], t: int, phi: FloatArray, chord: FloatArray,
-          dist: FloatArray, guesses: dict[int, list[FloatArray]]) -> None:
-    """Guesses along curve ``t``'s tangent at ``phi``, the COM moving ``dist`` towards ``chord``'s side."""
-    tphi, dx = curves[t][0].tangents(phi[None])
-    speed = float(np.hypot(*dx[0]))
-    if not (speed > 0 and math.isfinite(speed)):
-        return
-    sign = 1.0 if float(dx[0] @ chord) >= 0 else -1.0
-    guesses.setdefault(t, []).append(phi + sign * (dist / speed)[:, None] * tphi[0])
+def _walk(cur: Type3Curve, walks: list[tuple[FloatArray, FloatArray, FloatArray]], guesses: list[FloatArray]) -> None:
+    """Guesses along the curve's tangent at each ``phi``, the COM moving ``dist`` towards ``chord``'s side."""
+    phi = np.array([w[0] for w in walks])
+    tphi, dx = cur.tangents(phi)
+    speed = np.hypot(dx[:, 0], dx[:, 1])
+    for (p0, chord, dist), tp, d, v in zip(walks, tphi, dx, speed.tolist(), strict=True):
+        if v > 0 and math.isfinite(v):
+            sign = 1.0 if float(d @ chord) >= 0 else -1.0
+            guesses.append(p0 + sign * (dist / v)[:, None] * tp)
+
+
+def _pair(hull: _Hull, j: int, flat: dict[str, Any]) -> tuple[int, int]:
+    """The candidate rows at the ends of hull edge ``j`` to refine from: on one triplet's curve if any.
+
+    A vertex often carries rows of several triplets (a contact is in many): prefer a pair from
+    the same triplet, type-3 rows first, so that the arc between them can be followed.
+    """
+    m = len(hull.vertex_rows)
+    rows_a, rows_b = hull.vertex_rows[j], hull.vertex_rows[(j + 1) % m]
+    trip, kind = flat["triplet"], flat["kind"]
+    best: tuple[int, int, int] | None = None
+    for ra in rows_a:
+        for rb in rows_b:
+            if trip[ra] >= 0 and trip[ra] == trip[rb]:
+                score = int(kind[ra] == 3) + int(kind[rb] == 3)
+                if best is None or score > best[0]:
+                    best = (score, ra, rb)
+    if best is not None:
+        return best[1], best[2]
+    return int(hull.rows[2 * j]), int(hull.rows[2 * j + 1])

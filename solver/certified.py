@@ -328,13 +328,14 @@ def boundary_pieces(ring: BoundaryRing, scale: float, min_length: float = 0.0) -
             continue
         if carry is not None:
             a, carry = carry, None
-        if pieces and pieces[-1][:3] == [t, s, ex]:
+        if pieces and pieces[-1][:3] == [t, s, ex] and (not ex or _collinear(pieces[-1][3][-2:], (a, b))):
             pieces[-1][3].append(b)
             continue
         if pieces and pieces[-1][3][-1] != a:
             a = pieces[-1][3][-1]  # keep the chain connected across absorbed slivers
         pieces.append([t, s, ex, [a, b]])
-    if len(pieces) > 1 and pieces[0][:3] == pieces[-1][:3]:
+    if len(pieces) > 1 and pieces[0][:3] == pieces[-1][:3] and (
+            not pieces[0][2] or _collinear(pieces[-1][3][-2:], pieces[0][3][:2])):
         pieces[-1][3].extend(pieces[0][3][1:])
         pieces.pop(0)
     out = []
@@ -345,20 +346,35 @@ def boundary_pieces(ring: BoundaryRing, scale: float, min_length: float = 0.0) -
     return out
 
 
-def finish(region: CertifiedRegion, gaps: FloatArray, outer: FloatArray, floor: float) -> None:
-    """Set the polygons, the bound, ``converged`` and the warning of a region from its ring's gaps.
+def _collinear(e1: Any, e2: Any) -> bool:
+    """Two edges ``((x, y), (x, y))`` along one line (straight pieces merge only then)."""
+    ux, uy = e1[1][0] - e1[0][0], e1[1][1] - e1[0][1]
+    vx, vy = e2[1][0] - e2[0][0], e2[1][1] - e2[0][1]
+    return abs(ux * vy - uy * vx) <= 1e-6 * math.hypot(ux, uy) * math.hypot(vx, vy)
+
+
+def finish(region: CertifiedRegion, gaps: FloatArray, outer: FloatArray, floor: float, eps: float,
+           limit: str = "") -> None:
+    """Set the polygons, the bound, ``converged`` and the warnings of a region from its ring's gaps.
 
     ``floor`` (m) is what the method can certify at best; a tolerance below it is answered with
-    the bound reached, ``converged`` false and a warning, never an error.
+    the bound reached, ``converged`` false and a warning, never an error. Ring points within
+    ``eps`` (m) of the segment between their neighbours are dropped from the polygon, so ``eps``
+    is added to the bound. ``limit`` says which budget stopped the method, if one did.
     """
     assert region.ring is not None
-    eps = 1e-7 * region.scale
     region.polygon = ring_polygon(region.ring.points, eps)
     region.outer_polygon = ring_polygon(outer, eps) if len(outer) else outer.reshape(-1, 2)
-    region.hausdorff_bound = float(np.max(gaps, initial=0.0))
+    region.hausdorff_bound = float(np.max(gaps, initial=0.0)) + eps
     region.converged = region.hausdorff_bound <= region.tolerance
-    if not region.converged and region.tolerance < floor:
+    if region.converged:
+        return
+    reached = f"the bound reached is {region.hausdorff_bound:.3g} m"
+    if region.tolerance < floor:
         region.warnings.append(
             f"the tolerance {region.tolerance:.3g} m is below what this method can certify for this stance "
-            f"(about {floor:.3g} m, its numerical accuracy at the stance's scale); the bound reached is "
-            f"{region.hausdorff_bound:.3g} m")
+            f"(about {floor:.3g} m, its numerical accuracy at the stance's scale); {reached}")
+    elif limit:
+        region.warnings.append(f"stopped at {limit} before the tolerance {region.tolerance:.3g} m; {reached}")
+    else:
+        region.warnings.append(f"could not refine further towards the tolerance {region.tolerance:.3g} m; {reached}")

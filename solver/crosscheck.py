@@ -91,9 +91,15 @@ class Crosscheck:
         return out
 
 
+#: Labels are resolved no better than this (stance scales) near a junction: a contact state is read to
+#: :data:`solver.certified.SLIDE_TOL` of the force, and near a smooth type-2/type-3 junction a rolling
+#: force stays that close to sliding over a stretch of boundary.
+LABEL_RESOLUTION = 3e-4
+
+
 def margin(a: CertifiedRegion, b: CertifiedRegion) -> float:
     """How far from a piece's ends labels are not judged (m): the junctions are known that well."""
-    return 3.0 * max(a.tolerance, a.hausdorff_bound + b.hausdorff_bound)
+    return max(3.0 * max(a.tolerance, a.hausdorff_bound + b.hausdorff_bound), LABEL_RESOLUTION * a.scale)
 
 
 @dataclass(frozen=True)

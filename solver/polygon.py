@@ -190,7 +190,7 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     lo, hi = br, np.concatenate((br[1:], br[:1] + 2 * math.pi))
     mid = 0.5 * (lo + hi)
     um = np.stack((np.cos(mid), np.sin(mid)), axis=1)
-    dv = pa[np.argmax(um @ pa.T, axis=1)] - pb[np.argmax(um @ pb.T, axis=1)]
+    dv = pa[_support_vertex(pa, mid)] - pb[_support_vertex(pb, mid)]
     psi = np.arctan2(dv[:, 1], dv[:, 0])
     cand = [lo, hi]
     for off in (0.0, math.pi):  # the extremes of the cosine, where they fall inside the interval
@@ -202,6 +202,23 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     p_top, p_bottom = float(phis[top]), float(phis[bottom])
     return (float(vals[top]), np.array([math.cos(p_top), math.sin(p_top)]),
             float(vals[bottom]), np.array([math.cos(p_bottom), math.sin(p_bottom)]))
+
+
+def _support_vertex(poly: FloatArray, angles: FloatArray) -> NDArray[np.intp]:
+    """Index of the vertex where each direction's support is attained (ties: any).
+
+    A convex CCW polygon's vertex *i* supports the directions between the normals of the edges
+    before and after it, so a sorted search finds it; small or irregular polygons are scanned.
+    """
+    if len(poly) > 64:
+        e = np.concatenate((poly[1:], poly[:1])) - poly
+        alpha = np.unwrap(np.arctan2(-e[:, 0], e[:, 1]))
+        if np.all(np.diff(alpha) >= 0) and alpha[-1] - alpha[0] < 2 * math.pi:
+            # vertex i + 1 supports (alpha_i, alpha_{i+1}); angles are taken above alpha_0
+            a = alpha[0] + (angles - alpha[0]) % (2 * math.pi)
+            return np.asarray((np.searchsorted(alpha, a) % len(poly)))
+    u = np.stack((np.cos(angles), np.sin(angles)), axis=1)
+    return np.asarray(np.argmax(u @ poly.T, axis=1))
 
 
 def hausdorff(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray]:
@@ -237,6 +254,8 @@ def nearest_on_segments(points: FloatArray, starts: FloatArray, ends: FloatArray
     """
     p = np.asarray(points, dtype=np.float64)
     a, e = np.asarray(starts, dtype=np.float64), np.asarray(ends, dtype=np.float64) - np.asarray(starts)
+    if len(p) * len(a) > _DENSE_LIMIT:
+        return _nearest_sparse(p, a, e)
     ee = np.maximum(np.einsum("ij,ij->i", e, e), 1e-300)
     rel = p[:, None, :] - a[None, :, :]  # (points, segments, 2)
     t = np.clip(np.einsum("psj,sj->ps", rel, e) / ee, 0.0, 1.0)
@@ -245,3 +264,35 @@ def nearest_on_segments(points: FloatArray, starts: FloatArray, ends: FloatArray
     seg = np.argmin(dist2, axis=1)
     rows = np.arange(len(p))
     return seg, np.sqrt(dist2[rows, seg]), t[rows, seg] * np.sqrt(ee[seg])
+
+
+#: Above this many point-segment pairs the nearest segments are found through a k-d tree.
+_DENSE_LIMIT = 200_000
+
+
+def _nearest_sparse(p: FloatArray, a: FloatArray, e: FloatArray) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
+    """:func:`nearest_on_segments` for many segments: candidates from a k-d tree, then exact distances.
+
+    Each point is compared with the 16 segments whose midpoints are nearest to it and with every
+    segment longer than the median segment's 16-fold (a long segment's midpoint can be far from
+    the nearest point on it); the nearest of those is exact where it is among them.
+    """
+    from scipy.spatial import cKDTree
+
+    length = np.hypot(e[:, 0], e[:, 1])
+    mids = a + 0.5 * e
+    k = min(16, len(a))
+    _, near = cKDTree(mids).query(p, k=k)
+    near = np.asarray(near).reshape(len(p), k)
+    long = np.flatnonzero(length > 16 * np.median(length))
+    cand = np.concatenate([near, np.broadcast_to(long, (len(p), len(long)))], axis=1)
+    ac, ec = a[cand], e[cand]  # (points, candidates, 2)
+    ee = np.maximum((ec * ec).sum(axis=2), 1e-300)
+    rel = p[:, None, :] - ac
+    t = np.clip((rel * ec).sum(axis=2) / ee, 0.0, 1.0)
+    diff = rel - t[..., None] * ec
+    dist2 = (diff * diff).sum(axis=2)
+    j = np.argmin(dist2, axis=1)
+    rows = np.arange(len(p))
+    seg = cand[rows, j]
+    return seg, np.sqrt(dist2[rows, j]), t[rows, j] * np.sqrt(ee[rows, j])

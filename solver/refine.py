@@ -243,7 +243,7 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
     tol = 1e-4 * stance.diameter if tolerance is None else float(tolerance)
     scale, weight = stance.scale, stance.weight
     noise, etol = NOISE * scale, EXACT_TOL * scale
-    target = max(tol, 2 * noise)
+    target = max(tol - noise, 2 * noise)  # the polygon's own clean-up adds ``noise`` to the bound
     n0 = INITIAL_DIRECTIONS if directions is None else int(directions)
     solver = SupportSolver(stance)
 
@@ -274,6 +274,7 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
     cap = max_solves if directions is None else n0
     a = ring.arrays()
     settle_left = SETTLE_ROUNDS
+    capped = False
     while directions is None:
         if cancel is not None and cancel.is_set():
             raise Cancelled("the region computation was cancelled")
@@ -282,7 +283,10 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
         if not todo and settle_left > 0:
             settle_left -= 1
             todo = _settle(a, codes, etol, SETTLE_LENGTH * tol)
-        if not todo or solver.solves + spent + len(todo) > cap:
+        if not todo:
+            break
+        if solver.solves + spent + len(todo) > cap:
+            capped = True
             break
         res = [_query(solver, t) for t in todo]
         if any(s is not SupportStatus.OPTIMAL for s, _, _ in res):  # boundedness was settled by the first pass
@@ -294,7 +298,8 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
                  recession_directions=_dedupe_rays(rays))
     out.ring = _ring_of(stance, a, etol, box)
     gaps, outer = certify(out.ring, noise)
-    finish(out, gaps, outer, 2 * noise)
+    limit = f"the cap of {cap} support queries" if capped else f"{n0} uniform directions" if directions else ""
+    finish(out, gaps, outer, 3 * noise, noise, limit)
     if box is None and width(out.polygon) <= tol:
         # No interior at this tolerance: report the point or the segment, not a sliver.
         out.status = "degenerate"

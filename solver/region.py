@@ -199,7 +199,7 @@ def compute_region(
     if mu_band is not None:
         from solver.band import mu_band as _band
 
-        band = _band(stance, mu_band, tolerance)
+        band = _band(stance, mu_band, tolerance, directions)
     return Region(status, dim, stance, socp, analytic, check, band, time.perf_counter() - t0)
 
 

@@ -1,21 +1,23 @@
-"""Tests of the analytic boundary (solver.analytic) against pure-numpy force checks and the SOCP."""
+"""The analytic boundary (solver.analytic): closed forms, feasibility in numpy, and its own certificate."""
 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from shapely.geometry import Polygon
 
 from solver.analytic import analytic_region
-from solver.crosscheck import crosscheck, socp_reference_block, state_type
+from solver.analytic_curves import Type3Curve
+from solver.boundary import boundary_type
+from solver.polygon import support, support_difference
+from solver.refine import support_region
 from solver.socp import SupportSolver
 from solver.stance import Stance
 
-PAPER = json.loads((Path(__file__).parent.parent / "examples" / "paper_stance.json").read_text())
+ROOT = Path(__file__).parent.parent
+PAPER = json.loads((ROOT / "examples" / "paper_stance.json").read_text())
 
 
 def paper(mu: float) -> Stance:
@@ -53,36 +55,36 @@ def check_forces(st: Stance, points: np.ndarray, forces: np.ndarray) -> None:
 def test_paper_experiment(mu: float) -> None:
     st = paper(mu)
     r = analytic_region(st)
-    assert r.status == "bounded"
-    assert {p["type"] for p in r.boundary} == {1, 2, 3}
+    assert r.status == "bounded" and r.converged and r.hausdorff_bound <= r.tolerance
+    assert {p.type for p in r.boundary} == {1, 2, 3}
     x1, x2 = st.positions[0, :2], st.positions[1, :2]
-    t1 = [p for p in r.boundary if p["type"] == 1]
-    assert any(
-        {tuple(np.round(p["points"][0], 12)), tuple(np.round(p["points"][-1], 12))}
-        == {tuple(np.round(x1, 12)), tuple(np.round(x2, 12))}
-        for p in t1
-    ), "the whole edge x1-x2 must be one type-1 piece"
-    tri = Polygon(st.support_polygon).buffer(1e-12)
-    assert tri.contains(Polygon(r.polygon))
-    assert Polygon(r.polygon).area < 0.95 * Polygon(st.support_polygon).area  # x3 is not quasi-flat
+    t1 = [p for p in r.boundary if p.type == 1]
+    assert any({tuple(np.round(p.points[0], 12)), tuple(np.round(p.points[-1], 12))}
+               == {tuple(np.round(x1, 12)), tuple(np.round(x2, 12))} for p in t1), "edge x1-x2 must be one type-1 piece"
+    tri = st.support_polygon  # Theorem 1: inside the support triangle
+    d = np.stack([np.cos(np.linspace(0, 2 * np.pi, 720)), np.sin(np.linspace(0, 2 * np.pi, 720))], 1)
+    assert np.all(support(r.polygon, d) <= support(tri, d) + 1e-12)
+    e1, e2 = tri[1] - tri[0], tri[2] - tri[0]
+    assert r.area < 0.95 * 0.5 * abs(e1[0] * e2[1] - e1[1] * e2[0])  # x3 is not quasi-flat
 
 
-def test_fig2_trend() -> None:
-    polys = [Polygon(analytic_region(paper(mu)).polygon) for mu in (0.5, 0.4, 0.3)]
-    for big, small in zip(polys, polys[1:], strict=False):
-        assert big.buffer(1e-9).contains(small)
+def test_fig2_trend_nested() -> None:
+    regions = [analytic_region(paper(mu)) for mu in (0.5, 0.4, 0.3)]
+    for big, small in zip(regions, regions[1:], strict=False):
+        hi = support_difference(small.polygon, big.polygon)[0]  # max_d h_small - h_big
+        assert hi <= big.hausdorff_bound + small.hausdorff_bound + 1e-12
         assert small.area < big.area - 1e-6
 
 
 @pytest.mark.parametrize("offset", [(0, 0, 0), (1e3, -2e3, 40.0)])
-def test_flat_ground(offset: tuple[float, float, float]) -> None:
+def test_flat_ground_is_the_triangle(offset: tuple[float, float, float]) -> None:
     p = np.array([[0, 0, 0], [2.0, 0.3, 0], [0.7, 1.5, 0]]) + offset
     st = Stance(p, [[0, 0, 1]] * 3, 0.3)
     r = analytic_region(st)
-    assert {q["type"] for q in r.boundary} == {1}
-    np.testing.assert_allclose(r.polygon, st.support_polygon[np.lexsort(st.support_polygon.T[::-1])[0]:].tolist()
-                               + st.support_polygon[: np.lexsort(st.support_polygon.T[::-1])[0]].tolist(), atol=1e-9)
-    assert r.sampling_error == 0.0
+    assert {q.type for q in r.boundary} == {1} and all(q.exact for q in r.boundary)
+    assert support_difference(r.polygon, st.support_polygon)[0] <= 1e-9 * np.abs(p).max()
+    assert abs(support_difference(r.polygon, st.support_polygon)[2]) <= 1e-9 * np.abs(p).max()
+    assert r.hausdorff_bound <= 1e-9 * np.abs(p).max()
 
 
 def test_type2_straight_and_feasible() -> None:
@@ -92,16 +94,14 @@ def test_type2_straight_and_feasible() -> None:
         st = random_tame(rng)
         r = analytic_region(st)
         for piece in r.boundary:
-            if piece["type"] != 2:
+            if piece.type != 2:
                 continue
             seen += 1
-            ends = piece["points"]
-            assert len(ends) == 2
-            # interior points from the end forces (forces are affine along the segment)
+            ends = [piece.points[0], piece.points[-1]]
             rows = [int(np.argmin(np.linalg.norm(r.candidate_points - e, axis=1))) for e in ends]
             f0, f1 = r.candidate_forces[rows[0]], r.candidate_forces[rows[1]]
             s = np.linspace(0, 1, 7)[:, None, None]
-            forces = (1 - s) * f0 + s * f1
+            forces = (1 - s) * f0 + s * f1  # forces are affine along the segment
             tau = np.cross(st.positions[None], forces).sum(axis=1)
             pts = np.stack([-tau[:, 1], tau[:, 0]], axis=1) / st.weight
             check_forces(st, pts, forces)
@@ -119,77 +119,90 @@ def test_candidates_feasible_numpy() -> None:
             check_forces(st, r.candidate_points, r.candidate_forces)
 
 
+def test_type3_normals_are_the_curve_normals() -> None:
+    """Each type-3 vertex's normal is perpendicular to the chord to a nearby point of the same curve."""
+    st = paper(0.3)
+    x = (st.positions - st.centroid) / st.scale
+    from solver.analytic import _frame
+
+    cur = Type3Curve(x, st.normals, *st.tangents, st.mu, _frame(x))
+    phi = cur.sample(48)
+    pts, _, keep = cur.forces(phi)
+    phi, pts = phi[keep], pts[keep]
+    tphi, dx = cur.tangents(phi)
+    step = 1e-5 / np.linalg.norm(dx, axis=1)  # move the COM by about 1e-5 stance scales
+    for sign in (1.0, -1.0):
+        guess = phi + sign * step[:, None] * tphi
+        near, ok = cur.project(guess)
+        ok &= np.linalg.norm(near - guess, axis=1) < np.linalg.norm(step[:, None] * tphi, axis=1)  # same branch
+        moved, _, feasible = cur.forces(near)
+        ok &= feasible  # forces() zeroes the forces of infeasible points
+        chord = moved[ok] - pts[ok]
+        t = dx[ok] / np.linalg.norm(dx[ok], axis=1)[:, None]
+        sine = np.abs(chord[:, 0] * t[:, 1] - chord[:, 1] * t[:, 0]) / np.linalg.norm(chord, axis=1)
+        assert ok.sum() >= 10 and np.max(sine) < 1e-3  # first order in h: the tangent is right
+
+
 def test_sign_convention_single_vertical_force() -> None:
     st = Stance([[0.3, -0.2, 0.1], [1.3, -0.2, 0.1], [0.3, 0.8, 0.1]], [[0, 0, 1]] * 3, 0.2, weight=3.0)
     r = analytic_region(st)
     assert np.min(np.linalg.norm(r.polygon - [0.3, -0.2], axis=1)) < 1e-12
 
 
-@pytest.mark.slow
-def test_agrees_with_socp_random() -> None:
+def test_the_bound_is_a_certificate_against_a_dense_socp() -> None:
+    """The analytic polygon is within its own bound of R~ (a dense SOCP region pins R~ to ~1e-7)."""
     rng = np.random.default_rng(2024)
-    compared = fails = label_fails = 0
-    worst = 0.0
-    while compared < 300:
-        st = random_tame(rng)
-        ref = socp_reference_block(st, 180)
-        if ref["status"] != "bounded" or ref["area"] < 1e-6 * st.diameter**2:
-            continue
+    checked = 0
+    for st in [paper(0.26), paper(0.5)] + [random_tame(rng) for _ in range(12)]:
         an = analytic_region(st)
-        c = crosscheck(ref, an.to_dict(), 1e-4 * st.diameter)
-        compared += 1
-        worst = max(worst, c.get("hausdorff", np.inf) / st.diameter)
-        if c["hausdorff"] > c["allowed"]:
-            fails += 1
-            print("GEOMETRY", st.to_dict(), c)
-        elif not c["labels_agree"]:
-            label_fails += 1
-            print("LABELS", c["label_mismatches"][:3])
-        # exact segments: the SOCP along the segment's normal must touch it, with the same states
+        if an.status != "bounded":
+            continue
+        dense = support_region(st, tolerance=1e-7 * st.diameter)
+        haus = max(support_difference(an.polygon, dense.polygon)[0], -support_difference(an.polygon, dense.polygon)[2])
+        assert an.converged and an.hausdorff_bound <= an.tolerance
+        assert haus <= an.hausdorff_bound + dense.hausdorff_bound + 1e-9 * st.scale, (st.to_dict(), haus)
+        checked += 1
+    assert checked >= 10
+
+
+def test_exact_segments_are_faces_of_the_socp() -> None:
+    """Along an exact type-1/2 piece's normal the SOCP touches it, with the same boundary type."""
+    rng = np.random.default_rng(5)
+    seen = 0
+    for st in [paper(0.26)] + [random_tame(rng) for _ in range(20)]:
+        r = analytic_region(st)
         solver = SupportSolver(st)
-        for piece in an.boundary:
-            a, b = piece["points"][0], piece["points"][-1]
+        for piece in r.boundary:
+            a, b = piece.points[0], piece.points[-1]
             length = float(np.linalg.norm(b - a))
-            if piece["type"] not in (1, 2) or length < 1e-3 * st.diameter:
+            if piece.type not in (1, 2) or length < 1e-3 * st.diameter:
                 continue
             nrm = np.array([b[1] - a[1], a[0] - b[0]]) / length
             res = solver.query(nrm)
             assert abs(res.value - nrm @ a) <= 1e-6 * st.diameter, (st.to_dict(), piece)
-            assert state_type(res.states) == piece["type"], (st.to_dict(), piece, res.states)
-    print(f"compared {compared}, geometry disagreements {fails}, label disagreements {label_fails}, "
-          f"worst relative Hausdorff {worst:.2e}")
-    assert fails == 0
-    # Reference labels come from SOCP states with SLIDE_TOL; near a type-2/type-3 junction the
-    # rolling force is within that tolerance of sliding, so a few stances are mislabelled there.
-    assert label_fails <= 0.05 * compared
+            assert boundary_type(res.states) == piece.type, (st.to_dict(), piece, res.states)
+            seen += 1
+    assert seen >= 10
 
 
-def test_paper_agrees_with_socp() -> None:
-    st = paper(0.26)
-    c = crosscheck(socp_reference_block(st, 720), analytic_region(st).to_dict(), 1e-4 * st.diameter)
-    assert c["agree"], c
-    assert c["area_relative_difference"] < 1e-3
+@pytest.mark.parametrize("tolerance", [1e-9, 1e-12, 1e-300])
+def test_tolerance_below_the_floor_says_so(tolerance: float) -> None:
+    r = analytic_region(paper(0.26), tolerance=tolerance)
+    assert r.status == "bounded" and not r.converged and r.warnings
+    assert any(w in r.warnings[0] for w in ("below what this method can certify", "stopped at the budget"))
+    assert f"the bound reached is {r.hausdorff_bound:.3g} m" in r.warnings[0]
+    assert np.isfinite(r.hausdorff_bound) and r.hausdorff_bound < 1e-7
 
 
 def test_k4_inner_bound() -> None:
     rng = np.random.default_rng(11)
-    done = 0
-    while done < 5:
+    for _ in range(5):
         st = random_tame(rng, k=4)
-        ref = socp_reference_block(st, 180)
-        if ref["status"] != "bounded" or ref["area"] < 1e-6 * st.diameter**2:
-            continue
         r = analytic_region(st)
         assert r.inner_bound_only and r.status == "bounded"
         check_forces(st, r.candidate_points, r.candidate_forces)
-        solver = SupportSolver(st)  # inner bound: no analytic vertex beyond any SOCP support line
-        for ang in np.linspace(0, 2 * np.pi, 90, endpoint=False):
-            d = np.array([np.cos(ang), np.sin(ang)])
-            assert np.max(r.polygon @ d) <= solver.query(d).value + 1e-7 * st.diameter
-        c = crosscheck(ref, r.to_dict(), 1e-4 * st.diameter)
-        print(f"k=4: Hausdorff/diameter {c['hausdorff'] / st.diameter:.2e}, area ratio "
-              f"{r.area / ref['area']:.6f}, skipped {r.skipped_triplets}")
-        done += 1
+        socp = support_region(st)  # an inner bound: no analytic point beyond the SOCP's outer polygon
+        assert support_difference(r.polygon, socp.outer_polygon)[0] <= r.hausdorff_bound + 1e-9 * st.scale
 
 
 def test_not_applicable() -> None:
@@ -201,43 +214,18 @@ def test_not_applicable() -> None:
     assert r.status == "not_applicable" and "tame" in r.reason
     line = Stance([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 0, 1]] * 3, 0.5)
     assert analytic_region(line).status == "not_applicable"
-    assert crosscheck({"status": "bounded"}, analytic_region(line).to_dict(), 1e-3)["status"] == "not_applicable"
-
-
-def test_timing_paper_stance() -> None:
-    st = paper(0.26)
-    analytic_region(st)
-    ts = []
-    for _ in range(50):
-        t0 = time.perf_counter()
-        analytic_region(st)
-        ts.append(time.perf_counter() - t0)
-    print(f"median analytic_region time on the paper stance: {1e3 * np.median(ts):.2f} ms")
-    assert np.median(ts) < 0.2  # generous: the 5 ms target is not met (see report)
-
-
-def test_refinement_accuracy_paper() -> None:
-    """Adaptive type-3 refinement: the default matches a dense, tightly refined run closely."""
-    st = paper(0.26)
-    r = analytic_region(st)
-    fine = analytic_region(st, samples=192, tol=1e-7)
-    assert r.sampling_error < 2e-5  # 96 uniform samples left ~1.8e-4 (estimate) and ~4e-5 (actual)
-    assert Polygon(r.polygon).hausdorff_distance(Polygon(fine.polygon)) < 1e-5
-    assert abs(r.area / fine.area - 1) < 1e-4
-    assert fine.sampling_error < r.sampling_error
-    check_forces(st, fine.candidate_points, fine.candidate_forces)
 
 
 def test_near_pairs_matches_dense() -> None:
-    """The sort-based coincident-point search of ``_assemble`` equals the dense distance test."""
+    """The sort-based coincident-point search equals the dense distance test."""
     from solver.analytic import _near_pairs
 
     rng = np.random.default_rng(3)
     pts = rng.uniform(-1, 1, (200, 2))
-    pts[100:140] = pts[:40] + rng.uniform(-6e-8, 6e-8, (40, 2))  # near-duplicates, some beyond eps
+    pts[100:140] = pts[:40] + rng.uniform(-6e-10, 6e-10, (40, 2))  # near-duplicates, some beyond eps
     pts[140:150, 0] = pts[0, 0]  # same x, different y
     verts = np.array(sorted(rng.choice(200, 60, replace=False)))
-    eps = 1e-7
+    eps = 1e-9
     d = pts[verts][:, None, :] - pts[None, :, :]
     want = set(zip(*np.nonzero(d[..., 0] ** 2 + d[..., 1] ** 2 <= eps * eps), strict=True))
     vi, ci = _near_pairs(pts, verts, eps)

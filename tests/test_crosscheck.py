@@ -1,39 +1,178 @@
-"""compute_region(method="both"): the SOCP region and the analytic boundary, side by side."""
+"""compute_region(method="both"): two independent certified regions and their comparison by support functions."""
+
+import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely
+from shapely.geometry import Point, Polygon
 
 from solver import Stance, compute_region
+from solver.certified import BoundaryPiece
+from solver.crosscheck import crosscheck
+from solver.polygon import canonical_polygon, hausdorff, support_difference
 from tests.stances import PAPER, random_stance
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+
+
+def example(name: str) -> dict:
+    return json.loads((EXAMPLES / f"{name}.json").read_text())
 
 
 def test_the_two_methods_agree_on_300_random_tame_stances():
     rng = np.random.default_rng(33)
-    compared, label_disagreements, worst = 0, [], 0.0
+    compared, worst, labels = 0, 0.0, 0
     while compared < 300:
         data = random_stance(rng, k=3, max_tilt_deg=float(rng.uniform(0, 40)), mu=(0.1, 1.0))
         if not Stance.from_dict(data).tame:
             continue
         reg = compute_region(data)
-        out = reg.to_dict()
         if reg.status != "bounded":
-            assert out["analytic"]["status"] in ("empty", "degenerate", "bounded")
+            assert reg.analytic.status in ("empty", "degenerate", "bounded")
             continue
         compared += 1
-        c = out["crosscheck"]
-        # Geometry: always within the SOCP's certified bound plus the analytic sampling error.
-        assert c["hausdorff"] <= c["allowed"], (data, c)
-        assert c["area_relative_difference"] < 1e-2, (data, c)
-        worst = max(worst, c["hausdorff"] / c["allowed"])
-        if not c["labels_agree"]:
-            label_disagreements.append((compared, c["label_mismatches"][:2]))
-    print(f"compared {compared}; label disagreements {len(label_disagreements)}; worst hausdorff/allowed {worst:.2f}")
-    for row in label_disagreements:
-        print("  ", row)
-    # Labels: a type-2 (rolling) contact whose force is within the state tolerance of its cone
-    # boundary near a junction reads as type 3 on the SOCP side; measured 1 in 300 for this
-    # seed (and 5 in 300 for another). More than 1% would be a regression.
-    assert len(label_disagreements) <= 3
+        a, s, c = reg.analytic, reg.socp, reg.crosscheck
+        assert a.converged and a.hausdorff_bound <= a.tolerance, (data, a.hausdorff_bound, a.tolerance)
+        assert s.converged and s.hausdorff_bound <= s.tolerance
+        assert c.hausdorff <= c.allowed, (data, c.to_dict())
+        assert c.agree, (data, c.to_dict())
+        worst = max(worst, c.hausdorff / c.allowed)
+        labels += c.labels_compared
+    print(f"compared {compared}; worst hausdorff/allowed {worst:.2f}; {labels} label samples compared")
+    assert labels > 300 * 50  # the labels were compared, not skipped
+
+
+@pytest.mark.parametrize("mu", [0.26, 0.3, 0.4, 0.5])
+def test_paper_stance_both_methods_at_the_request_tolerance(mu):
+    reg = compute_region({**PAPER, "mu": mu})
+    a, s, c = reg.analytic, reg.socp, reg.crosscheck
+    assert a.tolerance == s.tolerance == pytest.approx(1e-4 * reg.stance.diameter)
+    assert a.converged and a.hausdorff_bound <= a.tolerance
+    assert c.agree and c.hausdorff <= a.hausdorff_bound + s.hausdorff_bound + 5e-9 * reg.stance.scale
+    assert {p.type for p in a.boundary} >= {1, 3} and {p.type for p in s.boundary} >= {1, 3}
+
+
+@pytest.mark.parametrize("name", ["uneven4", "uneven6", "double_support"])
+def test_many_contacts_the_triplet_hull_is_inside(name):
+    reg = compute_region(example(name))
+    a, s, c = reg.analytic, reg.socp, reg.crosscheck
+    assert a.inner_bound_only and c.inner_bound_only
+    assert a.converged and a.hausdorff_bound <= a.tolerance
+    # Section VI: the hull of the triplet regions lies in R~ ...
+    assert c.analytic_excess <= c.allowed
+    # ... and "agree" says exactly whether it is R~ within the two bounds.
+    assert c.agree == (c.hausdorff <= c.allowed and c.labels_agree)
+
+
+def test_random_four_contact_stances_inside_and_agree_exactly_when_within_bounds():
+    rng = np.random.default_rng(8)
+    done = short = 0
+    while done < 12:
+        data = random_stance(rng, k=4, max_tilt_deg=35)
+        if not Stance.from_dict(data).tame:
+            continue
+        reg = compute_region(data)
+        if reg.status != "bounded":
+            continue
+        c = reg.crosscheck
+        assert c.analytic_excess <= c.allowed, (data, c.to_dict())
+        assert c.agree == (c.hausdorff <= c.allowed and c.labels_agree)
+        short += c.hausdorff > c.allowed
+        done += 1
+    print(f"4 contacts: the triplet hull fell short of R~ by more than the bounds on {short} of {done}")
+
+
+def _moved_outward(region, amount):
+    """The region with one polygon vertex moved outward (away from the centroid) by ``amount``."""
+    p = region.polygon.copy()
+    c = p.mean(axis=0)
+    i = int(np.argmax(np.linalg.norm(p - c, axis=1)))
+    p[i] += amount * (p[i] - c) / np.linalg.norm(p[i] - c)
+    return dataclasses.replace(region, polygon=p)
+
+
+def test_a_planted_geometry_error_is_caught():
+    reg = compute_region(PAPER)
+    assert reg.crosscheck.agree
+    tol = reg.socp.tolerance
+    bad = crosscheck(reg.socp, _moved_outward(reg.analytic, 3 * tol))
+    assert not bad.agree and bad.hausdorff > bad.allowed
+    fine = crosscheck(reg.socp, _moved_outward(reg.analytic, 0.0))
+    assert fine.agree
+
+
+def test_a_swapped_label_is_caught():
+    reg = compute_region(PAPER)
+    pieces = list(reg.analytic.boundary)
+    i = next(j for j, p in enumerate(pieces) if p.type == 2)
+    pieces[i] = BoundaryPiece(3, pieces[i].contact_states, pieces[i].exact, pieces[i].points)
+    swapped = dataclasses.replace(reg.analytic, _pieces=pieces)
+    c = crosscheck(reg.socp, swapped)
+    assert not c.agree and not c.labels_agree
+    assert any(m["type"] == 3 and m["other"] == 2 for m in c.label_mismatches)
+
+
+def test_support_function_hausdorff_matches_shapely_on_random_convex_polygons():
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        a = canonical_polygon(rng.normal(size=(int(rng.integers(1, 12)), 2)) * rng.uniform(0.1, 3))
+        b = canonical_polygon(rng.normal(size=(int(rng.integers(1, 12)), 2)) + rng.normal(size=2))
+        geo = [Polygon(q) if len(q) >= 3 else shapely.LineString(q) if len(q) == 2 else Point(q[0]) for q in (a, b)]
+        # For convex sets the Hausdorff distance is attained at a vertex: the farthest vertex from the other set.
+        want = max(max(geo[1].distance(Point(v)) for v in a), max(geo[0].distance(Point(v)) for v in b))
+        got, u = hausdorff(a, b)
+        assert got == pytest.approx(want, abs=1e-12, rel=1e-12)
+        hi, _, lo, _ = support_difference(a, b)
+        assert abs(np.max(a @ u) - np.max(b @ u)) == pytest.approx(got, abs=1e-12)
+        assert max(hi, -lo) == pytest.approx(got, abs=1e-12)
+
+
+def test_the_methods_are_independent():
+    # The analytic method never steers the SOCP: the same queries with or without it.
+    for data in (PAPER, example("uneven6")):
+        both, alone = compute_region(data), compute_region(data, method="socp")
+        assert both.socp.solves == alone.socp.solves
+        np.testing.assert_array_equal(both.socp.polygon, alone.socp.polygon)
+        assert both.to_dict()["socp"]["boundary"] == alone.to_dict()["socp"]["boundary"]
+
+
+@pytest.mark.parametrize("tolerance", [1e-9, 1e-12, 1e-300])
+def test_a_tolerance_below_the_solver_floor_is_answered(tolerance):
+    reg = compute_region(example("uneven6"), tolerance=tolerance)
+    out = reg.to_dict()
+    socp = out["socp"]  # the SOCP cannot certify below ~2e-7 stance scales: it says so
+    assert socp["converged"] is False and "below what this method can certify" in socp["warnings"][0]
+    assert 0 < socp["hausdorff_bound"] < 1e-6
+    ana = out["analytic"]  # closed forms go further: either it gets there, or it says why not
+    if ana["converged"]:
+        assert ana["hausdorff_bound"] <= tolerance
+    else:
+        assert ana["warnings"] and 0 < ana["hausdorff_bound"] < 1e-6
+    assert "agree" in out["crosscheck"]
+
+
+@pytest.fixture(scope="module")
+def patient_client():
+    """The service with a deadline that a loaded CI machine cannot miss: the answer is what is tested."""
+    from fastapi.testclient import TestClient
+
+    from app.main import create_app
+    from app.settings import Settings
+
+    with TestClient(create_app(Settings(deadline_seconds=120, warm=False))) as c:
+        yield c
+
+
+@pytest.mark.parametrize("tolerance", [1e-9, 1e-12, 1e-300])
+def test_a_tiny_tolerance_over_http_is_a_200(patient_client, tolerance):
+    r = patient_client.post("/v1/regions", json={**example("uneven6"), "tolerance": tolerance})
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["socp"]["converged"] is False and body["socp"]["warnings"]
+    assert body["analytic"]["hausdorff_bound"] < 1e-6 and "agree" in body["crosscheck"]
 
 
 def test_paper_experiment_both_methods():
@@ -41,6 +180,7 @@ def test_paper_experiment_both_methods():
     assert out["crosscheck"]["agree"], out["crosscheck"]
     assert {p["type"] for p in out["analytic"]["boundary"]} >= {1, 2, 3}
     assert {p["type"] for p in out["socp"]["boundary"]} >= {1, 2, 3}
+    assert out["analytic"]["hausdorff_bound"] <= out["analytic"]["tolerance"]
 
 
 @pytest.mark.parametrize("data, reason", [
@@ -61,7 +201,6 @@ def test_analytic_only_method():
 
 
 def test_many_contacts_skip_the_analytic_triplet_hull():
-    # C(64, 3) = 41664 triplet regions would take minutes: the analytic side says why it stops.
     ang = np.linspace(0, 2 * np.pi, 12, endpoint=False)
     data = {"contacts": [{"position": [float(np.cos(a)), float(np.sin(a)), 0.0], "normal": [0, 0, 1]} for a in ang],
             "mu": 0.5}
