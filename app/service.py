@@ -32,6 +32,7 @@ import solver.errors
 from app.problems import ProblemError, solver_problem, stance_problem, validation_problem
 from app.schemas import PAPER_STANCE, StanceRequest
 from app.settings import Settings
+from solver.band import mu_band
 from solver.errors import SolverFailure, StanceError
 from solver.region import Region, compute_region
 from solver.socp import SupportSolver, SupportStatus
@@ -77,7 +78,7 @@ def region_dict(region: Region, detail: str = "full") -> dict[str, Any]:
 
 def solver_request(request: Mapping[str, Any]) -> dict[str, Any]:
     """The part of a validated request the library reads (the stance and its options)."""
-    return {k: v for k, v in request.items() if k != "detail"}
+    return {k: v for k, v in request.items() if k not in ("detail", "mu_band")}  # mu_band: passed as a keyword
 
 
 def signed_margin(polygon: Sequence[Sequence[float]], com: Sequence[float]) -> float:
@@ -215,7 +216,9 @@ class RegionService:
         self._lock = threading.Lock()
         self.in_flight = 0
         self.units_in_flight = 0
-        self.recent_seconds = FIRST_ESTIMATE
+        self.recent_seconds = FIRST_ESTIMATE  # wall time of one region's computation (exponential average)
+        self.unit_interval = FIRST_ESTIMATE / settings.threads  # time between two regions done, while busy
+        self._mark: float | None = None  # when the process became busy, then the last completion
         self._limiter: anyio.CapacityLimiter | None = None
         self._holders: OrderedDict[Any, tuple[threading.Lock, SupportSolver]] = OrderedDict()
         self.ready = False
@@ -232,6 +235,12 @@ class RegionService:
         self.cancelled = Counter(
             "stance_region_cancelled", "Computations stopped by their cancel flag after a 504.", registry=registry
         )
+        self.cache_gauge = Gauge(
+            "stance_region_cache_bytes", "Bytes held by the region caches.", registry=registry, multiprocess_mode="livesum"
+        )
+        self.cache_entries = Gauge(
+            "stance_region_cache_entries", "Regions in the caches.", registry=registry, multiprocess_mode="livesum"
+        )
         self.inflight_gauge = Gauge(
             "stance_region_in_flight", "Computations running or queued.", registry=registry, multiprocess_mode="livesum"
         )
@@ -247,17 +256,26 @@ class RegionService:
     def _admit(self, deadline: float, units: int) -> str | None:
         """Take a slot, or say why not: ``"saturated"`` (hard bound) or ``"overloaded"`` (would miss its deadline).
 
-        ``units`` is the request's work in regions (a batch's length). A request that would
-        start at once (fewer requests than threads in flight) is never shed, so the recent
-        compute time always gets new measurements.
+        ``units`` is the request's work in regions (a batch's length). Its finishing time is
+        estimated twice, and the larger counts: from the recent compute time (the work ahead
+        shared by the threads), and from the recent interval between two completions while
+        busy, which also holds everything else the process does (the event loop's parsing
+        and answers, other processes on the machine). A request that would start at once
+        (fewer requests than threads in flight) is never shed, so the estimates always get
+        new measurements.
         """
         s = self.settings
         with self._lock:
             if self.in_flight >= s.max_in_flight:
                 return "saturated"
-            wait = self.units_in_flight / s.threads * self.recent_seconds
-            if self.in_flight >= s.threads and wait + units * self.recent_seconds > deadline:
+            ahead = self.units_in_flight
+            finish = max(
+                (ahead / s.threads + units) * self.recent_seconds, (ahead + units) * self.unit_interval
+            )
+            if self.in_flight >= s.threads and finish > deadline:
                 return "overloaded"
+            if self.in_flight == 0:
+                self._mark = time.monotonic()
             self.in_flight += 1
             self.units_in_flight += units
         self.inflight_gauge.inc()
@@ -270,18 +288,24 @@ class RegionService:
             self.units_in_flight -= units
             if seconds is not None:
                 self.recent_seconds += EWMA_WEIGHT * (seconds / units - self.recent_seconds)
+                now = time.monotonic()
+                if self._mark is not None:
+                    self.unit_interval += EWMA_WEIGHT * ((now - self._mark) / units - self.unit_interval)
+                self._mark = now
+            if self.in_flight == 0:
+                self._mark = None
         self.inflight_gauge.dec()
 
     def _refuse(self, reason: str, deadline: float) -> ProblemError:
         s = self.settings
         self.rejected.labels(reason).inc()
         with self._lock:
-            ahead, recent = self.in_flight, self.recent_seconds
+            ahead, recent = self.in_flight, max(self.recent_seconds / s.threads, self.unit_interval)
         if reason == "saturated":
             detail = f"{s.max_in_flight} computations are already running or queued in this process; retry later"
         else:
             detail = (
-                f"{ahead} computations are queued ahead of this one at about {recent * 1e3:.0f} ms each: it would not "
+                f"{ahead} computations are ahead of this one, one done every {recent * 1e3:.0f} ms: it would not "
                 f"finish within its deadline of {deadline:g} s; retry later"
             )
         return ProblemError(503, detail, headers={"Retry-After": str(s.retry_after_seconds)})
@@ -375,12 +399,19 @@ class RegionService:
             self.failures.inc()
             raise
         d = region_dict(region, key[-1])
+        if request.get("mu_band") is not None and "band" not in d:  # TEMPORARY: until compute_region(mu_band=)
+            d["band"] = mu_band(stance, request["mu_band"], request.get("tolerance"), request.get("directions")).to_dict()
         if region.socp is not None:
             self.solves.inc(region.socp.solves)
         self.regions.inc()
         entry = RegionEntry.of(d)
-        self.cache.put(key, entry)
+        self._keep(key, entry)
         return entry
+
+    def _keep(self, key: Any, entry: RegionEntry) -> None:
+        self.cache.put(key, entry)
+        self.cache_gauge.set(self.cache.nbytes)
+        self.cache_entries.set(len(self.cache))
 
     @staticmethod
     def _key(stance: Stance, request: Mapping[str, Any], method: str | None, detail: str | None) -> tuple[Any, ...]:
@@ -389,7 +420,7 @@ class RegionService:
             stance.canonical_key(),
             request.get("tolerance"),
             request.get("directions"),
-            tuple((k, request.get(k)) for k in _EXTRA),
+            request.get("mu_band"),
             method or request.get("method") or "both",
             detail or request.get("detail") or "full",
         )
@@ -424,7 +455,7 @@ class RegionService:
             stance = Stance.from_dict(solver_request(request))
             # the request draws contacts, normals and cones
             entry.svg = region_svg(entry.region, solver_request(request))
-            self.cache.put(self._key(stance, request, None, None), entry)  # re-measured with its picture
+            self._keep(self._key(stance, request, None, None), entry)  # re-measured with its picture
         return entry.svg
 
     def equilibrium(self, request: Mapping[str, Any], cancel: threading.Event | None = None) -> dict[str, Any]:

@@ -114,6 +114,16 @@ def test_three_regions_are_nested_within_their_bounds(regions: dict) -> None:
     assert regions["lower"]["area"] < regions["nominal"]["area"] < regions["upper"]["area"]
 
 
+def test_band_takes_the_region_options(client) -> None:  # type: ignore[no-untyped-def]
+    """The band regions are computed like the nominal one: a fixed direction count stays fixed."""
+    band = mu_band(PAPER, SIGMA, directions=8).to_dict()
+    assert band["lower"]["solves"] == band["upper"]["solves"] == 8
+    r = client.post("/v1/regions", json={**PAPER, "method": "socp", "directions": 3, "tolerance": 5e-324, "mu_band": 0.0})
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["socp"]["solves"] == body["band"]["lower"]["solves"] == body["band"]["upper"]["solves"] == 3
+
+
 def test_band_sigma_zero_and_invalid(stance: Stance) -> None:
     zero = mu_band(stance, 0.0).to_dict()
     assert zero["mu_scale"] == [1.0, 1.0] and zero["lower"]["polygon"] == zero["upper"]["polygon"]
@@ -202,6 +212,56 @@ def test_in_place_updates_match_a_fresh_solver_per_ray(stance: Stance) -> None:
         assert again.distance == pytest.approx(fresh.distance, abs=ACC * stance.scale)
         assert again.states == fresh.states
     assert shared.solves >= 5
+
+
+class _FakeSolver:
+    """Stands in for clarabel.DefaultSolver: replays statuses, records the updates it gets."""
+
+    def __init__(self, statuses: list[str], x: list[float]) -> None:
+        self.statuses, self.x, self.updates = list(statuses), x, 0
+
+    def update(self, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        self.updates += 1
+
+    def solve(self):  # type: ignore[no-untyped-def]
+        from types import SimpleNamespace
+
+        return SimpleNamespace(status=self.statuses.pop(0), x=self.x, iterations=1)
+
+
+@pytest.mark.parametrize(
+    ("first", "second", "outcome"),
+    [
+        (["Solved"], [], "bounded"),
+        (["DualInfeasible"], [], "unbounded"),
+        (["AlmostSolved"], ["Solved"], "bounded"),  # inaccurate: one retry with the stricter solver
+        (["MaxIterations"], ["NumericalError"], "failure"),  # still inaccurate after the retry: never a solution
+        (["InsufficientProgress"], ["DualInfeasible"], "unbounded"),
+        (["PrimalInfeasible"], [], "origin"),
+        (["Unsolved"], [], "failure"),
+    ],
+)
+def test_ray_status_mapping_without_solving(stance: Stance, first: list[str], second: list[str], outcome: str) -> None:
+    from solver.errors import SolverFailure
+    from solver.rays import _OriginFails
+
+    x = [0.0] * (3 * stance.k) + [0.1, 0.0]  # the normalised COM of a fake optimum
+    rs = RaySolver(stance)
+    rs._solvers = {False: _FakeSolver(first, x), True: _FakeSolver(second, x)}
+    origin = stance.centroid[:2]
+    if outcome == "failure":
+        with pytest.raises(SolverFailure):
+            rs.query(0.0, origin)
+    elif outcome == "origin":
+        with pytest.raises(_OriginFails):
+            rs.query(0.0, origin)
+    else:
+        r = rs.query(0.0, origin)
+        assert r.status == outcome
+        if outcome == "bounded":
+            assert r.distance == pytest.approx(0.1 * stance.scale)
+    assert rs.solves == len(first) + len(second)
+    assert rs._solvers[False].updates == rs._solvers[True].updates == 1  # both solvers follow the angle
 
 
 def test_paper_experiment_example_file(stance: Stance) -> None:
@@ -340,10 +400,6 @@ def test_http_equilibrium_rejects_a_band(client) -> None:  # type: ignore[no-unt
 
 
 def test_http_region_band(client) -> None:  # type: ignore[no-untyped-def]
-    import inspect
-
-    if "mu_band" not in inspect.signature(compute_region).parameters:
-        pytest.skip("compute_region(mu_band=) is the main developer's part of issue 10 and has not landed yet")
     from app.schemas import RegionResponse
 
     r = client.post("/v1/regions", json={**PAPER, "method": "socp", "mu_band": SIGMA})
@@ -356,6 +412,20 @@ def test_http_region_band(client) -> None:  # type: ignore[no-untyped-def]
     assert body["band"]["upper"]["polygon"] == want["upper"]["polygon"]
     plain = client.post("/v1/regions", json={**PAPER, "method": "socp"}).json()
     assert "band" not in plain or plain["band"] is None  # the cache keeps the two apart
+    svg = client.post("/v1/regions", json={**PAPER, "method": "socp", "mu_band": SIGMA}, headers={"Accept": "image/svg+xml"})
+    assert svg.status_code == 200 and 'id="band-lower"' in svg.text and 'id="band-upper"' in svg.text
+
+
+def test_cli_region_band(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from typer.testing import CliRunner
+
+    from app.cli import app
+
+    path = tmp_path / "stance.json"
+    path.write_text(json.dumps({**PAPER, "method": "socp", "mu_band": SIGMA}))
+    res = CliRunner().invoke(app, ["region", str(path)])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.output)["band"]["upper"]["polygon"] == mu_band(PAPER, SIGMA).to_dict()["upper"]["polygon"]
 
 
 def test_committed_spec_declares_rays_and_band() -> None:
@@ -369,6 +439,8 @@ def test_committed_spec_declares_rays_and_band() -> None:
     assert angles["maxItems"] == MAX_RAYS
     assert "mu_band" in schemas["StanceRequest"]["properties"] and "band" in schemas["RegionResponse"]["properties"]
     assert "mu_band" not in schemas["EquilibriumRequest"]["properties"]
+    example = op["requestBody"]["content"]["application/json"]["examples"]["paper"]["value"]
+    assert example == json.loads((ROOT / "examples" / "paper_experiment.json").read_text())
 
 
 # ---------------------------------------------------------------------- CLI
