@@ -200,6 +200,9 @@ class SocpBlock(_Strict):
     vertices: list[Vertex] | None = Field(None, description="Support points with their forces.")
     recession_directions: list[list[float]] | None = Field(None, description="Unbounded only: unit directions.")
     clip_box: list[float] | None = Field(None, description="Unbounded only: [xmin, ymin, xmax, ymax] in metres.")
+    warnings: list[str] | None = Field(
+        None, description="Why the bound did not reach the tolerance (below what can be certified, a budget)."
+    )
     solves: int = Field(description="Conic solves used.")
     seconds: float = Field(description="Compute time, seconds.")
 
