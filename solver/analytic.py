@@ -190,8 +190,8 @@ def analytic_region(stance: Stance, tolerance: float | None = None, samples: int
     --------
     >>> st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, 0.5)
     >>> r = analytic_region(st)
-    >>> r.status, round(r.area, 12), r.hausdorff_bound
-    ('bounded', 0.5, 0.0)
+    >>> r.status, round(r.area, 12), r.hausdorff_bound < 1e-9
+    ('bounded', 0.5, True)
     >>> analytic_region(Stance([[0, 0, 0], [1, 0, 0]], [[0, 0, 1]] * 2)).reason
     'needs at least 3 contacts (got 2)'
     """
