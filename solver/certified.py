@@ -34,6 +34,7 @@ __all__ = [
     "STATE_NAMES",
     "STICKING",
     "certify",
+    "gaps_of",
     "point_types",
     "state_codes",
 ]
@@ -140,7 +141,12 @@ def certify(ring: BoundaryRing, noise: float) -> tuple[FloatArray, FloatArray]:
     >>> np.round(gaps, 12).tolist(), np.round(outer, 12).tolist()[0]
     ([0.707106781187, 0.707106781187, 0.707106781187, 0.707106781187], [1.0, 1.0])
     """
-    p, nrm, h = ring.points, ring.normals, ring.values
+    gap, outer, wide = gaps_of(ring.points, ring.normals, ring.values, noise)
+    return gap, outer[~wide]
+
+
+def gaps_of(p: FloatArray, nrm: FloatArray, h: FloatArray, noise: float) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """:func:`certify` on plain arrays: the gaps, the crossings and which edges span half a turn or more."""
     n = len(p)
     j = np.arange(1, n + 1) % n
     pa, pb, na, nb, ha, hb = p, p[j], nrm, nrm[j], h, h[j]
@@ -148,14 +154,14 @@ def certify(ring: BoundaryRing, noise: float) -> tuple[FloatArray, FloatArray]:
     dot = na[:, 0] * nb[:, 0] + na[:, 1] * nb[:, 1]
     span = np.arctan2(cross, dot) % (2 * math.pi)
     span = np.where(span > 2 * math.pi - 1e-12, 0.0, span)  # the same direction, up to rounding
-    e = pb - pa
-    ee = np.einsum("ij,ij->i", e, e)
+    ex, ey = pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1]
+    ee = ex * ex + ey * ey
     with np.errstate(invalid="ignore", divide="ignore"):
         qx = (ha * nb[:, 1] - hb * na[:, 1]) / cross
         qy = (na[:, 0] * hb - nb[:, 0] * ha) / cross
-        t = np.clip(((qx - pa[:, 0]) * e[:, 0] + (qy - pa[:, 1]) * e[:, 1]) / ee, 0.0, 1.0)
+        t = np.clip(((qx - pa[:, 0]) * ex + (qy - pa[:, 1]) * ey) / ee, 0.0, 1.0)
     t = np.where(ee > 0, t, 0.0)
-    gap = np.hypot(qx - pa[:, 0] - t * e[:, 0], qy - pa[:, 1] - t * e[:, 1])
+    gap = np.hypot(qx - pa[:, 0] - t * ex, qy - pa[:, 1] - t * ey)
     cap = np.sqrt(ee) * np.tan(np.minimum(span, math.pi - 1e-12) / 2) / 2 + noise
     gap = np.where(np.isfinite(gap), np.minimum(gap, cap), cap)
     parallel = span <= 1e-12  # one direction twice: both points lie on its line
@@ -164,8 +170,9 @@ def certify(ring: BoundaryRing, noise: float) -> tuple[FloatArray, FloatArray]:
     gap = np.where(wide, math.inf, gap)
     point = ee <= 0.0  # one point twice (a corner between two pieces): nothing between them
     gap, wide = np.where(point, 0.0, gap) + noise, wide & ~point
-    outer = np.where((parallel | point | ~np.isfinite(qx) | ~np.isfinite(qy))[:, None], pb, np.stack((qx, qy), axis=1))
-    return gap, outer[~wide]
+    bad = parallel | point | ~np.isfinite(qx) | ~np.isfinite(qy)
+    outer = np.where(bad[:, None], pb, np.stack((qx, qy), axis=1))
+    return gap, outer, wide
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ from solver.certified import (
     BoundaryRing,
     CertifiedRegion,
     certify,
+    gaps_of,
     finish,
     point_types,
     state_codes,
@@ -62,23 +63,34 @@ NOISE = 1e-7
 #: Rounds of label settling, and the edge length (in tolerances) worth a query.
 SETTLE_ROUNDS = 3
 SETTLE_LENGTH = 10.0
+#: A sampled chord that turns less per length than this fraction of both neighbours is asked along
+#: its normal: it may hide a straight face between two points of one curve.
+FLAT = 0.5
 #: Most directions one arc is split into in one round.
 MAX_SPLIT = 16
 
 
 class _Ring:
-    """The support results so far, in direction order, as parallel Python lists (cheap inserts)."""
+    """The support results so far, sorted by direction angle, with their contact-state codes.
 
-    def __init__(self) -> None:
-        self.ang: list[float] = []
-        self.rows: list[FloatArray] = []  # (dx, dy, h, px, py, *z) per result
+    Rows are ``(dx, dy, h, px, py, *z)``: direction, support value and point (m), and the raw
+    solution (forces in weights, then the normalised COM).
+    """
+
+    def __init__(self, stance: Stance) -> None:
+        self.stance = stance
+        self.a = np.zeros((0, 5 + stance.k * 3 + 2))
+        self.codes = np.zeros((0, stance.k), np.int8)
 
     def add(self, rows: list[FloatArray]) -> None:
-        self.rows += rows
-        self.rows.sort(key=lambda r: math.atan2(r[1], r[0]) % _TWO_PI)
-
-    def arrays(self) -> FloatArray:
-        return np.array(self.rows)
+        if not rows:
+            return
+        st = self.stance
+        new = np.array(rows)
+        codes = state_codes(new[:, 5 : 5 + 3 * st.k].reshape(len(new), st.k, 3), st.normals, st.mu)
+        a, c = np.concatenate((self.a, new)), np.concatenate((self.codes, codes))
+        order = np.argsort(np.arctan2(a[:, 1], a[:, 0]) % _TWO_PI, kind="stable")
+        self.a, self.codes = a[order], c[order]
 
 
 def _query(solver: SupportSolver, theta: float) -> tuple[SupportStatus, FloatArray | None, FloatArray | None]:
@@ -93,47 +105,39 @@ def _query(solver: SupportSolver, theta: float) -> tuple[SupportStatus, FloatArr
     )
 
 
-def _codes(stance: Stance, a: FloatArray) -> NDArray[np.int8]:
-    k = stance.k
-    return state_codes(a[:, 5 : 5 + 3 * k].reshape(len(a), k, 3), stance.normals, stance.mu)
+class _Edges:
+    """Everything one round needs about the edges ``i -> i+1`` of a ring, computed at once."""
+
+    def __init__(self, a: FloatArray, codes: NDArray[np.int8], noise: float, etol: float) -> None:
+        n = len(a)
+        self.j = j = np.arange(1, n + 1) % n
+        prv = np.arange(-1, n - 1) % n
+        dx, dy, h, px, py = a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4]
+        self.ang = ang = np.arctan2(dy, dx) % _TWO_PI
+        self.span = span = (ang[j] - ang) % _TWO_PI
+        ex, ey = px[j] - px, py[j] - py
+        self.length = length = np.hypot(ex, ey)
+        normal = np.arctan2(-ex, ey) % _TWO_PI
+        off = (normal - ang) % _TWO_PI
+        self.normal = np.where((length > 0) & (off > 1e-9) & (off < span - 1e-9), normal, np.nan)
+        self.carry_next = h - (dx * px[j] + dy * py[j]) <= etol
+        self.carry_prev = h - (dx * px[prv] + dy * py[prv]) <= etol
+        self.same = np.all(codes == codes[j], axis=1)
+        # A face point: its line carries both neighbours, and its states are a straight type's (1 or
+        # 2); at a smooth junction a curve's end point also carries its neighbours, with type 3.
+        kind = point_types(codes)
+        self.face = self.carry_next & self.carry_prev & ((kind == 1) | (kind == 2))
+        self.curved = self.same & np.all(codes == SLIDING, axis=1)
+        self.gap = gaps_of(a[:, 3:5], a[:, 0:2], h, noise)[0]
 
 
-def _carry(a: FloatArray, etol: float) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """Whether each point's supporting line carries the next point, and the previous one."""
-    d, h, p = a[:, 0:2], a[:, 2], a[:, 3:5]
-    nxt = h - np.einsum("ij,ij->i", d, np.roll(p, -1, axis=0)) <= etol
-    prv = h - np.einsum("ij,ij->i", d, np.roll(p, 1, axis=0)) <= etol
-    return nxt, prv
-
-
-def _gaps(a: FloatArray, noise: float) -> FloatArray:
-    n = len(a)
-    ring = BoundaryRing(a[:, 3:5], a[:, 0:2], a[:, 2], np.zeros((n, 0, 3)), np.zeros((n, 0), np.int8),
-                        np.zeros(n, np.int8), np.zeros((n, 0), np.int8), np.zeros(n, bool))
-    return certify(ring, noise)[0]
-
-
-def _edge_angles(a: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Per edge: the start angle, the angular span, and the outward normal's angle (NaN if none)."""
-    ang = np.arctan2(a[:, 1], a[:, 0]) % _TWO_PI
-    span = (np.roll(ang, -1) - ang) % _TWO_PI
-    e = np.roll(a[:, 3:5], -1, axis=0) - a[:, 3:5]
-    normal = np.arctan2(-e[:, 0], e[:, 1]) % _TWO_PI
-    off = (normal - ang) % _TWO_PI
-    ok = (np.hypot(e[:, 0], e[:, 1]) > 0) & (off > 1e-9) & (off < span - 1e-9)
-    return ang, span, np.where(ok, normal, np.nan)
-
-
-def _plan(a: FloatArray, codes: NDArray[np.int8], gaps: FloatArray, target: float) -> list[float]:
+def _plan(e: _Edges, target: float) -> list[float]:
     """New directions for the edges whose gap exceeds ``target`` (see the module's docstring)."""
-    ang, span, normal = _edge_angles(a)
-    j = np.roll(np.arange(len(a)), -1)
-    same = np.all(codes == codes[j], axis=1)
-    curved = same & np.all(codes == SLIDING, axis=1)
     out: list[float] = []
-    for i in np.flatnonzero(gaps > target).tolist():
+    ang, span, normal, gap, curved = e.ang, e.span, e.normal, e.gap, e.curved
+    for i in np.flatnonzero(gap > target).tolist():
         if curved[i]:
-            m = min(MAX_SPLIT, max(2, math.ceil(math.sqrt(gaps[i] / target))))
+            m = min(MAX_SPLIT, max(2, math.ceil(0.6 * math.sqrt(gap[i] / target))))
             split = (ang[i] + span[i] * np.arange(1, m) / m).tolist()
             if math.isfinite(normal[i]):  # the chord's own normal instead of the nearest split: it finds faces
                 near = int(np.argmin(np.abs((np.array(split) - normal[i] + math.pi) % _TWO_PI - math.pi)))
@@ -146,32 +150,27 @@ def _plan(a: FloatArray, codes: NDArray[np.int8], gaps: FloatArray, target: floa
     return out
 
 
-def _settle(a: FloatArray, codes: NDArray[np.int8], etol: float, min_length: float) -> list[float]:
+def _settle(e: _Edges, min_length: float) -> list[float]:
     """Normals of the long edges whose labels the sampling left open.
 
     That is a curved chord between points of different states (a transition, or a straight
     piece hidden between a corner and a curve), or a straight edge with no face point to label
     it. The query along its normal either lands on its face or finds a point between.
     """
-    nxt, prv = _carry(a, etol)
-    face = nxt & prv
-    j = np.roll(np.arange(len(a)), -1)
-    e = a[j, 3:5] - a[:, 3:5]
-    long = np.hypot(e[:, 0], e[:, 1]) > min_length
-    same = np.all(codes == codes[j], axis=1)
-    exact = nxt | prv[j]
+    j = e.j
+    face = e.face
+    exact = e.carry_next | e.carry_prev[j]
     # A straight edge between two junctions has the ends' states of the curves beyond, not its own:
     # only a face point (the answer along its normal) labels it. A sampled chord that turns far
     # less per length than its neighbours may hide such a face between two points of one curve.
-    _, span, normal = _edge_angles(a)
     with np.errstate(invalid="ignore", divide="ignore"):
-        turn = span / np.hypot(e[:, 0], e[:, 1])
-    flat = turn < 0.1 * np.minimum(np.roll(turn, 1), np.roll(turn, -1))
-    ask = long & np.where(exact, ~(face | face[j]), ~same | flat)
-    return [float(t) for t in normal[ask] if math.isfinite(t)]
+        turn = e.span / e.length
+    flat = turn < FLAT * np.minimum(turn[np.arange(-1, len(j) - 1) % len(j)], turn[j])
+    ask = (e.length > min_length) & np.where(exact, ~(face | face[j]), ~e.same | flat)
+    return [float(t) for t in e.normal[ask] if math.isfinite(t)]
 
 
-def _ring_of(stance: Stance, a: FloatArray, etol: float, clip_box: tuple[float, float, float, float] | None
+def _ring_of(stance: Stance, ring: _Ring, etol: float, clip_box: tuple[float, float, float, float] | None
              ) -> BoundaryRing:
     """The certified ring of support results ``a`` (rows of :class:`_Ring`), with edge labels.
 
@@ -181,14 +180,13 @@ def _ring_of(stance: Stance, a: FloatArray, etol: float, clip_box: tuple[float, 
     sampled edge takes the states of its two ends when they agree, else it is a transition
     (unlabelled).
     """
+    a, codes = ring.a, ring.codes
     k, n = stance.k, len(a)
-    codes = _codes(stance, a)
     types = point_types(codes)
-    nxt, prv = _carry(a, etol)
-    face = nxt & prv
-    j = np.roll(np.arange(n), -1)
+    e = _Edges(a, codes, 0.0, etol)
+    nxt, prv, j, same = e.carry_next, e.carry_prev, e.j, e.same
+    face = e.face
     exact = nxt | prv[j]
-    same = np.all(codes == codes[j], axis=1)
     src = np.where(exact, np.where(face, np.arange(n), np.where(face[j], j, -1)), np.where(same, np.arange(n), -1))
     edge_states = np.where((src >= 0)[:, None], codes[np.maximum(src, 0)], -1).astype(np.int8)
     edge_type = np.where(src >= 0, types[np.maximum(src, 0)], 0).astype(np.int8)
@@ -269,20 +267,21 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
         box = (float(c[0] - half), float(c[1] - half), float(c[0] + half), float(c[1] + half))
         solver = SupportSolver(stance, box=half)
         first = [_query(solver, t) for t in angles]
-    ring = _Ring()
+    ring = _Ring(stance)
     ring.add(_optimal(first))
     cap = max_solves if directions is None else n0
-    a = ring.arrays()
     settle_left = SETTLE_ROUNDS
     capped = False
     while directions is None:
         if cancel is not None and cancel.is_set():
             raise Cancelled("the region computation was cancelled")
-        codes = _codes(stance, a)
-        todo = _plan(a, codes, _gaps(a, noise), target)
-        if not todo and settle_left > 0:
+        edges = _Edges(ring.a, ring.codes, noise, etol)
+        todo = _plan(edges, target)
+        if settle_left > 0 and float(np.max(edges.gap)) <= 4 * target:
+            # Close to the bound: settle labels in the same rounds as the last refinements.
             settle_left -= 1
-            todo = _settle(a, codes, etol, SETTLE_LENGTH * tol)
+            planned = set(np.round(todo, 9).tolist())
+            todo += [t for t in _settle(edges, SETTLE_LENGTH * tol) if round(t, 9) not in planned]
         if not todo:
             break
         if solver.solves + spent + len(todo) > cap:
@@ -293,10 +292,9 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
             bad = next(s for s, _, _ in res if s is not SupportStatus.OPTIMAL)
             raise SolverFailure(f"a support query returned {bad.value} during refinement")
         ring.add(_optimal(res))
-        a = ring.arrays()
     out = region("unbounded" if box is not None else "bounded", clip_box=box,
                  recession_directions=_dedupe_rays(rays))
-    out.ring = _ring_of(stance, a, etol, box)
+    out.ring = _ring_of(stance, ring, etol, box)
     gaps, outer = certify(out.ring, noise)
     limit = f"the cap of {cap} support queries" if capped else f"{n0} uniform directions" if directions else ""
     finish(out, gaps, outer, 3 * noise, noise, limit)

@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import ConvexHull, QhullError
 
 from solver.errors import StanceError
 
@@ -365,11 +364,6 @@ class Stance:
             n = -n
         return self.centroid, n
 
-    def _cone_strictly_positive(self, i: int, w: FloatArray) -> bool:
-        r"""Every non-zero :math:`f \in \mathcal{C}_i` has :math:`f \cdot w > 0`."""
-        wn = w / np.linalg.norm(w)
-        return bool(self.normals[i] @ wn > self.mu[i] / math.sqrt(1.0 + self.mu[i] ** 2) + GEOMETRY_TOL)
-
     @property
     def tame(self) -> bool:
         r"""Tameness (section III for *k* = 3, its generalisation of section VI for *k* > 3).
@@ -379,6 +373,13 @@ class Stance:
         an upward force inside the polygon. For *k* = 3 this is the paper's condition
         :math:`e \cdot n_o > 0` and :math:`f \cdot n_o > 0` for all :math:`f \in \mathcal{C}_i`.
         Stances whose support polygon has no interior are not tame.
+
+        Notes
+        -----
+        The torque of :math:`f` about the edge's axis *a* through :math:`x_i` is
+        :math:`f \cdot w` with :math:`w = a \times (x_m - x_i)`, and every non-zero force of a cone
+        gives :math:`f \cdot \sigma w > 0` iff :math:`n_m \cdot \hat w > \mu_m/\sqrt{1+\mu_m^2}`:
+        one closed form for all edges and contacts at once.
         """
         if "tame" not in self._cache:
             self._cache["tame"] = self._compute_tame()
@@ -390,35 +391,58 @@ class Stance:
         if hull is None:
             return False
         x = self.positions
-        inside = self.positions[hull, :2].mean(axis=0)
-        e = np.array([0.0, 0.0, 1.0])
-        for a, b in zip(hull, np.roll(hull, -1), strict=True):
-            axis = x[b] - x[a]
-            # Sign of the torque of an upward force inside the polygon about the edge.
-            h = np.array([inside[0], inside[1], x[a, 2]]) - x[a]
-            sigma = float(np.sign(axis @ np.cross(h, e)))
-            if sigma == 0:
-                return False
-            for m in range(self.k):
-                w = np.cross(axis, x[m] - x[a])
-                if np.linalg.norm(w) <= GEOMETRY_TOL * self.scale**2:
-                    continue  # on the edge's line: no torque about it
-                if not self._cone_strictly_positive(m, sigma * w):
-                    return False
-        return True
+        a, b = x[hull], x[np.concatenate((hull[1:], hull[:1]))]
+        axis = b - a
+        inside = x[hull, :2].mean(axis=0)
+        # Sign of the torque of an upward force inside the polygon about each edge.
+        sigma = np.sign(axis[:, 0] * (inside[1] - a[:, 1]) - axis[:, 1] * (inside[0] - a[:, 0]))
+        if np.any(sigma == 0):
+            return False
+        r = x[None, :, :] - a[:, None, :]  # (edges, contacts, 3)
+        ax = axis[:, None, :]
+        w = np.stack((ax[..., 1] * r[..., 2] - ax[..., 2] * r[..., 1],
+                      ax[..., 2] * r[..., 0] - ax[..., 0] * r[..., 2],
+                      ax[..., 0] * r[..., 1] - ax[..., 1] * r[..., 0]), axis=-1)
+        length = np.sqrt((w * w).sum(axis=-1))
+        on_line = length <= GEOMETRY_TOL * self.scale**2  # no torque about the edge's own line
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = sigma[:, None] * (w * self.normals[None]).sum(axis=-1) / length
+        bound = self.mu / np.sqrt(1.0 + self.mu**2) + GEOMETRY_TOL
+        return bool(np.all(on_line | (cos > bound[None, :])))
 
     def _hull_indices(self) -> NDArray[np.intp] | None:
         """Indices of the support polygon's vertices, counter-clockwise; None if it has no interior."""
+        if "hull" not in self._cache:
+            self._cache["hull"] = self._compute_hull()
+        result: NDArray[np.intp] | None = self._cache["hull"]
+        return result
+
+    def _compute_hull(self) -> NDArray[np.intp] | None:
         if self.k < 3:
             return None
-        p = (self.positions[:, :2] - self.centroid[:2]) / self.scale
-        try:
-            hull = ConvexHull(p)
-        except QhullError:
+        p = ((self.positions[:, :2] - self.centroid[:2]) / self.scale).tolist()
+        order = sorted(range(self.k), key=lambda i: (p[i][0], p[i][1]))
+
+        def turn(o: int, a: int, b: int) -> float:
+            return (p[a][0] - p[o][0]) * (p[b][1] - p[o][1]) - (p[a][1] - p[o][1]) * (p[b][0] - p[o][0])
+
+        lower: list[int] = []
+        upper: list[int] = []
+        for i in order:  # Andrew's monotone chain: small k, plain floats beat Qhull's set-up
+            while len(lower) >= 2 and turn(lower[-2], lower[-1], i) <= 1e-15:
+                lower.pop()
+            lower.append(i)
+        for i in reversed(order):
+            while len(upper) >= 2 and turn(upper[-2], upper[-1], i) <= 1e-15:
+                upper.pop()
+            upper.append(i)
+        ring = lower[:-1] + upper[:-1]
+        if len(ring) < 3:
             return None
-        if hull.volume <= GEOMETRY_TOL:  # 2-D hull: .volume is the area
+        area = 0.5 * sum(p[ring[m - 1]][0] * p[ring[m]][1] - p[ring[m]][0] * p[ring[m - 1]][1] for m in range(len(ring)))
+        if area <= GEOMETRY_TOL:
             return None
-        return np.asarray(hull.vertices, dtype=np.intp)
+        return np.array(ring, dtype=np.intp)
 
     @property
     def support_polygon(self) -> FloatArray:

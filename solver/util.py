@@ -36,6 +36,11 @@ def round_fixed(values: Any, unit: float = 1.0) -> Any:
     [1234.5678]
     """
     a = np.asarray(values, dtype=np.float64)
-    decimals = int(np.clip(DIGITS - math.floor(math.log10(unit)) if unit > 0 else DIGITS, -22, 22))
-    result: Any = np.round(a, decimals).tolist()
+    result: Any = a.round(_decimals(unit)).tolist()
     return result
+
+
+def _decimals(unit: float) -> int:
+    """Decimals kept for a quantity of natural unit ``unit`` (plain floats: called for every array)."""
+    d = DIGITS - math.floor(math.log10(unit)) if unit > 0 else DIGITS
+    return max(-22, min(22, d))
