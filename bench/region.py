@@ -1,16 +1,22 @@
-"""Benchmark: time per region at the default tolerance, against baselines measured in the same run.
+"""Benchmark: a region's cost against baselines measured side by side in the same run.
 
-Run: ``python bench/region.py [--repeat N]``. Prints medians (ms) and ratios; the machine is shared
-and noisy, so read the ratios, not the absolute times. Baselines over the *same* directions as the
-adaptive run: the bare Clarabel loop (build the solver once, ``update(q)`` + ``solve()`` per
-direction: the floor) and cvxpy with a direction ``Parameter`` (re-solved per direction).
+Run: ``python bench/region.py [--repeat N] [--cvxpy]``. The machine is shared and noisy: every figure
+is a median of interleaved runs (each round runs every variant once), and only the ratios mean much.
+
+* ``socp`` is ``compute_region(..., method="socp").to_dict()``; ``floor`` is the bare Clarabel loop
+  over the same number of directions on the project's own conic data (solver built inside the loop,
+  ``update(q)`` + ``solve()``), as ``../shared/tools/ratios.py`` measures it (issue 11: 1.3x);
+* ``analytic``, ``both``: the other method and both with their cross-check, with JSON (issue 8:
+  analytic 0.3x and both 1.5x socp on the paper stance, both 3x socp up to 8 contacts), and the
+  cross-check alone on the two computed regions (0.05x);
+* ``--cvxpy`` adds cvxpy re-solving one model with a direction ``Parameter`` (slow).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import resource
+import math
 import statistics
 import sys
 import time
@@ -21,36 +27,42 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solver import Stance, compute_region, support_region  # noqa: E402
-from solver.socp import SupportSolver  # noqa: E402
+from solver import Stance, compute_region  # noqa: E402
+from solver.crosscheck import crosscheck  # noqa: E402
+from solver.socp import SupportSolver, _settings  # noqa: E402
+
+CASES = ["paper_stance", "uneven4", "uneven6", "double_support"]
 
 
-def median_ms(fn, repeat):
-    fn()  # warm-up
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return 1e3 * statistics.median(times)
-
-
-def bare_loop(stance, dirs):
-    solver = SupportSolver(stance)
-    P, A, b, cones = solver._P, solver._A, solver._b, solver._cones
+def bare_loop(stance: Stance, m: int) -> None:
     import clarabel
+    import scipy.sparse as sp
 
-    from solver.socp import _settings
-
-    q = solver.objective(dirs[0])
-    s = clarabel.DefaultSolver(P, q, A, b, cones, _settings(False))
-    for d in dirs:
-        q[-2:] = -d
+    A, b, cones = SupportSolver(stance).conic_data
+    n = A.shape[1]
+    q = np.zeros(n)
+    q[-2] = -1.0
+    s = clarabel.DefaultSolver(sp.csc_matrix((n, n)), q, A, b, cones, _settings(False))
+    for j in range(m):
+        a = 2 * math.pi * j / m
+        q[-2], q[-1] = -math.cos(a), -math.sin(a)
         s.update(q=q)
         s.solve()
 
 
-def cvxpy_param_model(stance):
+def interleaved(fns: dict, repeat: int) -> dict:
+    for f in fns.values():
+        f()
+    t: dict = {k: [] for k in fns}
+    for _ in range(repeat):
+        for k, f in fns.items():
+            a = time.perf_counter()
+            f()
+            t[k].append(time.perf_counter() - a)
+    return {k: 1e3 * statistics.median(v) for k, v in t.items()}
+
+
+def cvxpy_ms(stance: Stance, m: int) -> float:
     import cvxpy as cp
 
     k, w = stance.k, stance.weight
@@ -59,71 +71,61 @@ def cvxpy_param_model(stance):
     d = cp.Parameter(2)
     x, n, mu = stance.positions, stance.normals, stance.mu
     cons = [cp.sum(f, axis=0) == np.array([0.0, 0.0, w])]
-    moment = sum(cp.hstack([x[i, 1] * f[i, 2] - x[i, 2] * f[i, 1], x[i, 2] * f[i, 0] - x[i, 0] * f[i, 2],
-                            x[i, 0] * f[i, 1] - x[i, 1] * f[i, 0]]) for i in range(k))
-    cons.append(moment == cp.hstack([w * com[1], -w * com[0], 0.0]))
-    for i in range(k):
-        fn = f[i] @ n[i]
-        cons.append(cp.norm(f[i] - fn * n[i]) <= mu[i] * fn)
-    return cp.Problem(cp.Maximize(d @ com), cons), d
+    cons.append(sum(cp.hstack([x[i, 1] * f[i, 2] - x[i, 2] * f[i, 1], x[i, 2] * f[i, 0] - x[i, 0] * f[i, 2],
+                               x[i, 0] * f[i, 1] - x[i, 1] * f[i, 0]]) for i in range(k))
+                == cp.hstack([w * com[1], -w * com[0], 0.0]))
+    cons += [cp.norm(f[i] - (f[i] @ n[i]) * n[i]) <= mu[i] * (f[i] @ n[i]) for i in range(k)]
+    prob = cp.Problem(cp.Maximize(d @ com), cons)
+
+    def run() -> None:
+        for j in range(m):
+            d.value = [math.cos(2 * math.pi * j / m), math.sin(2 * math.pi * j / m)]
+            prob.solve(solver="CLARABEL")
+
+    return interleaved({"cvx": run}, 3)["cvx"]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=40)
+    ap.add_argument("--repeat", type=int, default=30)
+    ap.add_argument("--cvxpy", action="store_true", help="also time cvxpy with a direction Parameter")
     args = ap.parse_args()
-    cases = {
-        "paper (3 contacts)": json.loads((ROOT / "examples" / "paper_stance.json").read_text()),
-        "uneven (6 contacts)": json.loads((ROOT / "examples" / "uneven6.json").read_text()),
-    }
-    print(f"{'stance':22s} {'solves':>6s} {'region ms':>10s} {'floor ms':>9s} {'ratio':>6s} "
-          f"{'cvxpy-param ms':>15s} {'x region':>9s} {'us/solve':>9s} {'to_dict ms':>10s}")
-    for name, data in cases.items():
-        row(name, data, args.repeat)
-    print()
-    print("method='both' on the paper stance (3 contacts):")
-    st = Stance.from_dict(cases["paper (3 contacts)"])
-    from solver.analytic import analytic_region
-    from solver.crosscheck import crosscheck
-
-    t_socp = median_ms(lambda: compute_region(st, method="socp").to_dict(), args.repeat)
-    t_an = median_ms(lambda: analytic_region(st), args.repeat)
-    socp_json = compute_region(st, method="socp").to_dict()["socp"]
-    an_json = analytic_region(st).to_dict()
-    t_cc = median_ms(lambda: crosscheck(socp_json, an_json, 1e-4 * st.diameter), args.repeat)
-    t_both = median_ms(lambda: compute_region(st, method="both").to_dict(), args.repeat)
-    print(f"  socp region + JSON {t_socp:8.3f} ms")
-    print(f"  analytic region    {t_an:8.3f} ms  ({t_an / t_socp:.2f} x socp)")
-    print(f"  cross-check        {t_cc:8.3f} ms")
-    print(f"  both + JSON        {t_both:8.3f} ms  ({t_both / t_socp:.2f} x socp)")
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"peak RSS of this process: {peak:.0f} MB (includes cvxpy for the baseline)")
+    print(f"{'stance':15s} {'k':>2s} {'solves':>6s} {'socp ms':>8s} {'floor ms':>8s} {'x floor':>7s} "
+          f"{'2mm solves':>10s} {'x floor':>7s} {'analytic':>8s} {'xcheck':>7s} {'both':>6s}  "
+          f"{'bounds (socp, analytic) / tol':>29s}  {'JSON full/summary KB':>20s}")
+    for name in CASES:
+        row(name, args.repeat, args.cvxpy)
+    print("ratios: socp and analytic/both/xcheck against socp + JSON; x floor against the bare Clarabel loop")
 
 
-def row(name, data, repeat):
+def row(name: str, repeat: int, with_cvxpy: bool) -> None:
+    data = json.loads((ROOT / "examples" / f"{name}.json").read_text())
     st = Stance.from_dict(data)
-    reg = support_region(st)
-    dirs = [r.direction.copy() for r in reg.results]
-    # The adaptive run's own solve count includes its first pass; use the same directions.
-    t_region = median_ms(lambda: support_region(st), repeat)
-    t_floor = median_ms(lambda: bare_loop(st, dirs), repeat)
-    full = compute_region(st, method="socp")
-
-    def fresh_json():
-        full.socp._json = None  # the JSON is memoised; time building it
-        full.to_dict()
-
-    t_dict = median_ms(fresh_json, repeat)
-    prob, d = cvxpy_param_model(st)
-
-    def cvx():
-        for dd in dirs:
-            d.value = dd
-            prob.solve(solver="CLARABEL")
-
-    t_cvx = median_ms(cvx, max(3, repeat // 10))
-    print(f"{name:22s} {reg.solves:6d} {t_region:10.3f} {t_floor:9.3f} {t_region / t_floor:6.2f} "
-          f"{t_cvx:15.1f} {t_cvx / t_region:9.1f} {1e3 * t_floor / len(dirs):9.1f} {t_dict:10.3f}")
+    reg = compute_region(st)
+    coarse = compute_region(st, tolerance=2e-3, method="socp")
+    n1, n2 = reg.socp.solves, coarse.socp.solves
+    fns = {
+        "socp": lambda: compute_region(data, method="socp").to_dict(),
+        "floor": lambda: bare_loop(st, n1),
+        "socp 2mm": lambda: compute_region(data, tolerance=2e-3, method="socp").to_dict(),
+        "floor 2mm": lambda: bare_loop(st, n2),
+        "analytic": lambda: compute_region(data, method="analytic").to_dict(),
+        "crosscheck": lambda: crosscheck(reg.socp, reg.analytic),
+        "both": lambda: compute_region(data).to_dict(),
+    }
+    ms = interleaved(fns, repeat)
+    full = len(json.dumps(reg.to_dict("full"))) / 1024
+    summary = len(json.dumps(reg.to_dict("summary"))) / 1024
+    tol = reg.socp.tolerance
+    s = ms["socp"]
+    print(f"{name:15s} {st.k:2d} {n1:6d} {s:8.2f} {ms['floor']:8.2f} {s / ms['floor']:7.2f} "
+          f"{n2:10d} {ms['socp 2mm'] / ms['floor 2mm']:7.2f} {ms['analytic'] / s:7.2f}x "
+          f"{ms['crosscheck'] / s:6.3f}x {ms['both'] / s:5.2f}x  "
+          f"{reg.socp.hausdorff_bound / tol:14.2f} {reg.analytic.hausdorff_bound / tol:14.2f}  "
+          f"{full:9.1f} / {summary:8.1f}")
+    if with_cvxpy:
+        t = cvxpy_ms(st, n1)
+        print(f"{'':15s} cvxpy with a direction Parameter, {n1} solves: {t:.1f} ms = {t / s:.1f} x socp")
 
 
 if __name__ == "__main__":

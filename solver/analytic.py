@@ -230,11 +230,13 @@ def analytic_region(stance: Stance, tolerance: float | None = None, samples: int
     return region
 
 
-def _many(st: Stance, samples: int, curves: list[tuple[Type3Curve, tuple[int, ...]]]) -> tuple[list[_Piece], list[tuple[int, int, int]]]:
+def _many(st: Stance, samples: int, curves: list[tuple[Type3Curve, tuple[int, ...]]]
+          ) -> tuple[list[_Piece], list[tuple[int, int, int]]]:
     """Pieces of every triplet whose triangle is not inside the hull found so far (largest first)."""
     p = (st.positions[:, :2] - st.centroid[:2]) / st.scale
     trips = list(itertools.combinations(range(st.k), 3))
-    a = [abs((p[j, 0] - p[i, 0]) * (p[m, 1] - p[i, 1]) - (p[j, 1] - p[i, 1]) * (p[m, 0] - p[i, 0])) for i, j, m in trips]
+    a = [abs((p[j, 0] - p[i, 0]) * (p[m, 1] - p[i, 1]) - (p[j, 1] - p[i, 1]) * (p[m, 0] - p[i, 0]))
+         for i, j, m in trips]
     pieces: list[_Piece] = []
     skipped: list[tuple[int, int, int]] = []
     hull_eq: FloatArray | None = None
@@ -470,11 +472,11 @@ def _closest(rows: list[int], ok: list[bool], ang: list[float], base: float, sid
 
 def _refine(flat: dict[str, Any], hull: _Hull, todo: list[int], target: float, curves: list[tuple[Type3Curve, tuple[int, ...]]],
             tried: dict[tuple[int, int], int], k: int) -> list[_Piece]:
-    """New type-3 points on the arcs of the edges ``todo``, by interpolated angles projected onto the curve.
+    r"""New type-3 points on the arcs of the edges ``todo``, by interpolated angles projected onto the curve.
 
     An edge is refined when both ends carry angles of the same triplet's curve (type-3 points,
     type-2 end points, type-1 end points with the lifted contact's angle taken from the other
-    end); the arc is split into :math:`\\lceil 1.2\\sqrt{\\text{gap}/\\text{tol}}\\rceil` pieces.
+    end); the arc is split into :math:`\lceil 1.2\sqrt{\text{gap}/\text{tol}}\rceil` pieces.
     """
     phi, trip = flat["phi"], flat["triplet"]
     guesses: dict[int, list[FloatArray]] = {}
@@ -491,7 +493,7 @@ def _refine(flat: dict[str, Any], hull: _Hull, todo: list[int], target: float, c
             for start, end in ((ra, rb), (rb, ra)):
                 if flat["kind"][start] == 3:
                     chord = flat["points"][end] - flat["points"][start]
-                    dist = float(np.hypot(*chord)) * 0.5 ** np.arange(2, 8)
+                    dist = np.asarray(float(np.hypot(*chord)) * 0.5 ** np.arange(2, 8), dtype=np.float64)
                     walks.setdefault(int(trip[start]), []).append((phi[start], chord, dist))
             continue
         both = np.isfinite(a) & np.isfinite(b)

@@ -87,16 +87,16 @@ def point_types(states: Codes) -> NDArray[np.int8]:
 
 @dataclass(frozen=True, eq=False)
 class BoundaryRing:
-    """Boundary points of a convex region, counter-clockwise, each with its supporting line.
+    r"""Boundary points of a convex region, counter-clockwise, each with its supporting line.
 
     Attributes
     ----------
     points
         ``(n, 2)`` boundary points (m).
     normals
-        ``(n, 2)`` outward unit normals: :math:`n_i \\cdot x \\le h_i` holds on the region.
+        ``(n, 2)`` outward unit normals: :math:`n_i \cdot x \le h_i` holds on the region.
     values
-        ``(n,)`` support values :math:`h_i` (m); :math:`n_i \\cdot p_i` up to the method's accuracy.
+        ``(n,)`` support values :math:`h_i` (m); :math:`n_i \cdot p_i` up to the method's accuracy.
     forces
         ``(n, k, 3)`` contact forces (N) that hold the body at each point.
     states
@@ -123,12 +123,12 @@ class BoundaryRing:
 
 
 def certify(ring: BoundaryRing, noise: float) -> tuple[FloatArray, FloatArray]:
-    """The gap of every edge and the outer polygon's vertices (crossings of consecutive lines).
+    r"""The gap of every edge and the outer polygon's vertices (crossings of consecutive lines).
 
     ``noise`` (m) is the accuracy of the points and support values; it is added to every gap.
     The gap is also capped by the height of the largest triangle the edge's span allows,
-    :math:`|e| \\tan(\\text{span}/2)/2`, plus ``noise``, because for nearly parallel lines the
-    crossing amplifies the values' noise by :math:`1/\\sin(\\text{span})`. A span of half a turn
+    :math:`|e| \tan(\text{span}/2)/2`, plus ``noise``, because for nearly parallel lines the
+    crossing amplifies the values' noise by :math:`1/\sin(\text{span})`. A span of half a turn
     or more certifies nothing (``inf``).
 
     Examples
@@ -251,28 +251,34 @@ class CertifiedRegion:
         return [[a, b, cc] for (a, b), cc in zip(ab, c, strict=True)]
 
     def to_dict(self, detail: str = "full") -> dict[str, Any]:
-        """The JSON block of this method (``"summary"`` leaves out the per-vertex forces)."""
+        """The JSON block of this method.
+
+        ``"summary"`` leaves out the per-vertex forces and states, the outer polygon and the inner
+        points of each boundary piece (its type and end points stay).
+        """
         out: dict[str, Any] = {"status": self.status}
         if self.status == "not_applicable":
             out["reason"] = self.reason
             return out
         unit = self.scale
         if self.ring is not None and self.status in ("bounded", "unbounded", "degenerate"):
+            full = detail == "full"
+            out["polygon"] = round_fixed(self.polygon.reshape(-1, 2), unit)
+            if full:
+                out["outer_polygon"] = round_fixed(self.outer_polygon.reshape(-1, 2), unit)
             out.update(
-                polygon=round_fixed(self.polygon.reshape(-1, 2), unit),
-                outer_polygon=round_fixed(self.outer_polygon.reshape(-1, 2), unit),
                 halfplanes=self.halfplanes(),
                 hausdorff_bound=round12(self.hausdorff_bound),
                 tolerance=round12(self.tolerance),
                 converged=self.converged,
                 area=round12(self.area),
-                boundary=[
+                boundary=[  # a summary gives each piece's end points only
                     {"type": p.type, "contact_states": None if p.contact_states is None else list(p.contact_states),
-                     "exact": p.exact, "points": round_fixed(p.points, unit)}
+                     "exact": p.exact, "points": round_fixed(p.points if full else p.points[[0, -1]], unit)}
                     for p in self.boundary
                 ],
             )
-            if detail == "full":
+            if full:
                 out["vertices"] = _vertices(self.ring, unit, self.weight)
         elif self.status == "degenerate":
             out["polygon"] = round_fixed(self.polygon.reshape(-1, 2), unit)
@@ -357,7 +363,7 @@ def _collinear(e1: Any, e2: Any) -> bool:
     """Two edges ``((x, y), (x, y))`` along one line (straight pieces merge only then)."""
     ux, uy = e1[1][0] - e1[0][0], e1[1][1] - e1[0][1]
     vx, vy = e2[1][0] - e2[0][0], e2[1][1] - e2[0][1]
-    return abs(ux * vy - uy * vx) <= 1e-6 * math.hypot(ux, uy) * math.hypot(vx, vy)
+    return bool(abs(ux * vy - uy * vx) <= 1e-6 * math.hypot(ux, uy) * math.hypot(vx, vy))
 
 
 def finish(region: CertifiedRegion, gaps: FloatArray, outer: FloatArray, floor: float, eps: float,

@@ -36,18 +36,18 @@ MAX_SAMPLES = 40
 
 @dataclass(frozen=True)
 class Crosscheck:
-    """The comparison of the SOCP and the analytic region.
+    r"""The comparison of the SOCP and the analytic region.
 
     Attributes
     ----------
     status
         ``compared`` or ``not_applicable`` (with ``reason``).
     hausdorff, direction
-        :math:`\\max_d |h_{socp}(d) - h_{analytic}(d)|` (m) and the direction where it is reached.
+        :math:`\max_d |h_{socp}(d) - h_{analytic}(d)|` (m) and the direction where it is reached.
     allowed
         The two certified bounds plus the slack (m): ``agree`` needs ``hausdorff <= allowed``.
     analytic_excess
-        :math:`\\max_d (h_{analytic} - h_{socp})` (m): how far the analytic polygon reaches
+        :math:`\max_d (h_{analytic} - h_{socp})` (m): how far the analytic polygon reaches
         outside the SOCP one (for *k* > 3 the triplet hull must stay inside).
     labels_agree, label_mismatches, labels_compared
         Whether the boundary types agree where both are known, the first disagreements, and the
@@ -123,9 +123,9 @@ def _layout(r: CertifiedRegion) -> _Layout:
     ends = np.concatenate([q[1:] for q in pts]) if pts else np.zeros((0, 2))
     seg = np.hypot(*(ends - starts).T)
     counts = [len(q) - 1 for q in pts]
-    piece = np.repeat(np.arange(len(pts)), counts)
+    piece = np.repeat(np.arange(len(pts), dtype=np.intp), counts)
     cum = np.concatenate(([0.0], np.cumsum(seg)[:-1])) if len(seg) else np.zeros(0)
-    piece_len = np.bincount(piece, weights=seg, minlength=len(pts)) if len(seg) else np.zeros(len(pts))
+    piece_len = np.asarray(np.bincount(piece, weights=seg, minlength=len(pts)), dtype=np.float64)
     piece_start = np.concatenate(([0.0], np.cumsum(piece_len)[:-1])) if len(pts) else np.zeros(0)
     types = np.array([p.type if p.type in (1, 2, 3) else 0 for p in pieces], np.int8)
     return _Layout(starts, ends, cum, seg, piece, piece_start, piece_len, types)
@@ -194,10 +194,10 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     """
     if analytic.status == "not_applicable":
         return Crosscheck("not_applicable", False, reason=analytic.reason)
-    common = dict(socp_status=socp.status, analytic_status=analytic.status,
-                  inner_bound_only=bool(analytic.extras.get("inner_bound_only", False)))
+    common: dict[str, Any] = dict(socp_status=socp.status, analytic_status=analytic.status,
+                                  inner_bound_only=bool(analytic.extras.get("inner_bound_only", False)))
     if socp.status not in ("bounded", "degenerate") or analytic.status not in ("bounded", "degenerate"):
-        return Crosscheck("compared", socp.status == analytic.status, **common)  # type: ignore[arg-type]
+        return Crosscheck("compared", socp.status == analytic.status, **common)
     hi, u_hi, lo, u_lo = support_difference(socp.polygon, analytic.polygon)
     haus, u = (hi, u_hi) if hi >= -lo else (-lo, u_lo)
     if slack is None:
@@ -214,6 +214,6 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     bad2, n2 = _label_mismatches(ls, la, m, step, reach, "socp")
     bad = bad1 + bad2
     agree = haus <= allowed and not bad and socp.status == analytic.status
-    return Crosscheck("compared", bool(agree), hausdorff=haus, direction=u, allowed=allowed,  # type: ignore[arg-type]
+    return Crosscheck("compared", bool(agree), hausdorff=haus, direction=u, allowed=allowed,
                       analytic_excess=-lo, area_relative_difference=area_rel, labels_agree=not bad,
                       label_mismatches=bad[:20], labels_compared=n1 + n2, **common)

@@ -189,7 +189,6 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     br = np.sort(np.concatenate((_edge_normal_angles(pa), _edge_normal_angles(pb), [0.0])) % (2 * math.pi))
     lo, hi = br, np.concatenate((br[1:], br[:1] + 2 * math.pi))
     mid = 0.5 * (lo + hi)
-    um = np.stack((np.cos(mid), np.sin(mid)), axis=1)
     dv = pa[_support_vertex(pa, mid)] - pb[_support_vertex(pb, mid)]
     psi = np.arctan2(dv[:, 1], dv[:, 0])
     cand = [lo, hi]
@@ -216,7 +215,7 @@ def _support_vertex(poly: FloatArray, angles: FloatArray) -> NDArray[np.intp]:
         if np.all(np.diff(alpha) >= 0) and alpha[-1] - alpha[0] < 2 * math.pi:
             # vertex i + 1 supports (alpha_i, alpha_{i+1}); angles are taken above alpha_0
             a = alpha[0] + (angles - alpha[0]) % (2 * math.pi)
-            return np.asarray((np.searchsorted(alpha, a) % len(poly)))
+            return np.asarray(np.searchsorted(alpha, a) % len(poly))
     u = np.stack((np.cos(angles), np.sin(angles)), axis=1)
     return np.asarray(np.argmax(u @ poly.T, axis=1))
 

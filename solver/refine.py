@@ -31,8 +31,8 @@ from solver.certified import (
     BoundaryRing,
     CertifiedRegion,
     certify,
-    gaps_of,
     finish,
+    gaps_of,
     point_types,
     state_codes,
 )
@@ -81,6 +81,7 @@ class _Ring:
         self.stance = stance
         self.a = np.zeros((0, 5 + stance.k * 3 + 2))
         self.codes = np.zeros((0, stance.k), np.int8)
+        self.types = np.zeros(0, np.int8)
 
     def add(self, rows: list[FloatArray]) -> None:
         if not rows:
@@ -89,8 +90,9 @@ class _Ring:
         new = np.array(rows)
         codes = state_codes(new[:, 5 : 5 + 3 * st.k].reshape(len(new), st.k, 3), st.normals, st.mu)
         a, c = np.concatenate((self.a, new)), np.concatenate((self.codes, codes))
+        t = np.concatenate((self.types, point_types(codes)))
         order = np.argsort(np.arctan2(a[:, 1], a[:, 0]) % _TWO_PI, kind="stable")
-        self.a, self.codes = a[order], c[order]
+        self.a, self.codes, self.types = a[order], c[order], t[order]
 
 
 def _query(solver: SupportSolver, theta: float) -> tuple[SupportStatus, FloatArray | None, FloatArray | None]:
@@ -108,7 +110,7 @@ def _query(solver: SupportSolver, theta: float) -> tuple[SupportStatus, FloatArr
 class _Edges:
     """Everything one round needs about the edges ``i -> i+1`` of a ring, computed at once."""
 
-    def __init__(self, a: FloatArray, codes: NDArray[np.int8], noise: float, etol: float) -> None:
+    def __init__(self, a: FloatArray, codes: NDArray[np.int8], kind: NDArray[np.int8], noise: float, etol: float) -> None:
         n = len(a)
         self.j = j = np.arange(1, n + 1) % n
         prv = np.arange(-1, n - 1) % n
@@ -125,7 +127,6 @@ class _Edges:
         self.same = np.all(codes == codes[j], axis=1)
         # A face point: its line carries both neighbours, and its states are a straight type's (1 or
         # 2); at a smooth junction a curve's end point also carries its neighbours, with type 3.
-        kind = point_types(codes)
         self.face = self.carry_next & self.carry_prev & ((kind == 1) | (kind == 2))
         self.curved = self.same & np.all(codes == SLIDING, axis=1)
         self.gap = gaps_of(a[:, 3:5], a[:, 0:2], h, noise)[0]
@@ -182,8 +183,8 @@ def _ring_of(stance: Stance, ring: _Ring, etol: float, clip_box: tuple[float, fl
     """
     a, codes = ring.a, ring.codes
     k, n = stance.k, len(a)
-    types = point_types(codes)
-    e = _Edges(a, codes, 0.0, etol)
+    types = ring.types
+    e = _Edges(a, codes, types, 0.0, etol)
     nxt, prv, j, same = e.carry_next, e.carry_prev, e.j, e.same
     face = e.face
     exact = nxt | prv[j]
@@ -275,7 +276,7 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
     while directions is None:
         if cancel is not None and cancel.is_set():
             raise Cancelled("the region computation was cancelled")
-        edges = _Edges(ring.a, ring.codes, noise, etol)
+        edges = _Edges(ring.a, ring.codes, ring.types, noise, etol)
         todo = _plan(edges, target)
         if settle_left > 0 and float(np.max(edges.gap)) <= 4 * target:
             # Close to the bound: settle labels in the same rounds as the last refinements.

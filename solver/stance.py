@@ -424,7 +424,7 @@ class Stance:
         order = sorted(range(self.k), key=lambda i: (p[i][0], p[i][1]))
 
         def turn(o: int, a: int, b: int) -> float:
-            return (p[a][0] - p[o][0]) * (p[b][1] - p[o][1]) - (p[a][1] - p[o][1]) * (p[b][0] - p[o][0])
+            return float((p[a][0] - p[o][0]) * (p[b][1] - p[o][1]) - (p[a][1] - p[o][1]) * (p[b][0] - p[o][0]))
 
         lower: list[int] = []
         upper: list[int] = []

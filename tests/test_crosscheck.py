@@ -58,7 +58,7 @@ def test_paper_stance_both_methods_at_the_request_tolerance(mu):
 @pytest.mark.parametrize("name", ["uneven4", "uneven6", "double_support"])
 def test_many_contacts_the_triplet_hull_is_inside(name):
     reg = compute_region(example(name))
-    a, s, c = reg.analytic, reg.socp, reg.crosscheck
+    a, c = reg.analytic, reg.crosscheck
     assert a.inner_bound_only and c.inner_bound_only
     assert a.converged and a.hausdorff_bound <= a.tolerance
     # Section VI: the hull of the triplet regions lies in R~ ...
