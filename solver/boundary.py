@@ -17,6 +17,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
+from solver.certified import STATE_NAMES, point_types
 from solver.socp import ContactState
 
 __all__ = ["boundary_type"]
@@ -31,13 +34,6 @@ def boundary_type(states: Sequence[ContactState]) -> int | None:
     >>> boundary_type([L, T, T]), boundary_type([S, S, T]), boundary_type([S, S, S]), boundary_type([L, L, T])
     (1, 2, 3, None)
     """
-    states = tuple(states)
-    nonzero = len(states) - states.count(ContactState.LIFTED)
-    sliding = states.count(ContactState.SLIDING)
-    if nonzero == 2:
-        return 1
-    if nonzero == 3 and sliding == 2:
-        return 2
-    if nonzero == 3 and sliding == 3:
-        return 3
-    return None
+    codes = np.array([[STATE_NAMES.index(ContactState(getattr(s, "value", s)).value) for s in states]], np.int8)
+    t = int(point_types(codes)[0]) if codes.size else 0
+    return t or None

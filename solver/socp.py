@@ -32,6 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from solver.certified import LIFT_TOL, SLIDE_ABS, SLIDE_TOL, STATE_NAMES, state_codes
 from solver.errors import SolverFailure
 from solver.stance import Stance
 
@@ -43,21 +44,14 @@ __all__ = [
     "SupportSolver",
     "LIFT_TOL",
     "SLIDE_TOL",
+    "SLIDE_ABS",
     "map_status",
     "contact_states",
 ]
 
 FloatArray = NDArray[np.float64]
 
-#: A contact is ``lifted`` when its force is at most this fraction of the weight.
-LIFT_TOL = 1e-5
-#: A contact is ``sliding`` when :math:`\mu f\cdot n - \|f_t\| \le \max(` SLIDE_TOL
-#: :math:`\|f\|,` SLIDE_ABS :math:`)`, forces in fractions of the weight. The absolute floor is
-#: the interior-point method's accuracy. With Clarabel's default tolerances (1e-8) a support
-#: point is only pinned to ~sqrt(1e-8) along a curved boundary, and a force on its cone boundary
-#: comes back with a relative margin up to ~1e-5: hence 1e-4, not the solver tolerance.
-SLIDE_TOL = 1e-4
-SLIDE_ABS = 1e-6
+# The contact-state rule and its tolerances live in solver.certified (one rule for both methods).
 #: Friction coefficients below this are treated as frictionless (the cone is the normal ray).
 FRICTIONLESS_MU = 1e-9
 
@@ -136,14 +130,9 @@ def classify(results: Sequence[SupportResult]) -> None:
 
 
 def _states_of(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> list[tuple[ContactState, ...]]:
-    """The state rule of :func:`contact_states`, vectorised over ``forces`` of shape ``(m, k, 3)``."""
-    fn = np.einsum("mij,ij->mi", forces, normals)
-    norm = np.sqrt(np.einsum("mij,mij->mi", forces, forces))
-    ft = np.sqrt(np.maximum(norm**2 - fn**2, 0.0))
-    lifted = (norm <= LIFT_TOL).tolist()
-    sliding = (mu * fn - ft <= np.maximum(SLIDE_TOL * norm, SLIDE_ABS)).tolist()
-    L, S, T = ContactState.LIFTED, ContactState.SLIDING, ContactState.STICKING
-    return [tuple(L if a else S if b else T for a, b in zip(lf, sl, strict=True)) for lf, sl in zip(lifted, sliding, strict=True)]
+    """The state rule of :func:`solver.certified.state_codes` as enums, over ``forces (m, k, 3)``."""
+    names = [ContactState(n) for n in STATE_NAMES]
+    return [tuple(names[c] for c in row) for row in state_codes(forces, normals, mu).tolist()]
 
 
 def contact_states(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> list[ContactState]:
