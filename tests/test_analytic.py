@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from solver.analytic import analytic_region
-from solver.analytic_curves import Type3Curve
+from solver.analytic_type3 import Type3Curve
 from solver.boundary import boundary_type
 from solver.polygon import support, support_difference
 from solver.refine import support_region
@@ -123,7 +123,7 @@ def test_type3_normals_are_the_curve_normals() -> None:
     """Each type-3 vertex's normal is perpendicular to the chord to a nearby point of the same curve."""
     st = paper(0.3)
     x = (st.positions - st.centroid) / st.scale
-    from solver.analytic import _frame
+    from solver.analytic_pieces import frame as _frame
 
     cur = Type3Curve(x, st.normals, *st.tangents, st.mu, _frame(x))
     phi = cur.sample(48)
@@ -218,7 +218,7 @@ def test_not_applicable() -> None:
 
 def test_near_pairs_matches_dense() -> None:
     """The sort-based coincident-point search equals the dense distance test."""
-    from solver.analytic import _near_pairs
+    from solver.analytic_hull import near_pairs as _near_pairs
 
     rng = np.random.default_rng(3)
     pts = rng.uniform(-1, 1, (200, 2))

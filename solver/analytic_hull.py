@@ -1,0 +1,203 @@
+r"""The ring of the analytic candidates' hull: each vertex with the supporting line of each edge's piece.
+
+Every hull vertex carries the normals of the candidates that coincide with it, oriented outward and
+kept only where their line supports the hull; an edge along one straight piece is exact and takes
+that piece's normal at both ends, any other edge the tightest valid normals on either side. The
+result is a :class:`~solver.certified.BoundaryRing`, certified like the SOCP's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import ConvexHull, QhullError
+
+from solver.analytic_pieces import Piece
+from solver.certified import BoundaryRing, certify
+from solver.stance import Stance
+
+__all__ = ["Hull", "flatten", "hull_ring", "near_pairs", "pair"]
+
+FloatArray = NDArray[np.float64]
+#: Coincidence of candidate points (stance scales): parametrisations and double roots repeat points.
+EPS = 1e-9
+#: How far (rad) a vertex's normal may lie past an edge's own normal and still certify it (rounding of
+#: tangents: on a densely sampled arc the chord normals and the tangent normals differ by little).
+_SIDE = 1e-6
+
+
+@dataclass
+class Hull:
+    """The hull of all candidates: vertices, their coincident rows, the ring built on them."""
+
+    verts: NDArray[np.intp]
+    ring: BoundaryRing
+    rows: NDArray[np.intp]  # (2m,) candidate row of each ring entry
+    edge_gap: FloatArray  # (m,) gap of each hull edge
+    edge_exact: NDArray[np.bool_]
+    outer: FloatArray
+    slack: float
+    vertex_rows: list[list[int]]  # the candidate rows that coincide with each hull vertex
+
+
+def flatten(pieces: list[Piece], k: int) -> dict[str, Any]:
+    """All pieces' candidate rows as parallel arrays (points, normals, forces, states, kind, curve, ...)."""
+    counts = [len(q.points) for q in pieces]
+    phi = [q.phi if q.phi is not None else np.full((len(q.points), 3), np.nan) for q in pieces]
+    return {
+        "points": np.concatenate([q.points for q in pieces]) if pieces else np.zeros((0, 2)),
+        "normals": np.concatenate([q.normals for q in pieces]) if pieces else np.zeros((0, 2)),
+        "forces": np.concatenate([q.forces for q in pieces]) if pieces else np.zeros((0, k, 3)),
+        "states": np.repeat(np.array([q.states for q in pieces], np.int8).reshape(-1, k), counts, axis=0),
+        "kind": np.repeat([q.kind for q in pieces], counts).astype(int),
+        "curve": np.repeat([q.curve for q in pieces], counts).astype(int),
+        "triplet": np.repeat([q.triplet for q in pieces], counts).astype(int),
+        "phi": np.concatenate(phi) if pieces else np.zeros((0, 3)),
+        "speed": np.concatenate([q.speed if q.speed is not None else np.full(len(q.points), np.nan) for q in pieces])
+        if pieces else np.zeros(0),
+    }
+
+
+def near_pairs(pts: FloatArray, verts: NDArray[np.intp], eps: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Pairs (a, c) with ``|pts[verts[a]] - pts[c]| <= eps``, sorted by a then c (no dense matrix)."""
+    order = np.argsort(pts[:, 0], kind="stable")
+    xs = pts[order, 0]
+    vx = pts[verts, 0]
+    lo = np.searchsorted(xs, vx - eps, "left")
+    hi = np.searchsorted(xs, vx + eps, "right")
+    cnt = hi - lo
+    vi = np.repeat(np.arange(len(verts)), cnt)
+    ci = order[np.repeat(lo - np.cumsum(cnt) + cnt, cnt) + np.arange(len(vi))]
+    dx, dy = pts[verts[vi], 0] - pts[ci, 0], pts[verts[vi], 1] - pts[ci, 1]
+    ok = dx * dx + dy * dy <= eps * eps
+    return vi[ok], ci[ok]
+
+
+def hull_ring(st: Stance, flat: dict[str, Any]) -> Hull | None:
+    """The ring of the candidates' hull: each vertex with the supporting line of each edge's piece.
+
+    Every vertex carries the normals of the candidates that coincide with it, oriented outward
+    and kept only where their line supports the hull (a tolerance of :data:`EPS`, added to the
+    bound as ``slack``). An edge that lies on one straight piece (type 1 or 2) is exact and takes
+    that piece's normal at both ends; any other edge takes, at its start, the valid normal just
+    before its own and, at its end, the one just after: the tightest lines that certify it.
+    """
+    pts = flat["points"]
+    if len(pts) < 3:
+        return None
+    try:
+        h = ConvexHull(pts)
+    except QhullError:
+        return None
+    if h.volume <= 1e-14:
+        return None
+    verts = np.asarray(h.vertices)
+    vp = pts[verts]
+    step = np.hypot(*(vp - np.roll(vp, 1, axis=0)).T)
+    verts = verts[step > EPS] if np.any(step > EPS) else verts[:1]
+    m = len(verts)
+    if m < 3:
+        return None
+    vp = pts[verts]
+    centre = vp.mean(axis=0)
+    vi, ci = near_pairs(pts, verts, EPS)
+    nrm = flat["normals"][ci]
+    nrm = np.where(((nrm * (vp[vi] - centre)).sum(axis=1) < 0)[:, None], -nrm, nrm)
+    # A line supports a convex polygon at a vertex iff both neighbours lie below it; only lines
+    # that tilt within EPS past a neighbour are checked against every vertex.
+    here = (nrm * vp[vi]).sum(axis=1)
+    local = np.maximum((nrm * vp[(vi - 1) % m]).sum(axis=1), (nrm * vp[(vi + 1) % m]).sum(axis=1)) - here
+    viol = np.where(local <= 0, 0.0, local)
+    near_edge = np.flatnonzero((local > 0) & (local <= EPS))
+    if len(near_edge):
+        viol[near_edge] = np.max(nrm[near_edge] @ vp.T, axis=1) - here[near_edge]
+    valid = np.isfinite(viol) & (viol <= EPS)
+    slack = float(np.max(viol[valid], initial=0.0))
+    kind, curve = flat["kind"][ci].tolist(), flat["curve"][ci].tolist()
+    rows_of: list[list[int]] = [[] for _ in range(m)]
+    for r, a in enumerate(vi.tolist()):
+        rows_of[a].append(r)
+    e = np.roll(vp, -1, axis=0) - vp
+    base = np.arctan2(-e[:, 0], e[:, 1]).tolist()  # each edge's outward normal
+    ang = np.arctan2(nrm[:, 1], nrm[:, 0]).tolist()
+    ok = valid.tolist()
+    pick = [-1] * (2 * m)  # the near pair whose normal each ring entry takes (-1: none)
+    rep = [0] * (2 * m)  # the near pair whose forces and states it shows
+    typ_of = [0] * (2 * m)
+    label = [-1] * (2 * m)  # the near pair whose states label the edge
+    exact_l = [False] * (2 * m)
+    for a in range(m):
+        b = a + 1 if a + 1 < m else 0
+        ra, rb = rows_of[a], rows_of[b]
+        at_b = {(kind[r], curve[r]): r for r in rb if kind[r] in (1, 2)}
+        shared = sorted((kind[r], curve[r], r) for r in ra if (kind[r], curve[r]) in at_b)
+        if shared:
+            t, cid, sa = shared[0]
+            sb = at_b[(t, cid)]
+            if ok[sa] and ok[sb]:
+                pick[2 * a], pick[2 * a + 1] = sa, sb
+            rep[2 * a], rep[2 * a + 1], label[2 * a] = sa, sb, sa
+            typ_of[2 * a], exact_l[2 * a] = t, True
+            continue
+        sa, sb = _closest(ra, ok, ang, base[a], -1), _closest(rb, ok, ang, base[a], +1)
+        pick[2 * a], pick[2 * a + 1] = sa, sb
+        rep[2 * a], rep[2 * a + 1] = (sa if sa >= 0 else ra[0]), (sb if sb >= 0 else rb[0])
+        three = [r for r in ra + rb if kind[r] == 3]
+        if three:
+            typ_of[2 * a], label[2 * a] = 3, three[0]
+    picked = np.array(pick)
+    ring_n = np.where((picked >= 0)[:, None], nrm[np.maximum(picked, 0)], np.nan)
+    ring_rows = ci[np.array(rep)]
+    lab = np.array(label)
+    edge_states = np.where((lab >= 0)[:, None], flat["states"][ci[np.maximum(lab, 0)]], -1).astype(np.int8)
+    edge_type = np.array(typ_of, np.int8)
+    exact = np.array(exact_l)
+    points = np.repeat(vp, 2, axis=0)
+    points[1::2] = np.roll(vp, -1, axis=0)
+    values = (ring_n * points).sum(axis=1)
+    forces = flat["forces"][ring_rows] * st.weight
+    ring = BoundaryRing(points, ring_n, values, forces, flat["states"][ring_rows], edge_type, edge_states, exact)
+    gaps, outer = certify(ring, 0.0)
+    gaps = np.where(np.isfinite(gaps), gaps, np.inf)
+    # World coordinates for the region; the refinement reads the normalised gaps.
+    world = BoundaryRing(st.centroid[:2] + st.scale * points, ring_n, st.scale * values + ring_n @ st.centroid[:2],
+                         forces, ring.states, edge_type, edge_states, exact)
+    cands = ci.tolist()
+    return Hull(verts, world, ring_rows, gaps[0::2], exact[0::2], outer, slack,
+                 [[cands[r] for r in rows] for rows in rows_of])
+
+
+def _closest(rows: list[int], ok: list[bool], ang: list[float], base: float, side: int) -> int:
+    """The valid normal at a vertex nearest the edge's own normal, from the edge's ``side`` (-1 before, +1 after)."""
+    best, pick = math.inf, -1
+    for r in rows:
+        if ok[r]:
+            off = side * (((ang[r] - base + math.pi) % (2 * math.pi)) - math.pi)
+            if -_SIDE <= off < best:
+                best, pick = off, r
+    return pick
+
+
+def pair(hull: Hull, j: int, flat: dict[str, Any]) -> tuple[int, int]:
+    """The candidate rows at the ends of hull edge ``j`` to refine from: on one triplet's curve if any.
+
+    A vertex often carries rows of several triplets (a contact is in many): prefer a pair from
+    the same triplet, type-3 rows first, so that the arc between them can be followed.
+    """
+    m = len(hull.vertex_rows)
+    rows_a, rows_b = hull.vertex_rows[j], hull.vertex_rows[(j + 1) % m]
+    trip, kind = flat["triplet"], flat["kind"]
+    best: tuple[int, int, int] | None = None
+    for ra in rows_a:
+        for rb in rows_b:
+            if trip[ra] >= 0 and trip[ra] == trip[rb]:
+                score = int(kind[ra] == 3) + int(kind[rb] == 3)
+                if best is None or score > best[0]:
+                    best = (score, ra, rb)
+    if best is not None:
+        return best[1], best[2]
+    return int(hull.rows[2 * j]), int(hull.rows[2 * j + 1])

@@ -1,0 +1,111 @@
+r"""Refinement of the analytic boundary: new type-3 points where a hull edge's certified gap is too large.
+
+Each open edge whose ends lie on one triplet's type-3 curve is split along the curve: interpolated
+angles projected onto it (:meth:`Type3Curve.project`); where the COM moves much faster in angle space
+at one end than at the other, steps along the curve's tangent a COM distance at a time; at a junction
+or a missed branch, every curve point at interpolated values of an angle both ends know
+(:meth:`Type3Curve.sample_at`). A bridge between two triplets' regions walks each curve towards it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solver.analytic_hull import Hull, pair
+from solver.analytic_pieces import Curves, Piece, type3_piece
+from solver.analytic_type3 import Type3Curve
+
+__all__ = ["refine"]
+
+FloatArray = NDArray[np.float64]
+#: Most pieces one arc is split into per round.
+_MAX_SPLIT = 24
+#: Tries at one edge (even split, then guesses crowded towards the ends).
+_ATTEMPTS = 3
+
+
+def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, curves: Curves,
+            tried: dict[tuple[int, int], int], k: int) -> list[Piece]:
+    r"""New type-3 points on the arcs of the edges ``todo``, by interpolated angles projected onto the curve.
+
+    An edge is refined when both ends carry angles of the same triplet's curve (type-3 points,
+    type-2 end points, type-1 end points with the lifted contact's angle taken from the other
+    end); the arc is split into :math:`\lceil 1.2\sqrt{\text{gap}/\text{tol}}\rceil` pieces.
+    """
+    phi, trip = flat["phi"], flat["triplet"]
+    guesses: dict[int, list[FloatArray]] = {}
+    values: dict[int, list[list[FloatArray]]] = {}
+    walks: dict[int, list[tuple[FloatArray, FloatArray, FloatArray]]] = {}
+    for j in todo:
+        ra, rb = pair(hull, j, flat)
+        attempt = tried.get((ra, rb), 0)
+        if attempt >= _ATTEMPTS or (trip[ra] < 0 and trip[rb] < 0):
+            continue
+        tried[(ra, rb)] = attempt + 1
+        a, b = phi[ra], phi[rb]
+        if trip[ra] != trip[rb]:  # a bridge between two triplets' regions: walk each curve towards it
+            for start, end in ((ra, rb), (rb, ra)):
+                if flat["kind"][start] == 3:
+                    chord = flat["points"][end] - flat["points"][start]
+                    dist = np.asarray(float(np.hypot(*chord)) * 0.5 ** np.arange(2, 8), dtype=np.float64)
+                    walks.setdefault(int(trip[start]), []).append((phi[start], chord, dist))
+            continue
+        both = np.isfinite(a) & np.isfinite(b)
+        if not np.any(both):
+            continue
+        gap = float(hull.edge_gap[j])
+        pieces = 2 if not math.isfinite(gap) else int(min(_MAX_SPLIT, max(2, math.ceil(1.2 * math.sqrt(gap / target)))))
+        frac = np.arange(1, pieces)[:, None] / pieces
+        delta = (b - a + np.pi) % (2 * np.pi) - np.pi
+        t = int(trip[ra])
+        va, vb = flat["speed"][ra], flat["speed"][rb]
+        even = bool(np.isfinite(va) and np.isfinite(vb) and 0.25 <= va / vb <= 4.0)
+        if attempt == 0 and np.all(both):  # two points of the curve: interpolate, then project
+            guesses.setdefault(t, []).append(a + frac * delta)
+            if even:
+                continue
+        # Where the COM moves much faster in angle space at one end than at the other, interpolated
+        # angles bunch up at the slow end: also step along the curve's tangent from each end that is
+        # a curve point, a COM distance at a time ...
+        for start, end in ((ra, rb), (rb, ra)):
+            if flat["kind"][start] == 3:
+                chord = flat["points"][end] - flat["points"][start]
+                steps = np.concatenate([frac[:, 0], 0.5 ** np.arange(2, 6)])  # short steps are accurate
+                walks.setdefault(t, []).append((phi[start], chord, steps * float(np.hypot(*chord)) / max(attempt, 1)))
+        if attempt == 0 and np.all(both):
+            continue
+        # ... and, at a junction or a missed branch, every curve point at interpolated values of an
+        # angle both ends know.
+        ax = int(np.argmax(np.where(both, np.abs(delta), -1.0)))
+        per_axis = values.setdefault(t, [[], [], []])
+        per_axis[ax].append(a[ax] + frac[:, 0] * delta[ax])
+    out: list[Piece] = []
+    for t, todo_walks in walks.items():
+        _walk(curves[t][0], todo_walks, guesses.setdefault(t, []))
+    for t in sorted(set(guesses) | set(values)):
+        cur, idx = curves[t]
+        parts = []
+        if t in guesses:
+            new_phi, ok = cur.project(np.concatenate(guesses[t]))
+            parts.append(new_phi[ok])
+        if t in values:
+            parts.append(cur.sample_at([np.concatenate(v) if v else np.zeros(0) for v in values[t]]))
+        piece = type3_piece(cur, np.concatenate(parts), idx, k, t)
+        if piece is not None:
+            out.append(piece)
+    return out
+
+
+def _walk(cur: Type3Curve, walks: list[tuple[FloatArray, FloatArray, FloatArray]], guesses: list[FloatArray]) -> None:
+    """Guesses along the curve's tangent at each ``phi``, the COM moving ``dist`` towards ``chord``'s side."""
+    phi = np.array([w[0] for w in walks])
+    tphi, dx = cur.tangents(phi)
+    speed = np.hypot(dx[:, 0], dx[:, 1])
+    for (p0, chord, dist), tp, d, v in zip(walks, tphi, dx, speed.tolist(), strict=True):
+        if v > 0 and math.isfinite(v):
+            sign = 1.0 if float(d @ chord) >= 0 else -1.0
+            guesses.append(p0 + sign * (dist / v)[:, None] * tp)

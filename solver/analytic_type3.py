@@ -1,0 +1,353 @@
+r"""Type-3 candidate curves of :math:`\tilde{\mathcal R}` (Or & Rimon, Corollary IV.3.3): all three contacts sliding.
+
+:math:`f_i = c_i u_i(\phi_i)` on the cone boundaries (5), with (3) :math:`D = \det[H_1u_1\ H_2u_2\
+H_3u_3] = 0` (zero vertical moment) and (7) :math:`G = \det[E_1l_1\ E_2l_2\ E_3l_3] = 0` (the lines
+:math:`l_{i0}` concurrent): a one-dimensional set in :math:`(\phi_1, \phi_2, \phi_3)`. It is sampled
+by fixing one angle and solving a degree-4 trigonometric polynomial for the next (grid brackets and
+safeguarded Newton, all at once), projected onto by minimum-norm Newton, and its tangent is carried to
+the COM in closed form. Normalised frame and forces in weights, as in :mod:`solver.analytic_curves`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solver.analytic_curves import TAU_TOL, Candidate, _cross, com_of
+
+__all__ = ["Type3Curve", "type3_candidates"]
+
+FloatArray = NDArray[np.float64]
+
+
+def _solve3(cols: FloatArray, rhs: FloatArray) -> FloatArray:
+    r"""Solve :math:`\sum_i c_i\, \text{cols}_i = \text{rhs}` for many 3 x 3 systems (Cramer's rule, NaN if singular)."""
+    a, b, c = cols[:, 0], cols[:, 1], cols[:, 2]
+    bc, ca, ab = _cross(b, c), _cross(c, a), _cross(a, b)
+    det = (a * bc).sum(axis=1)
+    out = np.stack([(rhs * bc).sum(axis=1), (rhs * ca).sum(axis=1), (rhs * ab).sum(axis=1)], axis=1)
+    return np.asarray(out / det[:, None])
+
+
+def _trig_vec(phi: FloatArray) -> FloatArray:
+    r""":math:`P = (\cos\phi, \sin\phi, 1)`, shape ``(..., 3)``."""
+    out = np.ones((*phi.shape, 3))
+    out[..., 0] = np.cos(phi)
+    out[..., 1] = np.sin(phi)
+    return out
+
+
+def _fourier_basis(phi: FloatArray) -> FloatArray:
+    r"""Rows :math:`(1, \cos\phi, \sin\phi, \dots, \cos 4\phi, \sin 4\phi)`, shape ``(n, 9)``."""
+    kp = phi[:, None] * np.arange(1, 5)[None, :]
+    out = np.ones((len(phi), 9))
+    out[:, 1::2], out[:, 2::2] = np.cos(kp), np.sin(kp)
+    return out
+
+
+#: Grid of :math:`\phi_b` on which sign changes bracket the roots.
+_GRID = 64
+_PHI_GRID = 2 * np.pi * np.arange(_GRID) / _GRID
+_BASIS_GRID_T = _fourier_basis(_PHI_GRID).T
+#: 9 samples -> real Fourier coefficients: f = C @ basis(th).T, so C = f @ _FIT.
+_FIT = np.linalg.inv(_fourier_basis(2 * np.pi * np.arange(9) / 9).T)
+_P9 = _trig_vec(2 * np.pi * np.arange(9) / 9)
+_K14 = np.arange(1.0, 5.0)
+#: Relative size of :math:`F` at a local extremum accepted as a double root.
+_DOUBLE_ROOT_TOL = 1e-9
+
+
+#: Safeguarded Newton steps after the secant start in a grid cell (quadratic convergence).
+_NEWTON_STEPS = 4
+
+
+def _basis_rec(phi: FloatArray) -> FloatArray:
+    """:func:`_fourier_basis` transposed, ``(9, n)``, by the angle-addition recurrence."""
+    out = np.empty((9, len(phi)))
+    out[0] = 1.0
+    c1, s1 = np.cos(phi), np.sin(phi)
+    c2, s2 = c1 * c1 - s1 * s1, 2.0 * s1 * c1
+    out[1], out[2], out[3], out[4] = c1, s1, c2, s2
+    out[5], out[6] = c2 * c1 - s2 * s1, s2 * c1 + c2 * s1
+    out[7], out[8] = c2 * c2 - s2 * s2, 2.0 * s2 * c2
+    return out
+
+
+def _derivative(coef: FloatArray) -> FloatArray:
+    """Fourier coefficients ``(9, n)`` of the derivative (layout of :func:`_basis_rec`)."""
+    out = np.zeros_like(coef)
+    out[1::2] = coef[2::2] * _K14[:, None]
+    out[2::2] = -coef[1::2] * _K14[:, None]
+    return out
+
+
+def _brackets(values: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Row and grid cell of every sign change of ``values (N, grid)`` (cyclic)."""
+    pos = values > 0
+    change = np.empty_like(pos)
+    change[:, :-1] = pos[:, :-1] != pos[:, 1:]
+    change[:, -1] = pos[:, -1] != pos[:, 0]
+    rows, cols = np.nonzero(change)
+    return rows, cols
+
+
+def _all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
+    r"""Roots of :math:`F(\phi) = c_0 + \sum_{k=1}^4 (c_{2k-1}\cos k\phi + c_{2k}\sin k\phi)`.
+
+    ``coef`` is ``(N, 9)``. Simple roots: grid cells of :data:`_PHI_GRID` where *F* changes
+    sign. Double roots: cells where *F'* changes sign and *F* is small at an end (by
+    Bernstein's inequality :math:`|F''| \le 16 \max|F|`, a double root is within
+    :math:`8h^2\max|F|` of a cell end), kept when :math:`|F| \le` ``_DOUBLE_ROOT_TOL``
+    :math:`\max|c|` at the extremum. Every bracket is refined by safeguarded Newton
+    (bisection when a step leaves the bracket), all at once. Returns the row of each root
+    and the root.
+    """
+    ct = coef.T
+    dct = _derivative(ct)
+    vals, dvals = coef @ _BASIS_GRID_T, dct.T @ _BASIS_GRID_T
+    r1, c1 = _brackets(vals)
+    r2, c2 = _brackets(dvals)
+    h = 2 * np.pi / _GRID
+    absv = np.abs(vals)
+    near = np.minimum(absv[r2, c2], absv[r2, (c2 + 1) % _GRID]) <= 8.0 * h * h * absv.max(axis=1)[r2]
+    r2, c2 = r2[near], c2[near]
+    n1 = len(r1)
+    rows, cols = np.concatenate([r1, r2]), np.concatenate([c1, c2])
+    fun = np.concatenate([ct[:, r1], dct[:, r2]], axis=1)  # (9, R): the function whose root we want
+    fd = np.stack([fun, _derivative(fun)])  # the function and its derivative, evaluated together
+    both = np.concatenate([vals, dvals])
+    lo = _PHI_GRID[cols]
+    hi = lo + h
+    sel = np.concatenate([r1, r2 + len(vals)])
+    flo, fhi = both[sel, cols], both[sel, (cols + 1) % _GRID]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        phi = lo - flo * h / (fhi - flo)
+    phi = np.where((phi > lo) & (phi < hi), phi, lo + 0.5 * h)
+    for _ in range(_NEWTON_STEPS):
+        f, df = (fd * _basis_rec(phi)).sum(axis=1)
+        same = (f > 0) == (flo > 0)
+        lo, flo, hi = np.where(same, phi, lo), np.where(same, f, flo), np.where(same, hi, phi)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            step = phi - f / df
+        phi = np.where((step > lo) & (step < hi), step, 0.5 * (lo + hi))
+    val = (ct[:, r2] * _basis_rec(phi[n1:])).sum(axis=0)
+    dbl = np.abs(val) <= _DOUBLE_ROOT_TOL * np.abs(coef).max(axis=1)[r2]
+    keep = np.concatenate([np.ones(n1, bool), dbl])
+    return rows[keep], phi[keep]
+
+
+class Type3Curve:
+    r"""Equations (3) and (7) of one triplet: sampling, projection onto the curve, forces.
+
+    With :math:`P_i = (\cos\phi_i, \sin\phi_i, 1)` everything is linear in :math:`P_i`:
+    :math:`u_i = U_i P_i` (5), :math:`H_i u_i = K_i P_i` (3) and :math:`E_i l_i/\mu_i = L_i P_i`
+    (7), so :math:`D = \det[K_1P_1\ K_2P_2\ K_3P_3]` and :math:`G = \det[L_1P_1\ L_2P_2\ L_3P_3]`.
+
+    Parameters
+    ----------
+    x, n, s, t, mu
+        Normalised positions, normals, tangents (3, 3) and friction coefficients (3,).
+    frame
+        :math:`(s_o, t_o, n_o)` of the base plane.
+    """
+
+    def __init__(self, x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray,
+                 frame: tuple[FloatArray, FloatArray, FloatArray]) -> None:
+        so, to, no = frame
+        mu3 = np.asarray(mu, float)[:, None]
+        # U[i] columns (mu s, mu t, n); M[i] columns (s, t, -mu n): the tangent-plane normal.
+        self.x = np.asarray(x, float)
+        self.u_mat = np.stack([mu3 * s, mu3 * t, n], axis=2)
+        self._u_cols = (mu3 * s, mu3 * t, np.array(n, float))  # the columns of u_mat, contiguous
+        m_mat = np.stack([s, t, -mu3 * n], axis=2)
+        h = np.zeros((3, 3, 3))
+        h[:, 0, 0] = h[:, 1, 1] = 1.0
+        h[:, 2, 0], h[:, 2, 1] = -self.x[:, 1], self.x[:, 0]
+        self.k_mat = h @ self.u_mat
+        # E_i l = (l . s_o, l . t_o, l . (n_o x x_i)) and l = n_o x m.
+        e = np.stack([np.broadcast_to(so, (3, 3)), np.broadcast_to(to, (3, 3)), _cross(no, self.x)], axis=1)
+        ell = _cross(no, m_mat.transpose(0, 2, 1))  # (contact, column, xyz)
+        self.l_mat = e @ ell.transpose(0, 2, 1)
+        # columns j of K_i and L_i stacked (2, 1, contact, 3), for :meth:`project`
+        self._kl_cols = tuple(np.stack([self.k_mat[..., j], self.l_mat[..., j]])[:, None] for j in range(3))
+
+    def sample(self, samples: int) -> FloatArray:
+        r"""Points :math:`(\phi_1, \phi_2, \phi_3)` of (3) and (7), shape ``(n, 3)``.
+
+        The curve is sampled three times, with each :math:`\phi_a` in turn fixed at
+        ``samples`` values (all three at once). With :math:`\phi_a` fixed (and *b*, *c* the
+        other two, cyclically), both determinants are bilinear: :math:`D = P_b^T A P_c`,
+        :math:`G = P_b^T B P_c`. Hence :math:`P_c \propto q = (A^T P_b) \times (B^T P_b)`, which
+        is of the form :math:`(\cos, \sin, 1)` iff :math:`F(\phi_b) = q_1^2 + q_2^2 - q_3^2 = 0`,
+        a trigonometric polynomial of degree 4: its coefficients come from 9 samples, its
+        roots from sign changes of :math:`F` and (double roots) of :math:`F'` on a grid,
+        refined by Newton (:func:`_all_roots`). Finally :math:`\phi_c` is re-solved from (3)
+        in closed form (so :math:`\tau_z = 0` to rounding) and kept where (7) holds.
+        """
+        phi_a = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
+        return self.sample_at([phi_a, phi_a, phi_a])
+
+    def sample_at(self, values: list[FloatArray]) -> FloatArray:
+        r"""All curve points with :math:`\phi_a` at the given values, for each axis ``a`` (see :meth:`sample`)."""
+        nb, nc = [1, 2, 0], [2, 0, 1]
+        axis = np.concatenate([np.full(len(v), a, np.intp) for a, v in enumerate(values)])
+        phi_a = np.concatenate([np.asarray(v, float) for v in values])
+        if len(phi_a) == 0:
+            return np.zeros((0, 3))
+        kb, kc, lb, lc = self.k_mat[nb], self.k_mat[nc], self.l_mat[nb], self.l_mat[nc]
+        pa = _trig_vec(phi_a)
+        wa = (pa[:, None, :] * self.k_mat[axis]).sum(axis=2)  # (N, 3): H_a u_a
+        va = (pa[:, None, :] * self.l_mat[axis]).sum(axis=2)
+        # A[n, j, k] = det[wa, K_b[:, j], K_c[:, k]] (and B likewise)
+        ck = _cross(kb.transpose(0, 2, 1)[:, :, None, :], kc.transpose(0, 2, 1)[:, None, :, :]).reshape(3, 9, 3)
+        cl = _cross(lb.transpose(0, 2, 1)[:, :, None, :], lc.transpose(0, 2, 1)[:, None, :, :]).reshape(3, 9, 3)
+        amat = np.einsum("nk,njk->nj", wa, ck[axis]).reshape(-1, 3, 3)
+        bmat = np.einsum("nk,njk->nj", va, cl[axis]).reshape(-1, 3, 3)
+        q = _cross(_P9 @ amat, _P9 @ bmat)  # (N, 9, 3)
+        f = q[..., 0] ** 2 + q[..., 1] ** 2 - q[..., 2] ** 2
+        rows, phi_b = _all_roots(f @ _FIT)
+        ar = axis[rows]
+        pbv = _trig_vec(phi_b)
+        gb = (pbv[:, :, None] * bmat[rows]).sum(axis=1)  # G = gb . P_c
+        # (3) in closed form: alpha cos + beta sin + gamma = 0; keep the solutions of (7).
+        kbp = (kb[ar] * pbv[:, None, :]).sum(axis=2)
+        abg = (_cross(wa[rows], kbp)[:, :, None] * kc[ar]).sum(axis=1)
+        al, be, ga = abg[:, 0], abg[:, 1], abg[:, 2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d = np.arccos(-ga / np.hypot(al, be))
+        base = np.arctan2(be, al)
+        cand = np.stack([base - d, base + d], axis=1)  # (n, 2)
+        gval = gb[:, 0, None] * np.cos(cand) + gb[:, 1, None] * np.sin(cand) + gb[:, 2, None]
+        ok2 = np.isfinite(cand) & (np.abs(gval) <= 1e-6 * np.sqrt((gb * gb).sum(axis=1))[:, None])
+        ok2[:, 1] &= d > 1e-9  # a double root once
+        ii, jj = np.nonzero(ok2)
+        a_i = ar[ii]
+        out = np.empty((len(ii), 3))
+        at = np.arange(len(ii))
+        out[at, a_i] = phi_a[rows[ii]]
+        out[at, (a_i + 1) % 3] = phi_b[ii]
+        out[at, (a_i + 2) % 3] = cand[ii, jj]
+        return out
+
+    def project(self, phi: FloatArray, iterations: int = 3) -> tuple[FloatArray, NDArray[np.bool_]]:
+        r"""Nearest curve points to guesses ``phi (n, 3)``: minimum-norm Newton on (D, G) = 0.
+
+        Each step solves :math:`J\delta = -(D, G)` with :math:`\delta = J^T (J J^T)^{-1}(\dots)`
+        (2 x 2 by hand), until the step is below 1e-9 (quadratic convergence: the next one would
+        be ~1e-18; at most ``iterations`` steps).
+        Returns the points and a mask of those that converged.
+        """
+        phi = np.array(phi, float)
+        m0, m1, m2 = self._kl_cols
+        for it in range(iterations + 1):
+            cs, sn = np.cos(phi)[None, :, :, None], np.sin(phi)[None, :, :, None]
+            w = m0 * cs + m1 * sn + m2  # (2, n, contact, 3): K_i P_i and L_i P_i
+            dw = m1 * cs - m0 * sn
+            xs = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])  # w_{i+1} x w_{i+2}
+            res = (w[:, :, 0] * xs[:, :, 0]).sum(axis=2)  # (D, G)
+            grad = (dw * xs).sum(axis=3)  # (2, n, 3)
+            gd, gg = grad[0], grad[1]
+            m11, m12, m22 = (gd * gd).sum(axis=1), (gd * gg).sum(axis=1), (gg * gg).sum(axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                det = m11 * m22 - m12 * m12
+                y1 = (res[1] * m12 - res[0] * m22) / det
+                y2 = (res[0] * m12 - res[1] * m11) / det
+            if it == iterations:
+                break
+            step = y1[:, None] * gd + y2[:, None] * gg
+            phi = phi + step
+            if not np.any(np.abs(step) > 1e-9):  # NaN rows stop too: they fail the test below
+                break
+        scale = np.prod(np.sqrt((w * w).sum(axis=3)), axis=2)
+        with np.errstate(invalid="ignore"):
+            ok = ((np.abs(res[0]) <= 1e-12 * scale[0]) & (np.abs(res[1]) <= 1e-9 * scale[1])
+                  & np.all(np.isfinite(phi), axis=1))
+        return phi, ok
+
+    def forces(self, phi: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        r"""COM points ``(n, 2)``, forces ``(n, 3, 3)`` and feasibility ``c_i > 0`` of curve points.
+
+        :math:`f_i = c_i u_i(\phi_i)` with :math:`\sum c_i u_i = e` (Cramer's rule); feasible
+        also needs :math:`|\tau_z| \le` :data:`TAU_TOL` (degenerate solutions of (3) with all
+        :math:`u_{i,x} = 0`, say, have :math:`D = 0` but :math:`\tau_z \ne 0`).
+        """
+        u0, u1, u2 = self._u_cols
+        u = np.cos(phi)[:, :, None] * u0 + np.sin(phi)[:, :, None] * u1 + u2
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = u[:, 0].T, u[:, 1].T, u[:, 2].T
+        c = np.empty((len(phi), 3))
+        c[:, 0] = b0 * c1 - b1 * c0  # e_z . (u1 x u2)
+        c[:, 1] = c0 * a1 - c1 * a0
+        c[:, 2] = a0 * b1 - a1 * b0
+        det = a0 * (b1 * c2 - b2 * c1) + a1 * (b2 * c0 - b0 * c2) + a2 * c[:, 0]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            c /= det[:, None]
+        keep = np.all(c > 0, axis=1) & np.all(np.isfinite(c), axis=1)
+        f = np.where(keep[:, None], c, 0.0)[:, :, None] * u
+        # D = 0 implies tau_z = 0 only if the rows (u_x), (u_y) are independent: check it.
+        tau_z = (self.x[:, 0] * f[..., 1]).sum(axis=1) - (self.x[:, 1] * f[..., 0]).sum(axis=1)
+        keep &= np.abs(tau_z) <= TAU_TOL
+        return com_of(self.x, f), f, keep
+
+    def tangents(self, phi: FloatArray) -> tuple[FloatArray, FloatArray]:
+        r"""Tangents of the curve at points ``phi (n, 3)``: in angle space ``(n, 3)`` and of the COM ``(n, 2)``.
+
+        The curve's tangent in angle space is :math:`t_\phi = \nabla D \times \nabla G`. Along
+        it :math:`f_i = c_i u_i` moves by :math:`df_i = dc_i\, u_i + c_i t_i u_i'` with
+        :math:`U\, dc = -\sum_i t_i c_i u_i'` (differentiating :math:`U c = e`), and the COM by
+        the linear map :func:`com_of` of :math:`df`: closed form, no finite differences.
+        """
+        m0, m1, m2 = self._kl_cols
+        cs, sn = np.cos(phi)[None, :, :, None], np.sin(phi)[None, :, :, None]
+        w = m0 * cs + m1 * sn + m2
+        dw = m1 * cs - m0 * sn
+        xs = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])
+        grad = (dw * xs).sum(axis=3)  # (2, n, 3): dD/dphi_i and dG/dphi_i
+        tphi = _cross(grad[0], grad[1])  # (n, 3)
+        u0, u1, u2 = self._u_cols
+        c3, s3 = np.cos(phi)[:, :, None], np.sin(phi)[:, :, None]
+        u = c3 * u0 + s3 * u1 + u2  # (n, contact, 3)
+        du = c3 * u1 - s3 * u0
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            c = _solve3(u, np.broadcast_to([0.0, 0.0, 1.0], (len(phi), 3)))
+            dc = -_solve3(u, (tphi[:, :, None] * c[:, :, None] * du).sum(axis=1))
+            df = dc[:, :, None] * u + (c * tphi)[:, :, None] * du
+        return tphi, com_of(self.x, df)
+
+    def candidate(self, phi: FloatArray) -> Candidate | None:
+        """The feasible curve points of ``phi`` as a type-3 :class:`Candidate` (None if none)."""
+        pts, f, keep = self.forces(phi)
+        if not np.any(keep):
+            return None
+        return Candidate(3, -1, pts[keep], f[keep], ("sliding", "sliding", "sliding"), phi[keep])
+
+
+def type3_candidates(
+    x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray,
+    frame: tuple[FloatArray, FloatArray, FloatArray], samples: int = 64,
+) -> Candidate | None:
+    r"""Samples of the type-3 curves: all three forces on their cone boundaries (Corollary IV.3.3).
+
+    :math:`f_i = c_i u_i(\phi_i)` with (3) :math:`\det[H_1u_1\ H_2u_2\ H_3u_3] = 0` (zero vertical
+    moment) and (7) :math:`\det[E_1l_1\ E_2l_2\ E_3l_3] = 0` (the lines :math:`l_{i0}` concurrent).
+    The 1-D solution set is sampled three times, parametrised by each :math:`\phi_i` in turn
+    (``samples`` values each, :meth:`Type3Curve.sample_by`), so that no branch is sampled only
+    where it is steep in its parameter. The :math:`c_i` come from :math:`\sum c_i u_i = e`
+    (Cramer's rule); only :math:`c_i > 0` is kept. The candidate carries the angles ``phi``
+    so that callers can refine it (:meth:`Type3Curve.project`).
+
+    Examples
+    --------
+    >>> x = np.array([[-0.5, -0.3, 0.0], [0.5, -0.3, 0.0], [0.0, 0.6, 0.0]])
+    >>> n = np.array([[0.2, 0.0, 1.0], [-0.2, 0.0, 1.0], [0.0, -0.3, 1.0]])
+    >>> n /= np.linalg.norm(n, axis=1)[:, None]
+    >>> s = np.array([[n[i, 2], 0.0, -n[i, 0]] for i in range(3)])
+    >>> s /= np.linalg.norm(s, axis=1)[:, None]
+    >>> t = np.cross(n, s)
+    >>> frame = (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
+    >>> c = type3_candidates(x, n, s, t, np.full(3, 0.5), frame)
+    >>> c is not None and bool(np.allclose(c.forces.sum(axis=1), [0, 0, 1]))
+    True
+    """
+    cur = Type3Curve(x, n, s, t, mu, frame)
+    phi = cur.sample(samples)
+    return cur.candidate(phi) if phi.size else None
