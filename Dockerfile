@@ -31,5 +31,8 @@ WORKDIR /home/stance
 EXPOSE 8000
 HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
     CMD ["python", "-c", "import os, urllib.request; urllib.request.urlopen('http://127.0.0.1:%s/healthz' % os.environ.get('PORT', '8000'), timeout=4)"]
-# Workers come from WEB_CONCURRENCY (uvicorn reads it); STANCE_REGION_* variables set the service's limits.
-CMD ["sh", "-c", "exec uvicorn app.main:create_app --factory --host 0.0.0.0 --port \"${PORT}\" --no-server-header"]
+# Workers come from WEB_CONCURRENCY (uvicorn reads it and replaces a worker that dies); STANCE_REGION_*
+# variables set the service's limits. /metrics sums every worker through a per-run directory emptied at
+# start (prometheus_client multiprocess mode); on SIGTERM requests in flight get 30 s to finish.
+# The container listens on 0.0.0.0 so that a published port reaches it; outside Docker the default is 127.0.0.1.
+CMD ["sh", "-c", "rm -rf /tmp/stance-region-metrics && mkdir -p /tmp/stance-region-metrics && export PROMETHEUS_MULTIPROC_DIR=/tmp/stance-region-metrics && exec uvicorn app.main:create_app --factory --host 0.0.0.0 --port \"${PORT}\" --no-server-header --timeout-graceful-shutdown 30"]

@@ -6,7 +6,7 @@ wrong media type) that must get their 4xx; then, with --flood, a burst of many m
 Prints throughput, p50/p99, status counts, unexpected statuses, shed share, and each
 worker's resident memory after warm-up and at the end. Stops by itself.
 
-    python bench/load.py                          # 60 s at 32 concurrent, 5 % bad, after the caches fill
+    python bench/load.py                          # 60 s at 32 concurrent, 5 % bad, after >= 30 s warm-up
     python bench/load.py --seconds 24 --concurrency 16
     python bench/load.py --seconds 10 --flood 200 --flood-seconds 5
 """
@@ -20,6 +20,7 @@ import json
 import os
 import random
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -225,8 +226,8 @@ def cache_fill(url: str) -> tuple[float, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=60.0, help="measured time after warm-up")
-    ap.add_argument("--warmup", type=float, default=60.0, help="most seconds of load before the memory baseline "
-                    "(it ends earlier once the workers' caches are full)")
+    ap.add_argument("--warmup", type=float, default=30.0, help="seconds of load before the memory baseline, at least "
+                    "(and until the workers' caches are full, at most 3 times this)")
     ap.add_argument("--concurrency", type=int, default=32)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--bad", type=float, default=0.05, help="share of bad requests")
@@ -243,19 +244,33 @@ def main() -> int:
         procs = args.client_processes
         # warm-up: until every worker's region cache is full (its memory is then bounded), at most --warmup s
         settings = Settings()
-        warm_end, rounds = time.monotonic() + args.warmup, 0
+        t_warm = time.monotonic()
+        least, most, rounds = t_warm + args.warmup, t_warm + 3 * args.warmup, 0
         while True:
             phase(server.port, min(5.0, args.warmup), args.concurrency, args.bad, args.seed + 7 + rounds, procs)
             rounds += 1
             entries, nbytes = cache_fill(server.url)
             full = entries >= 0.95 * args.workers * settings.cache_size or nbytes >= 0.9 * args.workers * settings.cache_bytes
-            if full or time.monotonic() >= warm_end:
+            now = time.monotonic()
+            if (full and now >= least) or now >= most:
                 break
-        print(f"warm-up: {rounds * min(5.0, args.warmup):g} s, caches {'full' if full else 'NOT full'}: "
+        print(f"warm-up: {time.monotonic() - t_warm:.0f} s, caches {'full' if full else 'NOT full'}: "
               f"{entries:.0f} regions, {nbytes / 1e6:.1f} MB in {args.workers} workers")
         rss0 = {p: rss_mb(p) for p in workers}
         cpu0 = {p: cpu_seconds(p) for p in workers}
+        samples: list[tuple[float, list[float]]] = []
+        done = threading.Event()
+
+        def sample() -> None:  # each worker's RSS every tenth of the run, to tell a plateau from a leak
+            t0 = time.monotonic()
+            while not done.wait(args.seconds / 10):
+                samples.append((time.monotonic() - t0, [rss_mb(p) if p in server.workers() else 0.0 for p in workers]))
+
+        sampler = threading.Thread(target=sample, daemon=True)
+        sampler.start()
         stats, wall = phase(server.port, args.seconds, args.concurrency, args.bad, args.seed, procs)
+        done.set()
+        sampler.join()
         alive = [p for p in workers if p in server.workers()]
         rss1 = {p: rss_mb(p) for p in alive}
         print(f"{args.workers} workers, {args.concurrency} concurrent clients over {procs} client processes, "
@@ -268,6 +283,8 @@ def main() -> int:
                       f"({growth:+.1f} %), CPU {cpu_seconds(p) - cpu0[p]:.1f} s")
             else:
                 print(f"  worker {p}: died during the run")
+        print("  RSS (MB) during the run: " + "; ".join(
+            f"{t:.0f} s " + "/".join(f"{m:.1f}" for m in ms) for t, ms in samples))
         metrics = httpx.get(server.url + "/metrics").text
         for line in metrics.splitlines():
             if line.startswith(("stance_region_rejected_total", "stance_region_cache_", "stance_region_cancelled_total",

@@ -40,7 +40,9 @@ FUZZ = settings(
 @settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
 def test_no_server_errors_and_responses_match_the_spec(case):
     response = case.call()
-    assert response.status_code < 500, (response.status_code, response.text[:500])
+    # 504 is the declared answer to a request that costs more than its deadline (4000 directions on 64
+    # contacts on a busy machine); every other 5xx is a bug
+    assert response.status_code < 500 or response.status_code == 504, (response.status_code, response.text[:500])
     # A schema-valid stance can still be invalid physics (a zero normal): its 422 is by design.
     excluded = [positive_data_acceptance]
     if case.operation.path == "/v1/regions/batch":

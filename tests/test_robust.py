@@ -18,9 +18,10 @@ import numpy as np
 import pytest
 
 import solver
+from app.cache import RegionCache, RegionEntry
 from app.main import create_app
 from app.middleware import json_depth
-from app.service import _CANCEL, _DETAIL, _LRU, RegionEntry, RegionService
+from app.service import _CANCEL, _DETAIL, RegionService
 from app.settings import Settings
 from solver.errors import StanceError, StanceRegionError
 from solver.options import DETAILS, MAX_DIRECTIONS, METHODS, MIN_DIRECTIONS, check_options
@@ -225,14 +226,14 @@ def _entry(nbytes: int) -> RegionEntry:
 
 
 def test_cache_is_bounded_by_bytes_and_entries():
-    cache = _LRU(size=100, max_bytes=10_000)
+    cache = RegionCache(size=100, max_bytes=10_000)
     for i in range(50):
         cache.put(i, _entry(1000))
     assert cache.nbytes <= 10_000 and len(cache) == cache.nbytes // _entry(1000).nbytes
     assert cache.get(49) is not None and cache.get(0) is None  # the oldest went first
     cache.put("huge", _entry(20_000))  # larger than the whole budget: not kept, nothing evicted for it
     assert cache.get("huge") is None and cache.get(49) is not None
-    few = _LRU(size=3, max_bytes=10**9)
+    few = RegionCache(size=3, max_bytes=10**9)
     for i in range(5):
         few.put(i, _entry(10))
     assert len(few) == 3 and few.get(1) is None
