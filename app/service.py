@@ -13,7 +13,6 @@ stop (a :class:`threading.Event` checked between solves). The service never impo
 
 from __future__ import annotations
 
-import inspect
 import threading
 import time
 from collections import OrderedDict
@@ -26,13 +25,11 @@ import numpy as np
 from prometheus_client import CollectorRegistry, Counter, Gauge
 from pydantic import ValidationError
 
-import solver.errors
 from app.cache import RegionCache, RegionEntry, dumps, signed_margin
 from app.problems import ProblemError, solver_problem, stance_problem, validation_problem
 from app.schemas import PAPER_STANCE, StanceRequest
 from app.settings import Settings
-from solver.band import mu_band
-from solver.errors import SolverFailure, StanceError
+from solver.errors import Cancelled, SolverFailure, StanceError
 from solver.region import Region, compute_region
 from solver.socp import SupportSolver, SupportStatus
 from solver.stance import Stance
@@ -42,13 +39,6 @@ __all__ = ["PlotMissing", "RegionEntry", "RegionService", "dumps", "region_dict"
 
 T = TypeVar("T")
 
-# TEMPORARY (issues 9 and 11): until solver/ grows ``compute_region(..., cancel=)`` and
-# ``Region.to_dict(detail=)``, the service checks their signatures once and does without.
-_CANCEL = "cancel" in inspect.signature(compute_region).parameters
-#: Request options passed to compute_region as keywords when it takes them (beside tolerance, directions, method).
-_EXTRA = tuple(k for k in ("mu_band",) if k in inspect.signature(compute_region).parameters)
-_DETAIL = "detail" in inspect.signature(Region.to_dict).parameters
-_Cancelled: type[BaseException] | None = getattr(solver.errors, "Cancelled", None)
 #: Weight of the newest computation in the recent compute time (an exponential average).
 EWMA_WEIGHT = 0.1
 #: Recent compute time assumed before anything was measured (s).
@@ -56,11 +46,8 @@ FIRST_ESTIMATE = 0.02
 
 
 def region_dict(region: Region, detail: str = "full") -> dict[str, Any]:
-    """``region.to_dict(detail=detail)``; the full JSON where ``detail`` is not supported yet."""
-    if _DETAIL:
-        out: dict[str, Any] = region.to_dict(detail=detail)  # type: ignore[call-arg, unused-ignore]
-        return out
-    return region.to_dict()
+    """The region's JSON at the requested ``detail`` (``"full"`` or ``"summary"``)."""
+    return region.to_dict(detail=detail)
 
 
 def solver_request(request: Mapping[str, Any]) -> dict[str, Any]:
@@ -204,7 +191,7 @@ class RegionService:
             try:
                 return fn(*args, cancel)
             except BaseException as exc:
-                if _Cancelled is not None and isinstance(exc, _Cancelled):
+                if isinstance(exc, Cancelled):
                     self.cancelled.inc()
                 raise
             finally:
@@ -253,19 +240,19 @@ class RegionService:
         if hit is not None:
             self.cache_hits.inc()
             return hit.copy(True)
-        kw: dict[str, Any] = {k: request[k] for k in _EXTRA if request.get(k) is not None}
-        if _CANCEL:
-            kw["cancel"] = cancel
         try:
             region = compute_region(
-                stance, tolerance=request.get("tolerance"), directions=request.get("directions"), method=key[-2], **kw
+                stance,
+                tolerance=request.get("tolerance"),
+                directions=request.get("directions"),
+                method=key[-2],
+                mu_band=request.get("mu_band"),
+                cancel=cancel,
             )
         except SolverFailure:
             self.failures.inc()
             raise
         d = region_dict(region, key[-1])
-        if request.get("mu_band") is not None and "band" not in d:  # TEMPORARY: until compute_region(mu_band=)
-            d["band"] = mu_band(stance, request["mu_band"], request.get("tolerance"), request.get("directions")).to_dict()
         if region.socp is not None:
             self.solves.inc(region.socp.solves)
         self.regions.inc()

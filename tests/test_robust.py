@@ -21,7 +21,7 @@ import solver
 from app.cache import RegionCache, RegionEntry
 from app.main import create_app
 from app.middleware import json_depth
-from app.service import _CANCEL, _DETAIL, RegionService
+from app.service import RegionService
 from app.settings import Settings
 from solver.errors import StanceError, StanceRegionError
 from solver.options import DETAILS, MAX_DIRECTIONS, METHODS, MIN_DIRECTIONS, check_options
@@ -34,6 +34,13 @@ with warnings.catch_warnings():
 
 ROOT = Path(__file__).resolve().parents[1]
 UNEVEN6 = json.loads((ROOT / "examples" / "uneven6.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def client() -> Any:
+    """The service with default settings but a long deadline: these tests check answers, not a busy machine's 504."""
+    with TestClient(create_app(Settings(deadline_seconds=60.0))) as c:
+        yield c
 
 
 # ------------------------------------------------------------------ the library's option limits
@@ -154,13 +161,20 @@ def small() -> Any:
         yield c
 
 
-def test_tiny_tolerances_over_http_are_never_5xx(small, client):
-    for tolerance in (1e-9, 1e-12, 1e-300):
-        r = client.post("/v1/regions", json={**UNEVEN6, "tolerance": tolerance})
-        assert r.status_code < 500, r.text[:500]
-        data = check_response("/v1/regions", "post", r.status_code, r.headers["content-type"], r.content)
-        if r.status_code == 200:
-            assert data["socp"]["hausdorff_bound"] > 0
+def test_tiny_tolerances_over_http_are_never_5xx():
+    # a long deadline: the answer (not a 504) is what is checked, on however busy a machine
+    with TestClient(create_app(Settings(warm=False, deadline_seconds=120.0))) as patient:
+        for tolerance in (1e-9, 1e-12, 1e-300):
+            _tiny_over_http(patient, tolerance)
+
+
+def _tiny_over_http(client: Any, tolerance: float) -> None:
+    r = client.post("/v1/regions", json={**UNEVEN6, "tolerance": tolerance})
+    assert r.status_code < 500, r.text[:500]
+    data = check_response("/v1/regions", "post", r.status_code, r.headers["content-type"], r.content)
+    if r.status_code == 200:
+        assert data["socp"]["hausdorff_bound"] > 0
+        check_vertices(solver.Stance.from_dict(UNEVEN6), data)
 
 
 def test_settings_cap_contacts_directions_and_depth(small, paper_stance):
@@ -214,8 +228,6 @@ def test_summary_detail_is_small_and_cached_apart(client, paper_stance):
     f, s = full.json(), summary.json()
     assert s["socp"]["polygon"] == f["socp"]["polygon"] and s["socp"]["hausdorff_bound"] == f["socp"]["hausdorff_bound"]
     assert_problem(client.post("/v1/regions", json={**paper_stance, "detail": "all"}), 422, "/detail")
-    if not _DETAIL:
-        pytest.skip("Region.to_dict(detail=) is not in solver/ yet: the service answers the full JSON for both")
     assert "vertices" not in s["socp"] and len(summary.content) <= 6000 < len(full.content)
     assert s["socp"]["boundary"] and s["socp"]["halfplanes"]
 
@@ -304,15 +316,10 @@ def test_deadline_504_stops_the_computation(paper_stance):
         assert done.wait(60)
         assert seen and seen[0] is not None and seen[0].is_set()  # the flag was raised at the deadline
         assert c.get("/healthz").status_code == 200
-        if not _CANCEL:
-            pytest.skip("compute_region has no cancel parameter yet (issue 9, solver side): the flag is not read")
         text = c.get("/metrics").text
         assert "stance_region_cancelled_total 1.0" in text, [ln for ln in text.splitlines() if "cancel" in ln]
         assert service.in_flight == 0
 
 
 def test_cancelled_is_a_library_error():
-    cancelled = getattr(solver.errors, "Cancelled", None)
-    if cancelled is None:
-        pytest.skip("solver.errors.Cancelled is not in solver/ yet")
-    assert issubclass(cancelled, StanceRegionError)
+    assert issubclass(solver.errors.Cancelled, StanceRegionError)

@@ -57,6 +57,13 @@ def raw(client: Any, text: str, path: str = "/v1/regions") -> Any:
     return client.post(path, content=text.encode(), headers={"content-type": "application/json"})
 
 
+@pytest.fixture(scope="module")
+def client() -> Any:
+    """The service with default settings but a long deadline: these tests check answers, not a busy machine's 504."""
+    with TestClient(create_app(Settings(deadline_seconds=60.0))) as c:
+        yield c
+
+
 # ------------------------------------------------------------------ regions
 def test_paper_region_matches_the_library(client, paper_stance):
     r = client.post("/v1/regions", json={**paper_stance, "method": "socp", "tolerance": 2e-5})
