@@ -1,8 +1,9 @@
 r"""The adaptive support-query loop: which directions to ask, until the certified bound is met.
 
 Support points in direction order form a :class:`~solver.certified.BoundaryRing` whose normals are
-the query directions. Each round computes every edge's gap at once (:func:`~solver.certified.certify`)
-and queries new directions only where the gap exceeds the tolerance:
+the query directions. Each edge keeps its gap (that of :func:`~solver.certified.certify`) until a
+new point lands between its ends, and each round queries new directions only where the gap exceeds
+the tolerance:
 
 * an edge between points of different contact states, or of a straight type (1 or 2), is asked
   along its own outward normal: on a straight piece the answer lands on the face and closes both
@@ -18,6 +19,7 @@ supporting line carries the other end.
 
 from __future__ import annotations
 
+import bisect
 import math
 import threading
 import time
@@ -32,7 +34,6 @@ from solver.certified import (
     CertifiedRegion,
     certify,
     finish,
-    gaps_of,
     point_types,
     state_codes,
 )
@@ -70,29 +71,143 @@ FLAT = 0.5
 MAX_SPLIT = 16
 
 
-class _Ring:
-    """The support results so far, sorted by direction angle, with their contact-state codes.
+def _gap(a: list[float], b: list[float], noise: float) -> float:
+    """:func:`~solver.certified.gaps_of` of the one edge from row ``a`` to row ``b`` (``(dx, dy, h, px, py)``).
 
-    Rows are ``(dx, dy, h, px, py, *z)``: direction, support value and point (m), and the raw
-    solution (forces in weights, then the normalised COM).
+    The same formula step by step on plain floats, since numpy's fixed cost per call on a few
+    edges is many times the arithmetic; the transcendental functions are numpy's own (its
+    ``arctan2``, ``tan`` and ``hypot`` differ from :mod:`math` in the last bit), so the numbers are
+    the same to the bit.
+
+    Examples
+    --------
+    >>> from solver.certified import gaps_of
+    >>> rng = np.random.default_rng(0)
+    >>> p, d = rng.normal(size=(40, 2)), rng.normal(size=(40, 2))
+    >>> d[5], p[7], d[9], d[11], p[13] = d[4], p[6], -d[8], d[10] * 1.0000000001, p[12] + 1e-9
+    >>> d /= np.hypot(d[:, 0], d[:, 1])[:, None]
+    >>> h = np.einsum("ij,ij->i", d, p) + rng.uniform(0, 1e-6, 40)
+    >>> rows = np.column_stack((d, h, p)).tolist()
+    >>> gaps = gaps_of(p, d, h, 1e-7)[0].tolist()
+    >>> [_gap(rows[i], rows[(i + 1) % 40], 1e-7) for i in range(40)] == gaps
+    True
+    """
+    ax, ay, ha, pax, pay = a[0], a[1], a[2], a[3], a[4]
+    bx, by, hb, pbx, pby = b[0], b[1], b[2], b[3], b[4]
+    cross = ax * by - ay * bx
+    span = float(np.arctan2(cross, ax * bx + ay * by)) % _TWO_PI
+    if span > _TWO_PI - 1e-12:  # the same direction, up to rounding
+        span = 0.0
+    ex, ey = pbx - pax, pby - pay
+    ee = ex * ex + ey * ey
+    if ee <= 0.0:  # one point twice (a corner between two pieces): nothing between them
+        return noise
+    if span >= math.pi - 1e-12:
+        return math.inf
+    if span <= 1e-12:  # one direction twice: both points lie on its line
+        return min(math.sqrt(ee), noise) + noise
+    cap = math.sqrt(ee) * float(np.tan(min(span, math.pi - 1e-12) / 2)) / 2 + noise
+    if cross == 0.0:
+        return cap + noise
+    qx = (ha * by - hb * ay) / cross
+    qy = (ax * hb - bx * ha) / cross
+    t = ((qx - pax) * ex + (qy - pay) * ey) / ee
+    t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
+    gap = float(np.hypot(qx - pax - t * ex, qy - pay - t * ey))
+    return (min(gap, cap) if math.isfinite(gap) else cap) + noise
+
+
+class _Ring:
+    """The support results so far, in direction order, with what the next round needs of each edge.
+
+    Rows ``(dx, dy, h, px, py, *z)`` (direction, support value and point (m), then the raw
+    solution: forces in weights, the normalised COM) are stored in the order they arrive (``a``,
+    ``codes``); ``order`` lists them by direction angle. An edge is kept under the store index of
+    its first point: it changes only when a point lands between its ends, so a round recomputes
+    just the edges on either side of its new points, in plain floats (numpy's fixed cost per call
+    on a few edges would cost as much as the solves).
     """
 
-    def __init__(self, stance: Stance) -> None:
-        self.stance = stance
+    def __init__(self, stance: Stance, noise: float, etol: float) -> None:
+        self.stance, self.noise, self.etol = stance, noise, etol
         self.a = np.zeros((0, 5 + stance.k * 3 + 2))
         self.codes = np.zeros((0, stance.k), np.int8)
-        self.types = np.zeros(0, np.int8)
+        self.order: list[int] = []  # store indices by angle
+        self.sorted_ang: list[float] = []  # their angles, for bisection
+        # By store index: of the point,
+        self.rows: list[list[float]] = []  # (dx, dy, h, px, py)
+        self.ang: list[float] = []
+        self.states: list[tuple[int, ...]] = []
+        self.sliding: list[bool] = []  # every contact sliding
+        self.kinds: list[int] = []  # boundary types, filled in only when asked (:meth:`types`)
+        # and of the edge from it to the next point.
+        self.gap: list[float] = []
+        self.normal: list[float] = []  # the chord's outward normal, nan unless strictly inside the span
+        self.span: list[float] = []
+        self.length: list[float] = []
+        self.carry_next: list[bool] = []  # this point's line carries the next point
+        self.carried_back: list[bool] = []  # the next point's line carries this one
+        self.same: list[bool] = []
+        self.curved: list[bool] = []  # both ends all-sliding, in the same states
 
     def add(self, rows: list[FloatArray]) -> None:
+        """Insert new rows in direction order and recompute the edges they touch."""
         if not rows:
             return
         st = self.stance
         new = np.array(rows)
         codes = state_codes(new[:, 5 : 5 + 3 * st.k].reshape(len(new), st.k, 3), st.normals, st.mu)
-        a, c = np.concatenate((self.a, new)), np.concatenate((self.codes, codes))
-        t = np.concatenate((self.types, point_types(codes)))
-        order = np.argsort(np.arctan2(a[:, 1], a[:, 0]) % _TWO_PI, kind="stable")
-        self.a, self.codes, self.types = a[order], c[order], t[order]
+        base = len(self.rows)
+        self.a, self.codes = np.concatenate((self.a, new)), np.concatenate((self.codes, codes))
+        ang = (np.arctan2(new[:, 1], new[:, 0]) % _TWO_PI).tolist()
+        self.rows += new[:, :5].tolist()
+        self.ang += ang
+        states = [tuple(c) for c in codes.tolist()]
+        self.states += states
+        self.sliding += [all(c == SLIDING for c in s) for s in states]
+        pad = len(rows)
+        for col in (self.gap, self.normal, self.span, self.length):
+            col += [math.nan] * pad
+        for flag in (self.carry_next, self.carried_back, self.same, self.curved):
+            flag += [False] * pad
+        order, keys = self.order, self.sorted_ang
+        for idx, t in enumerate(ang, base):
+            # After any equal angle: the order of a stable sort of the old ring then the new rows.
+            pos = bisect.bisect_right(keys, t)
+            keys.insert(pos, t)
+            order.insert(pos, idx)
+        n = len(order)
+        at = [i for i, s in enumerate(order) if s >= base]
+        for i in sorted(set(at).union((i - 1) % n for i in at)):
+            self._edge(order[i], order[(i + 1) % n])
+
+    def _edge(self, s: int, t: int) -> None:
+        """The state of the edge from store row ``s`` to ``t`` (``_ring_of`` computes the same on arrays)."""
+        a, b = self.rows[s], self.rows[t]
+        dx, dy, h, px, py = a
+        ex, ey = b[3] - px, b[4] - py
+        length = float(np.hypot(ex, ey))
+        normal = float(np.arctan2(-ex, ey)) % _TWO_PI
+        span = (self.ang[t] - self.ang[s]) % _TWO_PI
+        off = (normal - self.ang[s]) % _TWO_PI
+        self.normal[s] = normal if length > 0 and 1e-9 < off < span - 1e-9 else math.nan
+        self.span[s], self.length[s] = span, length
+        self.carry_next[s] = h - (dx * b[3] + dy * b[4]) <= self.etol
+        self.carried_back[s] = b[2] - (b[0] * px + b[1] * py) <= self.etol
+        self.same[s] = same = self.states[s] == self.states[t]
+        self.curved[s] = same and self.sliding[s]
+        self.gap[s] = _gap(a, b, self.noise)
+
+    def types(self) -> list[int]:
+        """The boundary type of every stored row (computed once per row, only when asked)."""
+        if len(self.kinds) < len(self.rows):
+            self.kinds += point_types(self.codes[len(self.kinds) :]).tolist()
+        return self.kinds
+
+    def arrays(self) -> tuple[FloatArray, NDArray[np.int8], NDArray[np.int8]]:
+        """Rows, state codes and boundary types in direction order."""
+        idx = np.array(self.order, dtype=np.intp)
+        return self.a[idx], self.codes[idx], np.array(self.types(), np.int8)[idx]
 
 
 def _query(solver: SupportSolver, theta: float) -> tuple[SupportStatus, FloatArray | None, FloatArray | None]:
@@ -108,67 +223,85 @@ def _query(solver: SupportSolver, theta: float) -> tuple[SupportStatus, FloatArr
 
 
 class _Edges:
-    """Everything one round needs about the edges ``i -> i+1`` of a ring, computed at once."""
+    """What labelling needs about the edges ``i -> i+1`` of a ring in direction order, computed at once."""
 
-    def __init__(self, a: FloatArray, codes: NDArray[np.int8], kind: NDArray[np.int8], noise: float, etol: float) -> None:
+    def __init__(self, a: FloatArray, codes: NDArray[np.int8], kind: NDArray[np.int8], etol: float) -> None:
         n = len(a)
         self.j = j = np.arange(1, n + 1) % n
         prv = np.arange(-1, n - 1) % n
         dx, dy, h, px, py = a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4]
-        self.ang = ang = np.arctan2(dy, dx) % _TWO_PI
-        self.span = span = (ang[j] - ang) % _TWO_PI
-        ex, ey = px[j] - px, py[j] - py
-        self.length = length = np.hypot(ex, ey)
-        normal = np.arctan2(-ex, ey) % _TWO_PI
-        off = (normal - ang) % _TWO_PI
-        self.normal = np.where((length > 0) & (off > 1e-9) & (off < span - 1e-9), normal, np.nan)
         self.carry_next = h - (dx * px[j] + dy * py[j]) <= etol
         self.carry_prev = h - (dx * px[prv] + dy * py[prv]) <= etol
         self.same = np.all(codes == codes[j], axis=1)
         # A face point: its line carries both neighbours, and its states are a straight type's (1 or
         # 2); at a smooth junction a curve's end point also carries its neighbours, with type 3.
         self.face = self.carry_next & self.carry_prev & ((kind == 1) | (kind == 2))
-        self.curved = self.same & np.all(codes == SLIDING, axis=1)
-        self.gap = gaps_of(a[:, 3:5], a[:, 0:2], h, noise)[0]
 
 
-def _plan(e: _Edges, target: float) -> list[float]:
+def _plan(ring: _Ring, target: float) -> list[float]:
     """New directions for the edges whose gap exceeds ``target`` (see the module's docstring)."""
     out: list[float] = []
-    ang, span, normal, gap, curved = e.ang, e.span, e.normal, e.gap, e.curved
-    for i in np.flatnonzero(gap > target).tolist():
-        if curved[i]:
-            m = min(MAX_SPLIT, max(2, math.ceil(0.6 * math.sqrt(gap[i] / target))))
-            split = (ang[i] + span[i] * np.arange(1, m) / m).tolist()
-            if math.isfinite(normal[i]):  # the chord's own normal instead of the nearest split: it finds faces
-                near = int(np.argmin(np.abs((np.array(split) - normal[i] + math.pi) % _TWO_PI - math.pi)))
-                split[near] = float(normal[i])
+    gap, ang, span, normal, curved = ring.gap, ring.ang, ring.span, ring.normal, ring.curved
+    for s in ring.order:
+        g = gap[s]
+        if not g > target:
+            continue
+        nrm = normal[s]
+        if curved[s]:
+            m = min(MAX_SPLIT, max(2, math.ceil(0.6 * math.sqrt(g / target))))
+            a0, w = ang[s], span[s]
+            split = [a0 + w * q / m for q in range(1, m)]
+            if math.isfinite(nrm):  # the chord's own normal instead of the nearest split: it finds faces
+                near = min(range(m - 1), key=lambda q: abs((split[q] - nrm + math.pi) % _TWO_PI - math.pi))
+                split[near] = nrm
             out += split
-        elif math.isfinite(normal[i]):
-            out.append(float(normal[i]))
+        elif math.isfinite(nrm):
+            out.append(nrm)
         else:
-            out.append(float(ang[i] + span[i] / 2))
+            out.append(ang[s] + span[s] / 2)
     return out
 
 
-def _settle(e: _Edges, min_length: float) -> list[float]:
+def _turn(span: float, length: float) -> float:
+    """Turn per length of an edge: ``inf`` or ``nan`` for a point twice, as numpy divides."""
+    if length > 0:
+        return span / length
+    return math.inf if span > 0 else math.nan
+
+
+def _settle(ring: _Ring, min_length: float) -> list[float]:
     """Normals of the long edges whose labels the sampling left open.
 
     That is a curved chord between points of different states (a transition, or a straight
     piece hidden between a corner and a curve), or a straight edge with no face point to label
     it. The query along its normal either lands on its face or finds a point between.
     """
-    j = e.j
-    face = e.face
-    exact = e.carry_next | e.carry_prev[j]
-    # A straight edge between two junctions has the ends' states of the curves beyond, not its own:
-    # only a face point (the answer along its normal) labels it. A sampled chord that turns far
-    # less per length than its neighbours may hide such a face between two points of one curve.
-    with np.errstate(invalid="ignore", divide="ignore"):
-        turn = e.span / e.length
-    flat = turn < FLAT * np.minimum(turn[np.arange(-1, len(j) - 1) % len(j)], turn[j])
-    ask = (e.length > min_length) & np.where(exact, ~(face | face[j]), ~e.same | flat)
-    return [float(t) for t in e.normal[ask] if math.isfinite(t)]
+    order, n = ring.order, len(ring.order)
+    nxt, back, length, span = ring.carry_next, ring.carried_back, ring.length, ring.span
+    kinds = ring.types()
+    out: list[float] = []
+    for i, s in enumerate(order):
+        nrm = ring.normal[s]
+        if not (length[s] > min_length and math.isfinite(nrm)):
+            continue
+        r, t = order[i - 1], order[(i + 1) % n]
+        if nxt[s] or back[s]:  # exact
+            # A face point: its line carries both neighbours, and its states are a straight type's (1
+            # or 2); at a smooth junction a curve's end point also carries its neighbours, with type 3.
+            face_s = nxt[s] and back[r] and kinds[s] in (1, 2)
+            face_t = nxt[t] and back[s] and kinds[t] in (1, 2)
+            ask = not (face_s or face_t)
+        elif not ring.same[s]:
+            ask = True
+        else:
+            # A straight edge between two junctions has the ends' states of the curves beyond, not its
+            # own: only a face point (the answer along its normal) labels it. A sampled chord that turns
+            # far less per length than its neighbours may hide such a face between two points of one curve.
+            before, after = _turn(span[r], length[r]), _turn(span[t], length[t])
+            ask = not (math.isnan(before) or math.isnan(after)) and span[s] / length[s] < FLAT * min(before, after)
+        if ask:
+            out.append(nrm)
+    return out
 
 
 def _ring_of(stance: Stance, ring: _Ring, etol: float, clip_box: tuple[float, float, float, float] | None
@@ -181,10 +314,9 @@ def _ring_of(stance: Stance, ring: _Ring, etol: float, clip_box: tuple[float, fl
     sampled edge takes the states of its two ends when they agree, else it is a transition
     (unlabelled).
     """
-    a, codes = ring.a, ring.codes
+    a, codes, types = ring.arrays()
     k, n = stance.k, len(a)
-    types = ring.types
-    e = _Edges(a, codes, types, 0.0, etol)
+    e = _Edges(a, codes, types, etol)
     nxt, prv, j, same = e.carry_next, e.carry_prev, e.j, e.same
     face = e.face
     exact = nxt | prv[j]
@@ -268,7 +400,7 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
         box = (float(c[0] - half), float(c[1] - half), float(c[0] + half), float(c[1] + half))
         solver = SupportSolver(stance, box=half)
         first = [_query(solver, t) for t in angles]
-    ring = _Ring(stance)
+    ring = _Ring(stance, noise, etol)
     ring.add(_optimal(first))
     cap = max_solves if directions is None else n0
     settle_left = SETTLE_ROUNDS
@@ -276,13 +408,12 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
     while directions is None:
         if cancel is not None and cancel.is_set():
             raise Cancelled("the region computation was cancelled")
-        edges = _Edges(ring.a, ring.codes, ring.types, noise, etol)
-        todo = _plan(edges, target)
-        if settle_left > 0 and float(np.max(edges.gap)) <= 4 * target:
+        todo = _plan(ring, target)
+        if settle_left > 0 and max(ring.gap) <= 4 * target:
             # Close to the bound: settle labels in the same rounds as the last refinements.
             settle_left -= 1
             planned = set(np.round(todo, 9).tolist())
-            todo += [t for t in _settle(edges, SETTLE_LENGTH * tol) if round(t, 9) not in planned]
+            todo += [t for t in _settle(ring, SETTLE_LENGTH * tol) if round(t, 9) not in planned]
         if not todo:
             break
         if solver.solves + spent + len(todo) > cap:
