@@ -71,11 +71,13 @@ FLAT = 0.5
 MAX_SPLIT = 16
 
 
-def _gap(a: list[float], b: list[float], noise: float) -> float:
-    """:func:`~solver.certified.gaps_of` of the one edge from row ``a`` to row ``b`` (``(dx, dy, h, px, py)``).
+def _chords(a: list[list[float]], b: list[list[float]], noise: float
+            ) -> tuple[list[float], list[float], list[float]]:
+    """:func:`~solver.certified.gaps_of` of the edges from rows ``a[i]`` to ``b[i]`` (``(dx, dy, h, px, py)``).
 
-    The same formula step by step on plain floats, since numpy's fixed cost per call on a few
-    edges is many times the arithmetic; the transcendental functions are numpy's own (its
+    Also each chord's normal angle in ``[0, 2 pi)`` and its length. The same formula step by step
+    on plain floats, since numpy's fixed cost per call would outweigh the arithmetic of the few
+    edges a round changes; the transcendental functions are numpy's, one call for all edges (its
     ``arctan2``, ``tan`` and ``hypot`` differ from :mod:`math` in the last bit), so the numbers are
     the same to the bit.
 
@@ -88,33 +90,54 @@ def _gap(a: list[float], b: list[float], noise: float) -> float:
     >>> d /= np.hypot(d[:, 0], d[:, 1])[:, None]
     >>> h = np.einsum("ij,ij->i", d, p) + rng.uniform(0, 1e-6, 40)
     >>> rows = np.column_stack((d, h, p)).tolist()
-    >>> gaps = gaps_of(p, d, h, 1e-7)[0].tolist()
-    >>> [_gap(rows[i], rows[(i + 1) % 40], 1e-7) for i in range(40)] == gaps
+    >>> gaps, normals, lengths = _chords(rows, rows[1:] + rows[:1], 1e-7)
+    >>> e = np.roll(p, -1, axis=0) - p
+    >>> gaps == gaps_of(p, d, h, 1e-7)[0].tolist(), normals == (np.arctan2(-e[:, 0], e[:, 1]) % _TWO_PI).tolist()
+    (True, True)
+    >>> lengths == np.hypot(e[:, 0], e[:, 1]).tolist()
     True
     """
-    ax, ay, ha, pax, pay = a[0], a[1], a[2], a[3], a[4]
-    bx, by, hb, pbx, pby = b[0], b[1], b[2], b[3], b[4]
-    cross = ax * by - ay * bx
-    span = float(np.arctan2(cross, ax * bx + ay * by)) % _TWO_PI
-    if span > _TWO_PI - 1e-12:  # the same direction, up to rounding
-        span = 0.0
-    ex, ey = pbx - pax, pby - pay
-    ee = ex * ex + ey * ey
-    if ee <= 0.0:  # one point twice (a corner between two pieces): nothing between them
-        return noise
-    if span >= math.pi - 1e-12:
-        return math.inf
-    if span <= 1e-12:  # one direction twice: both points lie on its line
-        return min(math.sqrt(ee), noise) + noise
-    cap = math.sqrt(ee) * float(np.tan(min(span, math.pi - 1e-12) / 2)) / 2 + noise
-    if cross == 0.0:
-        return cap + noise
-    qx = (ha * by - hb * ay) / cross
-    qy = (ax * hb - bx * ha) / cross
-    t = ((qx - pax) * ex + (qy - pay) * ey) / ee
-    t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
-    gap = float(np.hypot(qx - pax - t * ex, qy - pay - t * ey))
-    return (min(gap, cap) if math.isfinite(gap) else cap) + noise
+    m = len(a)
+    ex = [q[3] - p[3] for p, q in zip(a, b, strict=True)]
+    ey = [q[4] - p[4] for p, q in zip(a, b, strict=True)]
+    cross = [p[0] * q[1] - p[1] * q[0] for p, q in zip(a, b, strict=True)]
+    dot = [p[0] * q[0] + p[1] * q[1] for p, q in zip(a, b, strict=True)]
+    angles = (np.arctan2(np.array([-x for x in ex] + cross), np.array(ey + dot)) % _TWO_PI).tolist()
+    gx, gy, half = [0.0] * m, [0.0] * m, [0.0] * m  # the point-to-crossing offsets, the half spans
+    for i, (p, q) in enumerate(zip(a, b, strict=True)):
+        span = angles[m + i]
+        if span > _TWO_PI - 1e-12:  # the same direction, up to rounding
+            span = angles[m + i] = 0.0
+        if not 1e-12 < span < math.pi - 1e-12:
+            continue  # parallel or half a turn: no crossing needed
+        half[i] = min(span, math.pi - 1e-12) / 2
+        c = cross[i]
+        if c == 0.0:  # cannot happen strictly inside the span; numpy's division would give inf
+            gx[i] = gy[i] = math.inf
+            continue
+        qx = (p[2] * q[1] - q[2] * p[1]) / c - p[3]
+        qy = (p[0] * q[2] - q[0] * p[2]) / c - p[4]
+        ee = ex[i] * ex[i] + ey[i] * ey[i]
+        t = (qx * ex[i] + qy * ey[i]) / ee if ee > 0 else 0.0
+        t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t  # as np.clip, nan stays nan
+        gx[i], gy[i] = qx - t * ex[i], qy - t * ey[i]
+    norms = np.hypot(np.array(ex + gx), np.array(ey + gy)).tolist()
+    tans = np.tan(np.array(half)).tolist()
+    gaps = []
+    for i in range(m):
+        span, ee = angles[m + i], ex[i] * ex[i] + ey[i] * ey[i]
+        if ee <= 0.0:  # one point twice (a corner between two pieces): nothing between them
+            gap = 0.0
+        elif span >= math.pi - 1e-12:
+            gap = math.inf
+        elif span <= 1e-12:  # one direction twice: both points lie on its line
+            gap = min(math.sqrt(ee), noise)
+        else:  # the crossing's distance, capped by the widest triangle the span allows
+            cap = math.sqrt(ee) * tans[i] / 2 + noise
+            gap = norms[m + i]
+            gap = min(gap, cap) if math.isfinite(gap) else cap
+        gaps.append(gap + noise)
+    return gaps, angles[:m], norms[:m]
 
 
 class _Ring:
@@ -164,7 +187,7 @@ class _Ring:
         self.ang += ang
         states = [tuple(c) for c in codes.tolist()]
         self.states += states
-        self.sliding += [all(c == SLIDING for c in s) for s in states]
+        self.sliding += [s.count(SLIDING) == st.k for s in states]
         pad = len(rows)
         for col in (self.gap, self.normal, self.span, self.length):
             col += [math.nan] * pad
@@ -178,25 +201,26 @@ class _Ring:
             order.insert(pos, idx)
         n = len(order)
         at = [i for i, s in enumerate(order) if s >= base]
-        for i in sorted(set(at).union((i - 1) % n for i in at)):
-            self._edge(order[i], order[(i + 1) % n])
+        self._edges([(order[i], order[(i + 1) % n]) for i in sorted(set(at).union((i - 1) % n for i in at))])
 
-    def _edge(self, s: int, t: int) -> None:
-        """The state of the edge from store row ``s`` to ``t`` (``_ring_of`` computes the same on arrays)."""
-        a, b = self.rows[s], self.rows[t]
-        dx, dy, h, px, py = a
-        ex, ey = b[3] - px, b[4] - py
-        length = float(np.hypot(ex, ey))
-        normal = float(np.arctan2(-ex, ey)) % _TWO_PI
-        span = (self.ang[t] - self.ang[s]) % _TWO_PI
-        off = (normal - self.ang[s]) % _TWO_PI
-        self.normal[s] = normal if length > 0 and 1e-9 < off < span - 1e-9 else math.nan
-        self.span[s], self.length[s] = span, length
-        self.carry_next[s] = h - (dx * b[3] + dy * b[4]) <= self.etol
-        self.carried_back[s] = b[2] - (b[0] * px + b[1] * py) <= self.etol
-        self.same[s] = same = self.states[s] == self.states[t]
-        self.curved[s] = same and self.sliding[s]
-        self.gap[s] = _gap(a, b, self.noise)
+    def _edges(self, pairs: list[tuple[int, int]]) -> None:
+        """The state of the edges from store row ``s`` to ``t`` for ``(s, t)`` in ``pairs``.
+
+        ``_ring_of`` computes the same flags on arrays, once.
+        """
+        rows, ang, states = self.rows, self.ang, self.states
+        a, b = [rows[s] for s, _ in pairs], [rows[t] for _, t in pairs]
+        gaps, normals, lengths = _chords(a, b, self.noise)
+        etol = self.etol
+        for (s, t), p, q, gap, normal, length in zip(pairs, a, b, gaps, normals, lengths, strict=True):
+            span = (ang[t] - ang[s]) % _TWO_PI
+            off = (normal - ang[s]) % _TWO_PI
+            self.normal[s] = normal if length > 0 and 1e-9 < off < span - 1e-9 else math.nan
+            self.span[s], self.length[s], self.gap[s] = span, length, gap
+            self.carry_next[s] = p[2] - (p[0] * q[3] + p[1] * q[4]) <= etol
+            self.carried_back[s] = q[2] - (q[0] * p[3] + q[1] * p[4]) <= etol
+            self.same[s] = same = states[s] == states[t]
+            self.curved[s] = same and self.sliding[s]
 
     def types(self) -> list[int]:
         """The boundary type of every stored row (computed once per row, only when asked)."""
