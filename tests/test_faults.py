@@ -30,9 +30,9 @@ UNEVEN6 = json.loads((ROOT / "examples" / "uneven6.json").read_text())
 SLOW = {**UNEVEN6, "tolerance": 1e-300, "method": "socp"}  # 4000 solves: about a second
 
 
-def miss(i: int) -> dict[str, Any]:
-    """A request that is a cache miss (its own tolerance), computed by the SOCP method in a few ms."""
-    return {**PAPER, "method": "socp", "tolerance": 1e-4 * (1 + i * 1e-6)}
+def miss(i: int, method: str = "socp") -> dict[str, Any]:
+    """A request that is a cache miss (its own tolerance): a few ms by the SOCP method, tens of ms by both."""
+    return {**PAPER, "method": method, "tolerance": 1e-4 * (1 + i * 1e-6)}
 
 
 async def _post_many(url: str, bodies: list[bytes], concurrency: int, timeout: float = 60.0) -> list[Any]:
@@ -85,6 +85,18 @@ def test_metrics_count_every_worker(pair):
     assert len(pids) >= 2, pids  # both workers wrote counters
 
 
+def wait_in_flight(url: str, n: int, timeout: float = 30.0) -> None:
+    """Until the server's computations in flight (summed over the workers) reach ``n``."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        text = httpx.get(url + "/metrics", timeout=10).text
+        values = [float(ln.split()[1]) for ln in text.splitlines() if ln.startswith("stance_region_in_flight ")]
+        if values and values[0] >= n:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"fewer than {n} computations in flight after {timeout} s")
+
+
 def _regions_2xx(text: str) -> float:
     key = 'http_requests_total{handler="/v1/regions",method="POST",status="2xx"}'
     return sum(float(ln.split()[-1]) for ln in text.splitlines() if ln.startswith(key))
@@ -96,7 +108,8 @@ def test_flood_gets_quick_503_and_health_answers(pair):
     poller = threading.Thread(target=_health_poller, args=(pair.url, stop, health))
     poller.start()
     try:
-        bodies = [json.dumps(miss(10_000 + i)).encode() for i in range(300)]
+        # method both (tens of ms each), so that even a fast machine has more in flight than it may hold
+        bodies = [json.dumps(miss(10_000 + i, "both")).encode() for i in range(300)]
         results = asyncio.run(_post_many(pair.url, bodies, concurrency=200))
     finally:
         stop.set()
@@ -149,9 +162,14 @@ def test_killed_worker_costs_its_request_and_is_replaced(pair):
     cpu0 = {p: cpu_seconds(p) for p in workers}
     th = threading.Thread(target=slow)
     th.start()
-    time.sleep(0.4)
-    busy = max(workers, key=lambda p: cpu_seconds(p) - cpu0[p])  # the one computing
-    assert cpu_seconds(busy) - cpu0[busy] > 0.1, "the slow request was not running"
+    wait_in_flight(server.url, 1)
+    end = time.monotonic() + 20
+    while time.monotonic() < end:  # the worker computing is the one whose CPU time runs
+        busy = max(workers, key=lambda p: cpu_seconds(p) - cpu0[p])
+        if cpu_seconds(busy) - cpu0[busy] > 0.15:
+            break
+        time.sleep(0.05)
+    assert th.is_alive(), "the slow request ended before the kill"
     os.kill(busy, signal.SIGKILL)
     th.join(60)
     assert isinstance(result["r"], httpx.TransportError), result["r"]  # that request is lost, not hung
@@ -182,7 +200,7 @@ def test_sigterm_lets_requests_in_flight_finish(pair):
     threads = [threading.Thread(target=slow) for _ in range(2)]
     for th in threads:
         th.start()
-    time.sleep(0.4)
+    wait_in_flight(server.url, 2)  # both are being computed
     server.proc.send_signal(signal.SIGTERM)
     for th in threads:
         th.join(60)
