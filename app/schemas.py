@@ -73,8 +73,8 @@ class Contact(_Strict):
     )
 
 
-class StanceRequest(_Strict):
-    """A stance: frictional point contacts under gravity, and how to compute its region."""
+class _StanceFields(_Strict):
+    """The stance itself: contacts, default mu and weight (shared by every request that carries one)."""
 
     contacts: Annotated[
         list[Contact],
@@ -84,6 +84,11 @@ class StanceRequest(_Strict):
     weight: Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0.0, le=MAX_WEIGHT)] = Field(
         1.0, description="Body weight in newtons (default 1: forces come out as fractions of the weight)."
     )
+
+
+class StanceRequest(_StanceFields):
+    """A stance: frictional point contacts under gravity, and how to compute its region."""
+
     method: Method = Field(
         "both",
         description="socp: adaptive support queries with a certified Hausdorff bound; analytic: the paper's "
@@ -262,17 +267,8 @@ class Health(_Strict):
 
 
 # ---------------------------------------------------------------------------- rays (section V of the paper)
-class RayStance(_Strict):
+class RayStance(_StanceFields):
     """The stance of a ray query: contacts, default mu and weight."""
-
-    contacts: Annotated[
-        list[Contact],
-        Field(min_length=1, max_length=MAX_CONTACTS, description=f"The contacts (1 to {MAX_CONTACTS})."),
-    ]
-    mu: Mu = Field(0.5, description="Default friction coefficient for contacts without their own mu (dimensionless).")
-    weight: Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0.0, le=MAX_WEIGHT)] = Field(
-        1.0, description="Body weight in newtons (default 1: forces come out as fractions of the weight)."
-    )
 
 
 class RaysRequest(_Strict):

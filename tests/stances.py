@@ -9,6 +9,16 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = json.loads((ROOT / "examples" / "paper_stance.json").read_text())
+#: Two vertical walls facing each other (the viewer's example): R~ is unbounded.
+CHIMNEY = {
+    "contacts": [
+        {"position": [-0.5, -0.15, 0.0], "normal": [1, 0, 0]},
+        {"position": [-0.5, 0.15, 0.4], "normal": [1, 0, 0]},
+        {"position": [0.5, -0.1, 0.2], "normal": [-1, 0, 0]},
+        {"position": [0.5, 0.2, 0.6], "normal": [-1, 0, 0]},
+    ],
+    "mu": 1.0,
+}
 
 
 def tilted_normal(rng: np.random.Generator, max_tilt_deg: float) -> np.ndarray:

@@ -130,15 +130,7 @@ def test_empty_region_picture(tmp_path: Path) -> None:
 
 
 def test_unbounded_region_picture() -> None:
-    chimney = {
-        "contacts": [
-            {"position": [-0.5, -0.15, 0.0], "normal": [1, 0, 0]},
-            {"position": [-0.5, 0.15, 0.4], "normal": [1, 0, 0]},
-            {"position": [0.5, -0.1, 0.2], "normal": [-1, 0, 0]},
-            {"position": [0.5, 0.2, 0.6], "normal": [-1, 0, 0]},
-        ],
-        "mu": 1.0,
-    }
+    from tests.stances import CHIMNEY as chimney
     region = compute_region(chimney, method="socp").to_dict()
     assert region["status"] == "unbounded"
     svg = region_svg(region, chimney)

@@ -16,22 +16,13 @@ import pytest
 from solver import Stance, SupportSolver, SupportStatus, compute_region, mu_band, ray_queries
 from solver.errors import StanceError
 from solver.rays import MAX_RAYS, RaySolver, ray_angles
-from tests.stances import PAPER, check_certificate
+from tests.stances import CHIMNEY, PAPER, check_certificate
 
 SIGMA = 0.132
 #: Accuracy of a ray distance, in stance scales. Measured: type-1 rays agree across the three
 #: friction values to 3e-9 m on the paper stance (scale 0.095 m), i.e. ~3e-8 scales.
 ACC = 1e-6
 
-CHIMNEY = {  # two vertical walls facing each other (the viewer's example): R~ is the whole plane
-    "contacts": [
-        {"position": [-0.5, -0.15, 0.0], "normal": [1, 0, 0]},
-        {"position": [-0.5, 0.15, 0.4], "normal": [1, 0, 0]},
-        {"position": [0.5, -0.1, 0.2], "normal": [-1, 0, 0]},
-        {"position": [0.5, 0.2, 0.6], "normal": [-1, 0, 0]},
-    ],
-    "mu": 1.0,
-}
 SLOT = {  # two facing walls at one height: R~ is the line through the contacts (unbounded, no interior)
     "contacts": [{"position": [-0.5, 0.0, 0.0], "normal": [1, 0, 0]}, {"position": [0.5, 0.0, 0.0], "normal": [-1, 0, 0]}],
     "mu": 1.0,
