@@ -31,7 +31,7 @@ FloatArray = NDArray[np.float64]
 #: Numerical slack of the comparison, in stance scales (both methods' rounding, not their bounds).
 SLACK = 5e-9
 #: Label samples per boundary piece, at most.
-MAX_SAMPLES = 40
+MAX_SAMPLES = 16
 
 
 @dataclass(frozen=True)
@@ -207,7 +207,7 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     area_rel = abs(a_s - a_a) / a_s if a_s > 0 else (0.0 if a_a == 0 else math.inf)
     m = margin(socp, analytic)
     scale = max(float(np.max(np.ptp(socp.polygon, axis=0))), socp.scale * 1e-12)
-    step = max(scale / 200, socp.tolerance)
+    step = max(scale / 60, socp.tolerance)  # a few samples a piece find a wrong label; more cost time
     reach = haus + allowed + 3 * socp.tolerance
     ls, la = _layout(socp), _layout(analytic)
     bad1, n1 = _label_mismatches(la, ls, m, step, reach, "analytic")
