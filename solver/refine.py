@@ -204,10 +204,7 @@ class _Ring:
         self._edges([(order[i], order[(i + 1) % n]) for i in sorted(set(at).union((i - 1) % n for i in at))])
 
     def _edges(self, pairs: list[tuple[int, int]]) -> None:
-        """The state of the edges from store row ``s`` to ``t`` for ``(s, t)`` in ``pairs``.
-
-        ``_ring_of`` computes the same flags on arrays, once.
-        """
+        """The state of the edges from store row ``s`` to ``t`` for ``(s, t)`` in ``pairs``."""
         rows, ang, states = self.rows, self.ang, self.states
         a, b = [rows[s] for s, _ in pairs], [rows[t] for _, t in pairs]
         gaps, normals, lengths = _chords(a, b, self.noise)
@@ -221,6 +218,16 @@ class _Ring:
             self.carried_back[s] = q[2] - (q[0] * p[3] + q[1] * p[4]) <= etol
             self.same[s] = same = states[s] == states[t]
             self.curved[s] = same and self.sliding[s]
+
+    def faces(self) -> list[bool]:
+        """Per point in direction order: whether it is a face point.
+
+        Its line carries both its neighbours and its states are a straight type's (1 or 2); at a
+        smooth junction a curve's end point also carries its neighbours, with type 3.
+        """
+        order, kinds = self.order, self.types()
+        return [self.carry_next[s] and self.carried_back[order[i - 1]] and kinds[s] in (1, 2)
+                for i, s in enumerate(order)]
 
     def types(self) -> list[int]:
         """The boundary type of every stored row (computed once per row, only when asked)."""
@@ -244,22 +251,6 @@ def _query(solver: SupportSolver, theta: float) -> tuple[SupportStatus, FloatArr
         f"Clarabel failed on the support query at angle {theta:.9g} rad after retries; the stance may be "
         "badly conditioned (check for near-duplicate contacts or extreme mu)"
     )
-
-
-class _Edges:
-    """What labelling needs about the edges ``i -> i+1`` of a ring in direction order, computed at once."""
-
-    def __init__(self, a: FloatArray, codes: NDArray[np.int8], kind: NDArray[np.int8], etol: float) -> None:
-        n = len(a)
-        self.j = j = np.arange(1, n + 1) % n
-        prv = np.arange(-1, n - 1) % n
-        dx, dy, h, px, py = a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4]
-        self.carry_next = h - (dx * px[j] + dy * py[j]) <= etol
-        self.carry_prev = h - (dx * px[prv] + dy * py[prv]) <= etol
-        self.same = np.all(codes == codes[j], axis=1)
-        # A face point: its line carries both neighbours, and its states are a straight type's (1 or
-        # 2); at a smooth junction a curve's end point also carries its neighbours, with type 3.
-        self.face = self.carry_next & self.carry_prev & ((kind == 1) | (kind == 2))
 
 
 def _plan(ring: _Ring, target: float) -> list[float]:
@@ -302,19 +293,15 @@ def _settle(ring: _Ring, min_length: float) -> list[float]:
     """
     order, n = ring.order, len(ring.order)
     nxt, back, length, span = ring.carry_next, ring.carried_back, ring.length, ring.span
-    kinds = ring.types()
+    face = ring.faces()
     out: list[float] = []
     for i, s in enumerate(order):
         nrm = ring.normal[s]
         if not (length[s] > min_length and math.isfinite(nrm)):
             continue
         r, t = order[i - 1], order[(i + 1) % n]
-        if nxt[s] or back[s]:  # exact
-            # A face point: its line carries both neighbours, and its states are a straight type's (1
-            # or 2); at a smooth junction a curve's end point also carries its neighbours, with type 3.
-            face_s = nxt[s] and back[r] and kinds[s] in (1, 2)
-            face_t = nxt[t] and back[s] and kinds[t] in (1, 2)
-            ask = not (face_s or face_t)
+        if nxt[s] or back[s]:  # exact: labelled only by a face point at either end
+            ask = not (face[i] or face[(i + 1) % n])
         elif not ring.same[s]:
             ask = True
         else:
@@ -328,8 +315,7 @@ def _settle(ring: _Ring, min_length: float) -> list[float]:
     return out
 
 
-def _ring_of(stance: Stance, ring: _Ring, etol: float, clip_box: tuple[float, float, float, float] | None
-             ) -> BoundaryRing:
+def _ring_of(stance: Stance, ring: _Ring, clip_box: tuple[float, float, float, float] | None) -> BoundaryRing:
     """The certified ring of support results ``a`` (rows of :class:`_Ring`), with edge labels.
 
     An exact edge takes the states of a face point (a support point whose line carries both
@@ -340,10 +326,10 @@ def _ring_of(stance: Stance, ring: _Ring, etol: float, clip_box: tuple[float, fl
     """
     a, codes, types = ring.arrays()
     k, n = stance.k, len(a)
-    e = _Edges(a, codes, types, etol)
-    nxt, prv, j, same = e.carry_next, e.carry_prev, e.j, e.same
-    face = e.face
-    exact = nxt | prv[j]
+    j = np.arange(1, n + 1) % n
+    exact = np.array([ring.carry_next[s] or ring.carried_back[s] for s in ring.order], bool)
+    same = np.array([ring.same[s] for s in ring.order], bool)
+    face = np.array(ring.faces(), bool)
     src = np.where(exact, np.where(face, np.arange(n), np.where(face[j], j, -1)), np.where(same, np.arange(n), -1))
     edge_states = np.where((src >= 0)[:, None], codes[np.maximum(src, 0)], -1).astype(np.int8)
     edge_type = np.where(src >= 0, types[np.maximum(src, 0)], 0).astype(np.int8)
@@ -450,7 +436,7 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
         ring.add(_optimal(res))
     out = region("unbounded" if box is not None else "bounded", clip_box=box,
                  recession_directions=_dedupe_rays(rays))
-    out.ring = _ring_of(stance, ring, etol, box)
+    out.ring = _ring_of(stance, ring, box)
     gaps, outer = certify(out.ring, noise)
     limit = f"the cap of {cap} support queries" if capped else f"{n0} uniform directions" if directions else ""
     finish(out, gaps, outer, 3 * noise, noise, limit)

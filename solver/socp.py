@@ -23,7 +23,6 @@ origin, coordinates divided by the contacts' spread, forces divided by the weigh
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from enum import StrEnum
 from typing import Any
 
@@ -37,7 +36,6 @@ from solver.errors import SolverFailure
 from solver.stance import Stance
 
 __all__ = [
-    "classify",
     "ContactState",
     "SupportStatus",
     "SupportResult",
@@ -116,17 +114,6 @@ def map_status(name: str, retried: bool = False) -> SupportStatus:
     if retried and status is SupportStatus.RETRY:
         return SupportStatus.FAILED
     return status
-
-
-def classify(results: Sequence[SupportResult]) -> None:
-    """Compute the contact states of many optimal results in one vectorised pass (a cache)."""
-    todo = [r for r in results if r._raw is not None and r._states is None]
-    if not todo:
-        return
-    st = todo[0]._stance
-    f = np.stack([r._raw[:-2] for r in todo]).reshape(len(todo), st.k, 3)  # type: ignore[index]
-    for r, states in zip(todo, _states_of(f, st.normals, st.mu), strict=True):
-        r._states = states
 
 
 def _states_of(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> list[tuple[ContactState, ...]]:
