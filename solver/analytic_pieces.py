@@ -71,13 +71,18 @@ def triplet_pieces(st: Stance, idx: tuple[int, int, int], samples: int, curve0: 
     cur = Type3Curve(x, n, s, t, mu, frame(x))
     curves.append((cur, idx))
     for c in type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10):
-        forces, states = _globalise(c, idx, st.k)
-        nrm = np.broadcast_to(_perp(c.points[-1] - c.points[0]), (len(c.points), 2)).copy()
-        out.append(Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, nrm))
+        out.append(_segment_piece(c, idx, st.k, m))
     piece = type3_piece(cur, cur.sample(samples), idx, st.k, m)
     if piece is not None:
         out.append(piece)
     return out
+
+
+def _segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
+    """A straight (type-1 or type-2) candidate as a piece: both end points carry the segment's normal."""
+    forces, states = _globalise(c, idx, k)
+    nrm = np.broadcast_to(_perp(c.points[-1] - c.points[0]), (len(c.points), 2)).copy()
+    return Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, nrm)
 
 
 def type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, m: int) -> Piece | None:
@@ -125,24 +130,17 @@ def many_pieces(st: Stance, samples: int, curves: Curves
         idx = trips[t]
         sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)])
         tame = sub.base_plane is not None and sub.tame
+        segments_only = not tame
         if tame and hull_eq is not None:
             depth = np.max(p[list(idx)] @ hull_eq[:, :2].T + hull_eq[:, 2], axis=1)
             if np.all(depth < -1e-9):
                 continue  # Theorem 1: a tame triplet's region lies in its triangle, already inside
-            if np.all(depth <= 1e-12):  # inside, touching the hull: only its edges' segments can lie on it
-                x = (st.positions[list(idx)] - st.centroid) / st.scale
-                for c in type1_candidates(x, sub.normals, sub.mu, 1000 * order):
-                    forces, states = _globalise(c, idx, st.k)
-                    nrm = np.broadcast_to(_perp(c.points[-1] - c.points[0]), (len(c.points), 2)).copy()
-                    pieces.append(Piece(1, c.curve, -1, c.points, forces, states, None, nrm))
-                continue
+            segments_only = bool(np.all(depth <= 1e-12))  # touching the hull: only its edges' segments can lie on it
         if not tame:
             skipped.append(idx)  # its type-1 segments (two-contact problems) are still valid candidates
+        if segments_only:
             x = (st.positions[list(idx)] - st.centroid) / st.scale
-            for c in type1_candidates(x, sub.normals, sub.mu, 1000 * order):
-                forces, states = _globalise(c, idx, st.k)
-                nrm = np.broadcast_to(_perp(c.points[-1] - c.points[0]), (len(c.points), 2)).copy()
-                pieces.append(Piece(1, c.curve, -1, c.points, forces, states, None, nrm))
+            pieces += [_segment_piece(c, idx, st.k, -1) for c in type1_candidates(x, sub.normals, sub.mu, 1000 * order)]
         else:
             pieces += triplet_pieces(st, idx, samples, 1000 * order, curves)
         pts = np.concatenate([q.points for q in pieces]) if pieces else np.zeros((0, 2))
