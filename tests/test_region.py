@@ -382,3 +382,32 @@ def test_polygon_is_the_hull_of_the_support_points():
         assert shapely.hausdorff_distance(Polygon(reg.polygon), hull) <= 1e-6 * st_diameter(data)
         checked += 1
     assert checked >= 10
+
+
+def test_a_query_budget_is_spent_on_the_widest_gaps():
+    # A round that would overrun the budget is cut to the widest gaps, not dropped: the budget
+    # is used to the last query and the bound is no worse than one round earlier.
+    st = Stance.from_dict(PAPER)
+    free = support_region(st, tolerance=1e-7)
+    assert free.solves > 120
+    for cap in (40, 80, 120):
+        reg = support_region(st, tolerance=1e-7, max_solves=cap)
+        assert reg.solves == cap and not reg.converged
+        assert any(f"cap of {cap}" in w for w in reg.warnings)
+        assert reg.hausdorff_bound >= free.hausdorff_bound
+    bounds = [support_region(st, tolerance=1e-7, max_solves=cap).hausdorff_bound for cap in (40, 80, 120)]
+    assert bounds[0] >= bounds[1] >= bounds[2]
+
+
+def test_transitions_are_placed_to_a_few_tolerances():
+    # Label settling places each change of contact states to within a few tolerances: no untyped
+    # stretch of the paper stance's boundary (a transition) is longer than SETTLE_LENGTH tolerances.
+    from solver.refine import SETTLE_LENGTH
+
+    for mu in (0.26, 0.3, 0.4, 0.5):
+        reg = region(dict(PAPER, mu=mu))
+        tol = reg.socp.tolerance
+        for piece in reg.socp.boundary:
+            if piece.type is None:
+                length = float(np.sum(np.hypot(*np.diff(piece.points, axis=0).T)))
+                assert length <= SETTLE_LENGTH * tol, (mu, length / tol)
