@@ -18,9 +18,10 @@ query goes where that force, extrapolated along the curve, reaches zero; otherwi
 chord's normal. An edge is *exact* (a straight piece of the boundary) when one end's supporting
 line carries the other end; it is labelled by a face point of its piece (:meth:`~solver.support_ring.SupportRing.face_sources`).
 
-The first pass asks :data:`INITIAL_DIRECTIONS` uniform directions: any recession direction of an
-unbounded region has a positive product with one of five directions 72 degrees apart, and the
-refinement places the rest where the gaps are.
+The first pass asks :data:`INITIAL_DIRECTIONS` uniform directions, the axes: any recession direction
+of an unbounded region has a positive product with one of them, the set is symmetric under
+mirroring (a mirrored stance costs the same queries) and the refinement places the rest where the
+gaps are.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ FloatArray = NDArray[np.float64]
 _TWO_PI = 2 * math.pi
 
 #: Directions of the first pass; fixed so results are reproducible.
-INITIAL_DIRECTIONS = 5
+INITIAL_DIRECTIONS = 4
 #: Clip box half-width for unbounded regions, in stance diameters around the contacts.
 CLIP_DIAMETERS = 10.0
 #: Upper bound on support queries for one region.

@@ -411,3 +411,17 @@ def test_transitions_are_placed_to_a_few_tolerances():
             if piece.type is None:
                 length = float(np.sum(np.hypot(*np.diff(piece.points, axis=0).T)))
                 assert length <= SETTLE_LENGTH * tol, (mu, length / tol)
+
+
+@pytest.mark.parametrize("mu", [0.26, 0.4])
+def test_a_mirrored_stance_gives_the_mirrored_region_for_the_same_queries(mu):
+    # x -> -x maps the region to its mirror image; the first directions are mirror-symmetric, so
+    # the adaptive loop asks the mirrored questions (to within a threshold decision or two).
+    data = dict(PAPER, mu=mu)
+    flip = np.array([-1.0, 1.0, 1.0])
+    mirror = dict(data, contacts=[{**c, "position": (np.array(c["position"]) * flip).tolist(),
+                                   "normal": (np.array(c["normal"]) * flip).tolist()} for c in data["contacts"]])
+    a, b = region(data).socp, region(mirror).socp
+    assert abs(a.solves - b.solves) <= 2
+    d = shapely.hausdorff_distance(poly(a.polygon * flip[:2]), poly(b.polygon))
+    assert d <= a.hausdorff_bound + b.hausdorff_bound
