@@ -137,6 +137,28 @@ def width(poly: FloatArray) -> float:
     return float(dist.max(axis=1).min())
 
 
+def wider_than(poly: FloatArray, w: float) -> bool:
+    """Whether a convex polygon's minimum :func:`width` exceeds ``w``, mostly without computing it.
+
+    A convex polygon lies in a strip of its width, at most half its perimeter long, so
+    ``area <= width * perimeter / 2``: twice the area over the perimeter above ``w`` settles it
+    in O(n); only a thin polygon pays for the O(n^2) width.
+
+    Examples
+    --------
+    >>> sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]])
+    >>> wider_than(sq, 0.99), wider_than(sq, 1.0), wider_than(sq[:2], 0.0)
+    (True, False, False)
+    """
+    if len(poly) < 3:
+        return False
+    e = np.concatenate((poly[1:], poly[:1])) - poly
+    perimeter = float(np.hypot(e[:, 0], e[:, 1]).sum())
+    if 2 * area(poly) > w * perimeter:
+        return True
+    return width(poly) > w
+
+
 def support(poly: FloatArray, directions: FloatArray) -> FloatArray:
     r"""Support function :math:`h(d) = \max_v d \cdot v` of a polygon for directions ``(n, 2)``.
 

@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from solver.certified import LIFTED, CertifiedRegion, certify, finish
 from solver.errors import Cancelled, SolverFailure
-from solver.polygon import canonical_polygon, width
+from solver.polygon import canonical_polygon, wider_than
 from solver.socp import SupportSolver, SupportStatus
 from solver.stance import Stance
 from solver.support_ring import SupportRing, boundary_ring
@@ -69,7 +69,7 @@ FLAT = 0.5
 MAX_SPLIT = 16
 
 
-def _query(solver: SupportSolver, theta: float) -> tuple[SupportStatus, FloatArray | None, FloatArray | None]:
+def _query(solver: SupportSolver, theta: float) -> tuple[SupportStatus, list[float] | None, FloatArray | None]:
     """One support query at angle ``theta``, retried at two slightly rotated angles if Clarabel fails."""
     for nudge in (0.0, 1e-7, -1e-7):
         status, row, ray = solver.solve_angle(theta + nudge)
@@ -277,7 +277,7 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
     gaps, outer = certify(out.ring, noise)
     limit = f"the cap of {cap} support queries" if capped else f"{n0} uniform directions" if directions else ""
     finish(out, gaps, outer, 3 * noise, noise, limit)
-    if box is None and width(out.polygon) <= tol:
+    if box is None and not wider_than(out.polygon, tol):
         # No interior at this tolerance: report the point or the segment, not a sliver.
         out.status = "degenerate"
         ends = canonical_polygon(out.polygon)
@@ -290,7 +290,7 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
     return out
 
 
-def _optimal(res: list[tuple[SupportStatus, FloatArray | None, FloatArray | None]]) -> list[FloatArray]:
+def _optimal(res: list[tuple[SupportStatus, list[float] | None, FloatArray | None]]) -> list[list[float]]:
     return [row for s, row, _ in res if s is SupportStatus.OPTIMAL and row is not None]
 
 

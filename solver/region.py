@@ -28,7 +28,7 @@ from solver.certified import CertifiedRegion
 from solver.crosscheck import Crosscheck, crosscheck
 from solver.errors import StanceError
 from solver.options import DETAILS, METHODS, check_options
-from solver.polygon import canonical_polygon, width
+from solver.polygon import canonical_polygon, wider_than
 from solver.refine import support_region
 from solver.stance import Stance
 from solver.util import round12
@@ -116,7 +116,7 @@ def _dimension(block: CertifiedRegion) -> int | None:
     if block.status == "empty":
         return None
     p = block.polygon
-    if len(p) >= 3 and width(p) > block.tolerance:
+    if wider_than(p, block.tolerance):
         return 2
     extent = float(np.max(np.linalg.norm(p - p[0], axis=1))) if len(p) else 0.0
     return 1 if extent > block.tolerance else 0

@@ -425,9 +425,8 @@ class SupportSolver:
                 solver.update(b=self._b)
         return self._run(np.zeros(self.n_vars), 0.0, 0.0)
 
-    def _solve(self, q: FloatArray) -> tuple[SupportStatus, Any]:
+    def _solve(self, q: FloatArray, retry: bool = False) -> tuple[SupportStatus, Any]:
         """Solve with objective ``q``; an inaccurate answer is retried once with other settings."""
-        retry = False
         while True:
             sol = self._solver(retry, q).solve()
             self.solves += 1
@@ -436,7 +435,7 @@ class SupportSolver:
                 return status, sol
             retry = True
 
-    def solve_angle(self, theta: float) -> tuple[SupportStatus, FloatArray | None, FloatArray | None]:
+    def solve_angle(self, theta: float) -> tuple[SupportStatus, list[float] | None, FloatArray | None]:
         """The support query at angle ``theta`` as one flat row, for the adaptive loop.
 
         Returns
@@ -449,12 +448,21 @@ class SupportSolver:
         dx, dy = math.cos(theta), math.sin(theta)
         q = self._q
         q[-2], q[-1] = -dx, -dy
-        status, sol = self._solve(q)
+        solver = self._solvers.get(False)
+        if solver is not None:  # the common case inline: a few Python calls cost as much as a tenth of a solve
+            solver.update(q=q)
+            sol = solver.solve()
+            self.solves += 1
+            status = _STATUS_MAP.get(str(sol.status), SupportStatus.FAILED)
+            if status is SupportStatus.RETRY:
+                status, sol = self._solve(q, retry=True)
+        else:
+            status, sol = self._solve(q)
         if status is SupportStatus.OPTIMAL:
             z = sol.x
             px = self._ox + self.scale * z[-2]
             py = self._oy + self.scale * z[-1]
-            return status, np.array([dx, dy, dx * px + dy * py, px, py, *z]), None
+            return status, [dx, dy, dx * px + dy * py, px, py, *z], None
         if status is SupportStatus.UNBOUNDED:
             rx, ry = sol.x[-2], sol.x[-1]
             norm = math.hypot(rx, ry)

@@ -124,7 +124,7 @@ class SupportRing:
         self.same: list[bool] = []
         self.curved: list[bool] = []  # both ends all-sliding, in the same states
 
-    def add(self, rows: list[FloatArray]) -> None:
+    def add(self, rows: list[list[float]]) -> None:
         """Insert new rows in direction order and recompute the edges they touch."""
         if not rows:
             return
