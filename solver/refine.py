@@ -62,6 +62,8 @@ NOISE = 1e-7
 #: Rounds of label settling, and the edge length (in tolerances) worth a query.
 SETTLE_ROUNDS = 3
 SETTLE_LENGTH = 10.0
+#: Settling starts once the widest gap is within this many tolerances (with the last refinements).
+SETTLE_START = 4.0
 #: A sampled chord that turns less per length than this fraction of both neighbours is asked along
 #: its normal: it may hide a straight face between two points of one curve.
 FLAT = 0.5
@@ -252,7 +254,7 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
         if cancel is not None and cancel.is_set():
             raise Cancelled("the region computation was cancelled")
         todo = _plan(ring, target)
-        if settle_left > 0 and max(ring.gap) <= 4 * target:
+        if settle_left > 0 and max(ring.gap) <= SETTLE_START * target:
             # Close to the bound: settle labels in the same rounds as the last refinements.
             settle_left -= 1
             planned = set(np.round(todo, 9).tolist())
