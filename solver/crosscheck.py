@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.certified import CertifiedRegion
-from solver.polygon import nearest_on_segments, support_difference
+from solver.polygon import nearest_on_boundaries, support_difference
 from solver.util import round12, round_fixed
 
 __all__ = ["Crosscheck", "crosscheck", "SLACK"]
@@ -104,65 +104,89 @@ def margin(a: CertifiedRegion, b: CertifiedRegion) -> float:
 
 @dataclass(frozen=True)
 class _Layout:
-    """A region's boundary as one polyline: segments, their piece, and arc lengths along the whole."""
+    """Both regions' boundaries as one polyline: segments, their piece, arc lengths along the whole.
+
+    Pieces of the analytic region come first, then the SOCP one's; ``first`` bounds each region's
+    segments, so one pass samples both and projects every sample on the other region.
+    """
 
     starts: FloatArray
     ends: FloatArray
-    cum: FloatArray  # arc length at each segment's start, along the whole boundary
+    cum: FloatArray  # arc length at each segment's start, along the whole polyline
     seg: FloatArray  # each segment's length
     piece: NDArray[np.intp]
     piece_start: FloatArray  # arc length at each piece's start
     piece_len: FloatArray
     types: NDArray[np.int8]  # each piece's type, 0 when untyped or clip
+    region: NDArray[np.intp]  # each piece's region, 0 analytic, 1 SOCP
+    first: NDArray[np.intp]  # segments of region r: first[r] to first[r + 1] - 1
 
 
-def _layout(r: CertifiedRegion) -> _Layout:
-    pieces = r.boundary
-    pts = [p.points for p in pieces]
-    starts = np.concatenate([q[:-1] for q in pts]) if pts else np.zeros((0, 2))
-    ends = np.concatenate([q[1:] for q in pts]) if pts else np.zeros((0, 2))
-    seg = np.hypot(*(ends - starts).T)
-    counts = [len(q) - 1 for q in pts]
-    piece = np.repeat(np.arange(len(pts), dtype=np.intp), counts)
-    cum = np.concatenate(([0.0], np.cumsum(seg)[:-1])) if len(seg) else np.zeros(0)
-    piece_len = np.asarray(np.bincount(piece, weights=seg, minlength=len(pts)), dtype=np.float64)
-    piece_start = np.concatenate(([0.0], np.cumsum(piece_len)[:-1])) if len(pts) else np.zeros(0)
+def _layout(regions: tuple[CertifiedRegion, CertifiedRegion]) -> _Layout:
+    pieces = [p for r in regions for p in r.boundary]
+    if not pieces:
+        z = np.zeros(0)
+        e = np.zeros(0, np.intp)
+        return _Layout(np.zeros((0, 2)), np.zeros((0, 2)), z, z, e, z, z, np.zeros(0, np.int8), e, np.zeros(3, np.intp))
+    n_seg = np.array([len(p.points) - 1 for p in pieces], np.intp)
+    pts = np.concatenate([p.points for p in pieces], dtype=np.float64)
+    piece = np.arange(len(pieces), dtype=np.intp).repeat(n_seg)
+    at = np.arange(len(piece)) + piece  # segment j of piece q starts at point j + q: one extra point a piece
+    starts, ends = pts[at], pts[at + 1]
+    d = (ends - starts).view(np.complex128)[:, 0]
+    seg = np.abs(d)
+    cs = np.zeros(len(seg) + 1)
+    seg.cumsum(out=cs[1:])
+    stop = n_seg.cumsum()
+    piece_start = cs[stop - n_seg]
+    n_first = len(regions[0].boundary)
+    first = np.array([0, stop[n_first - 1] if n_first else 0, stop[-1]], np.intp)
     types = np.array([p.type if p.type in (1, 2, 3) else 0 for p in pieces], np.int8)
-    return _Layout(starts, ends, cum, seg, piece, piece_start, piece_len, types)
+    region = (np.arange(len(pieces)) >= n_first).astype(np.intp)
+    return _Layout(starts, ends, cs[:-1], seg, piece, piece_start, cs[stop] - piece_start, types, region, first)
 
 
-def _samples(lay: _Layout, m: float, step: float) -> tuple[FloatArray, NDArray[np.int8]]:
-    """Points along every typed piece, from ``m`` after its start to ``m`` before its end, and their type."""
-    ok = (lay.types > 0) & (lay.piece_len > 2 * m)
-    if not np.any(ok):
-        return np.zeros((0, 2)), np.zeros(0, np.int8)
-    which = np.flatnonzero(ok)
-    n = np.clip((lay.piece_len[which] / step).astype(int), 2, MAX_SAMPLES)
-    owner = np.repeat(which, n)
-    j = np.arange(len(owner)) - np.repeat(np.cumsum(n) - n, n)
-    frac = j / np.repeat(n - 1, n)
-    at = lay.piece_start[owner] + m + frac * (lay.piece_len[owner] - 2 * m)
-    s = np.clip(np.searchsorted(lay.cum, at, side="right") - 1, 0, len(lay.cum) - 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.where(lay.seg[s] > 0, (at - lay.cum[s]) / lay.seg[s], 0.0)
+#: Sample slots of a piece (its first ``n`` are used).
+_SLOTS = np.arange(MAX_SAMPLES)
+
+
+def _samples(lay: _Layout, m: float, step: float) -> tuple[FloatArray, NDArray[np.intp]]:
+    """Points along every typed piece, from ``m`` after its start to ``m`` before its end, and their piece."""
+    which = ((lay.types > 0) & (lay.piece_len > 2 * m)).nonzero()[0]
+    length = lay.piece_len[which]
+    n = np.minimum(np.maximum((length / step).astype(np.intp), 2), MAX_SAMPLES)
+    # evenly spaced over [start + m, end - m]: a row of slots a piece, cut to its count
+    spacing = (length - 2 * m) / (n - 1)
+    at = ((lay.piece_start[which] + m)[:, None] + spacing[:, None] * _SLOTS)[_SLOTS < n[:, None]]
+    s = lay.cum.searchsorted(at, side="right") - 1
+    t = (at - lay.cum[s]) / np.maximum(lay.seg[s], 1e-300)
     pts = lay.starts[s] + t[:, None] * (lay.ends[s] - lay.starts[s])
-    return np.asarray(pts), lay.types[owner]
+    return pts, which.repeat(n)
 
 
-def _label_mismatches(src: _Layout, dst: _Layout, m: float, step: float, reach: float,
-                      src_name: str) -> tuple[list[dict[str, Any]], int]:
-    """Sample the typed pieces of ``src`` and read ``dst``'s label at the nearest boundary point."""
-    pts, typ = _samples(src, m, step)
-    if len(pts) == 0 or len(dst.starts) == 0:
+_NAMES = ("analytic", "socp")
+
+
+def _label_mismatches(lay: _Layout, m: float, step: float, reach: float, centre: FloatArray) -> tuple[
+        list[dict[str, Any]], int]:
+    """Sample the typed pieces of each region and read the other's label at the nearest boundary point."""
+    if lay.first[1] == 0 or lay.first[2] == lay.first[1]:  # a region without a boundary: nothing to read
         return [], 0
-    seg, dist, t = nearest_on_segments(pts, dst.starts, dst.ends)
-    owner = dst.piece[seg]
-    at = dst.cum[seg] + t - dst.piece_start[owner]
-    other = dst.types[owner]
-    judged = (dist <= reach) & (at >= m) & (at <= dst.piece_len[owner] - m) & (other > 0)
-    bad = np.flatnonzero(judged & (other != typ))
-    out = [{"point": [round12(float(pts[i, 0])), round12(float(pts[i, 1]))], "method": src_name,
-            "type": int(typ[i]), "other": int(other[i])} for i in bad[:MAX_SAMPLES].tolist()]
+    pts, owner = _samples(lay, m, step)
+    if len(pts) == 0:
+        return [], 0
+    typ, src = lay.types[owner], lay.region[owner]
+    seg, dist, t = nearest_on_boundaries(pts, 1 - src, lay.starts, lay.ends, lay.first, centre, reach)
+    dst = lay.piece[seg]
+    at = lay.cum[seg] + t - lay.piece_start[dst]
+    other = lay.types[dst]
+    judged = (dist <= reach) & (at >= m) & (at <= lay.piece_len[dst] - m) & (other > 0)
+    bad = (judged & (other != typ)).nonzero()[0]
+    out = []
+    for r in (0, 1) if len(bad) else ():  # the first few of each method's
+        for i in bad[src[bad] == r][:MAX_SAMPLES].tolist():
+            out.append({"point": [round12(float(pts[i, 0])), round12(float(pts[i, 1]))], "method": _NAMES[r],
+                        "type": int(typ[i]), "other": int(other[i])})
     return out, int(np.count_nonzero(judged))
 
 
@@ -206,14 +230,12 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     a_s, a_a = socp.area, analytic.area
     area_rel = abs(a_s - a_a) / a_s if a_s > 0 else (0.0 if a_a == 0 else math.inf)
     m = margin(socp, analytic)
-    scale = max(float(np.max(np.ptp(socp.polygon, axis=0))), socp.scale * 1e-12)
+    extent = socp.polygon.max(axis=0) - socp.polygon.min(axis=0)
+    scale = max(float(extent.max()), socp.scale * 1e-12)
     step = max(scale / 60, socp.tolerance)  # a few samples a piece find a wrong label; more cost time
     reach = haus + allowed + 3 * socp.tolerance
-    ls, la = _layout(socp), _layout(analytic)
-    bad1, n1 = _label_mismatches(la, ls, m, step, reach, "analytic")
-    bad2, n2 = _label_mismatches(ls, la, m, step, reach, "socp")
-    bad = bad1 + bad2
+    bad, compared = _label_mismatches(_layout((analytic, socp)), m, step, reach, socp.polygon.sum(axis=0) / len(socp.polygon))
     agree = haus <= allowed and not bad and socp.status == analytic.status
     return Crosscheck("compared", bool(agree), hausdorff=haus, direction=u, allowed=allowed,
                       analytic_excess=-lo, area_relative_difference=area_rel, labels_agree=not bad,
-                      label_mismatches=bad[:20], labels_compared=n1 + n2, **common)
+                      label_mismatches=bad[:20], labels_compared=compared, **common)

@@ -20,6 +20,7 @@ __all__ = [
     "area",
     "canonical_polygon",
     "hausdorff",
+    "nearest_on_boundaries",
     "nearest_on_segments",
     "ring_polygon",
     "start_lexicographic",
@@ -163,10 +164,12 @@ def _edge_normal_angles(poly: FloatArray) -> FloatArray:
 def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray, float, FloatArray]:
     r"""The largest and smallest :math:`h_A(d) - h_B(d)` over unit directions, exactly, with their directions.
 
-    Between consecutive breakpoints (the edge normals of both polygons) each support function
-    is attained at one vertex, so :math:`h_A - h_B = (v_a - v_b) \cdot u(\phi) =
-    |v_a - v_b| \cos(\phi - \psi)`; its extremes over the interval are at an end or at
-    :math:`\phi = \psi` or :math:`\psi + \pi` when those lie inside.
+    The edge normals of both polygons, merged in angle order, cut the circle into intervals
+    :math:`[\phi_k, \phi_{k+1})` on each of which both support functions are attained at one
+    vertex, so :math:`h_A - h_B = w_k \cdot u(\phi) = |w_k| \cos(\phi - \psi_k)` with
+    :math:`w_k = v_a - v_b`. Its extremes over the interval are at the interval's start (the
+    difference is continuous, so the end is the next start) or at :math:`\phi = \psi_k`
+    (:math:`+|w_k|`) or :math:`\psi_k + \pi` (:math:`-|w_k|`) when those lie inside.
 
     Parameters
     ----------
@@ -186,25 +189,35 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     (0.707106781187, 0.0)
     """
     pa, pb = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    br = np.sort(np.concatenate((_edge_normal_angles(pa), _edge_normal_angles(pb), [0.0])) % (2 * math.pi))
-    lo, hi = br, np.concatenate((br[1:], br[:1] + 2 * math.pi))
-    mid = 0.5 * (lo + hi)
-    dv = pa[_support_vertex(pa, mid)] - pb[_support_vertex(pb, mid)]
-    psi = np.arctan2(dv[:, 1], dv[:, 0])
-    cand = [lo, hi]
-    for off in (0.0, math.pi):  # the extremes of the cosine, where they fall inside the interval
-        c = lo + (psi + off - lo) % (2 * math.pi)
-        cand.append(np.where(c < hi, c, lo))
-    phis = np.stack(cand, axis=1)  # (intervals, 4)
-    vals = dv[:, :1] * np.cos(phis) + dv[:, 1:] * np.sin(phis)
-    top, bottom = np.unravel_index(int(np.argmax(vals)), vals.shape), np.unravel_index(int(np.argmin(vals)), vals.shape)
-    p_top, p_bottom = float(phis[top]), float(phis[bottom])
-    return (float(vals[top]), np.array([math.cos(p_top), math.sin(p_top)]),
-            float(vals[bottom]), np.array([math.cos(p_bottom), math.sin(p_bottom)]))
+    two_pi = 2 * math.pi
+    if len(pa) >= 3 and len(pb) >= 3:  # the usual case in one pass over both polygons' edges
+        e = np.concatenate((pa[1:], pa[:1], pb[1:], pb[:1])) - np.concatenate((pa, pb))
+        lo = np.arctan2(-e[:, 0], e[:, 1])
+    else:
+        lo = np.concatenate((_edge_normal_angles(pa), _edge_normal_angles(pb), [0.0]))
+    lo %= two_pi
+    lo.sort()
+    width = np.concatenate((lo[1:], lo[:1] + two_pi)) - lo
+    mid = lo + 0.5 * width
+    u = np.stack((np.cos(mid), np.sin(mid)), axis=1)
+    w = pa[_support_vertex(pa, u, mid)] - pb[_support_vertex(pb, u, mid)]
+    wx, wy = w[:, 0], w[:, 1]
+    at_lo = wx * np.cos(lo) + wy * np.sin(lo)
+    psi = np.arctan2(wy, wx)
+    norm = np.hypot(wx, wy)
+    # +|w| at psi and -|w| at psi + pi, where they fall inside their interval
+    top = np.where((psi - lo) % two_pi < width, norm, -math.inf)
+    bottom = np.where((psi + (math.pi - lo)) % two_pi < width, -norm, math.inf)
+    i, j, k, m = int(at_lo.argmax()), int(top.argmax()), int(at_lo.argmin()), int(bottom.argmin())
+    hi_val, hi_phi = (float(top[j]), float(psi[j])) if top[j] > at_lo[i] else (float(at_lo[i]), float(lo[i]))
+    lo_val, lo_phi = ((float(bottom[m]), float(psi[m]) + math.pi) if bottom[m] < at_lo[k]
+                      else (float(at_lo[k]), float(lo[k])))
+    return (hi_val, np.array([math.cos(hi_phi), math.sin(hi_phi)]),
+            lo_val, np.array([math.cos(lo_phi), math.sin(lo_phi)]))
 
 
-def _support_vertex(poly: FloatArray, angles: FloatArray) -> NDArray[np.intp]:
-    """Index of the vertex where each direction's support is attained (ties: any).
+def _support_vertex(poly: FloatArray, u: FloatArray, angles: FloatArray) -> NDArray[np.intp]:
+    """Index of the vertex where each direction (unit vectors ``u``, their ``angles``) is supported (ties: any).
 
     A convex CCW polygon's vertex *i* supports the directions between the normals of the edges
     before and after it, so a sorted search finds it; small or irregular polygons are scanned.
@@ -216,8 +229,7 @@ def _support_vertex(poly: FloatArray, angles: FloatArray) -> NDArray[np.intp]:
             # vertex i + 1 supports (alpha_i, alpha_{i+1}); angles are taken above alpha_0
             a = alpha[0] + (angles - alpha[0]) % (2 * math.pi)
             return np.asarray(np.searchsorted(alpha, a) % len(poly))
-    u = np.stack((np.cos(angles), np.sin(angles)), axis=1)
-    return np.asarray(np.argmax(u @ poly.T, axis=1))
+    return np.asarray((u @ poly.T).argmax(axis=1))
 
 
 def hausdorff(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray]:
@@ -255,14 +267,133 @@ def nearest_on_segments(points: FloatArray, starts: FloatArray, ends: FloatArray
     a, e = np.asarray(starts, dtype=np.float64), np.asarray(ends, dtype=np.float64) - np.asarray(starts)
     if len(p) * len(a) > _DENSE_LIMIT:
         return _nearest_sparse(p, a, e)
-    ee = np.maximum(np.einsum("ij,ij->i", e, e), 1e-300)
-    rel = p[:, None, :] - a[None, :, :]  # (points, segments, 2)
-    t = np.clip(np.einsum("psj,sj->ps", rel, e) / ee, 0.0, 1.0)
-    diff = rel - t[..., None] * e[None]
-    dist2 = np.einsum("psj,psj->ps", diff, diff)
-    seg = np.argmin(dist2, axis=1)
-    rows = np.arange(len(p))
-    return seg, np.sqrt(dist2[rows, seg]), t[rows, seg] * np.sqrt(ee[seg])
+    cand = np.broadcast_to(np.arange(len(a)), (len(p), len(a)))
+    return _nearest_among(p, cand, a, e)
+
+
+def _nearest_among(p: FloatArray, cand: NDArray[np.intp], a: FloatArray, e: FloatArray) -> tuple[
+        NDArray[np.intp], FloatArray, FloatArray]:
+    """The nearest to each point ``p[i]`` of the segments ``a[c] -> a[c] + e[c]``, ``c`` in ``cand[i]``."""
+    return _nearest_complex(_complex(p), cand, _complex(a), _complex(e))
+
+
+def _nearest_complex(zp: NDArray[np.complex128], cand: NDArray[np.intp], za: NDArray[np.complex128],
+                     ze: NDArray[np.complex128]) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
+    r""":func:`_nearest_among` on complex numbers ``x + iy``: one array operation a step for both coordinates.
+
+    The foot of :math:`p` on the segment is at :math:`t = \mathrm{Re}((p - a) \bar e) / |e|^2`, clipped
+    to [0, 1]. Ties go to the first candidate.
+    """
+    length = np.abs(ze)
+    inv = ze.conj() / np.maximum(length * length, 1e-300)
+    r = zp[:, None] - za[cand]
+    t = (r * inv[cand]).real
+    t = np.minimum(np.maximum(t, 0.0), 1.0)
+    dist = np.abs(r - t * ze[cand])
+    flat = dist.argmin(axis=1) + np.arange(0, dist.size, max(dist.shape[1], 1))
+    seg = cand.ravel()[flat]
+    return seg, dist.ravel()[flat], t.ravel()[flat] * length[seg]
+
+
+def _complex(p: FloatArray) -> NDArray[np.complex128]:
+    """Points ``(n, 2)`` as complex numbers ``x + iy`` (a view when ``p`` is contiguous)."""
+    return np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 2).view(np.complex128)[:, 0]
+
+
+def nearest_on_boundaries(points: FloatArray, which: NDArray[np.intp], starts: FloatArray, ends: FloatArray,
+                          first: NDArray[np.intp], centre: FloatArray, reach: float) -> tuple[
+        NDArray[np.intp], FloatArray, FloatArray]:
+    r"""For each point, the nearest segment of its own closed boundary, exact within ``reach``.
+
+    Boundary *r* is the chain of segments ``first[r]`` to ``first[r + 1] - 1``, counter-clockwise
+    round ``centre``; point *i* is projected on boundary ``which[i]`` (non-empty).
+
+    A point :math:`p` within ``reach`` :math:`\rho` of a segment sees it from the centre
+    :math:`c` inside the angle :math:`\angle(p - c) \pm \arcsin(\rho / |p - c|)`. A boundary that
+    winds once round the centre, each segment turning counter-clockwise by less than half a turn
+    and ending before the next one starts, meets that angle in one run of consecutive segments,
+    found by a sorted search on the angles of the segment starts; only that run is measured (the
+    angle widened by 1e-9 for rounding). Other boundaries, and points within ``2 reach`` of the
+    centre, are compared with every segment.
+
+    Returns
+    -------
+    tuple
+        As :func:`nearest_on_segments`, with global segment indices. Where the nearest segment is
+        within ``reach`` it is exact; otherwise the distance returned is also beyond ``reach``.
+
+    Examples
+    --------
+    >>> sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]])
+    >>> s, d, t = nearest_on_boundaries(np.array([[0.5, -0.01], [1.02, 0.5]]), np.array([0, 0]), sq,
+    ...                                 np.roll(sq, -1, axis=0), np.array([0, 4]), np.array([0.5, 0.5]), 0.1)
+    >>> s.tolist(), np.round(d, 12).tolist(), np.round(t, 12).tolist()
+    ([0, 1], [0.01, 0.02], [0.5, 0.5])
+    """
+    first = np.asarray(first, dtype=np.intp)
+    which = np.asarray(which, dtype=np.intp)
+    c = complex(centre[0], centre[1])
+    za, zb, zp = _complex(starts) - c, _complex(ends) - c, _complex(points) - c
+    n_seg, n, count = len(za), len(zp), first[1:] - first[:-1]
+    two_pi = 2 * math.pi
+    z = np.concatenate((za, zp))
+    ang = np.arctan2(z.imag, z.real)
+    owner = np.arange(len(count)).repeat(count)
+    ref = ang[first[:-1]]  # each boundary's angles are measured from its first start
+    a0 = ang[:n_seg] - ref[owner]
+    a0 %= two_pi
+    with np.errstate(divide="ignore", invalid="ignore"):
+        turn = zb / za  # how far each segment turns round the centre: counter-clockwise, under half a turn
+    turn = np.arctan2(turn.imag, turn.real)
+    nxt = np.concatenate((a0[1:], a0[:1]))
+    nxt[first[1:] - 1] = two_pi
+    winds = (turn >= 0.0) & (turn < math.pi - 1e-9) & (a0 + turn <= nxt + 1e-12)
+    star = np.bincount(owner, weights=~winds, minlength=len(count)) == 0
+    shift = (4 * two_pi) * which  # boundary r's angles shifted by 8 pi r: one sorted array for all
+    rho = np.abs(zp)
+    half = np.arcsin(np.minimum(reach / np.maximum(rho, 1e-300), 0.5)) + 1e-9  # and a margin for rounding
+    phi = ang[n_seg:] - ref[which]
+    q = np.concatenate((phi - half, phi + half))
+    q %= two_pi
+    k = (a0 + (4 * two_pi) * owner).searchsorted(q + np.concatenate((shift, shift)), side="right")
+    m = count[which]
+    base = first[which]
+    lo = k[:n] - base - 1
+    width = (k[n:] - k[:n]) % m + 1
+    dense = ~star[which] | (width >= m) | (rho <= 2 * reach)
+    if dense.any():
+        lo[dense] = 0
+        width[dense] = m[dense]
+    w = int(width.max(initial=1))
+    if n * w > _DENSE_LIMIT:  # wide windows on many segments: a k-d tree per boundary
+        return _nearest_each(np.asarray(points, np.float64), which, np.asarray(starts, np.float64),
+                             np.asarray(ends, np.float64) - starts, first)
+    cand = lo[:, None] + _arange(w)  # lo is in [0, m): one wrap unless a window is wider than a boundary
+    if w <= count.min():
+        cand = np.where(cand < m[:, None], cand, cand - m[:, None])
+    else:
+        cand %= m[:, None]
+    return _nearest_complex(zp, cand + base[:, None], za, zb - za)
+
+
+def _arange(n: int) -> NDArray[np.intp]:
+    return _ARANGE[:n] if n <= len(_ARANGE) else np.arange(n)
+
+
+_ARANGE = np.arange(64)
+
+
+def _nearest_each(p: FloatArray, which: NDArray[np.intp], a: FloatArray, e: FloatArray,
+                  first: NDArray[np.intp]) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
+    """:func:`nearest_on_boundaries` the slow way: every point against all of its boundary."""
+    seg, dist, t = np.zeros(len(p), np.intp), np.zeros(len(p)), np.zeros(len(p))
+    for r in range(len(first) - 1):
+        rows = np.flatnonzero(which == r)
+        if len(rows):
+            lo = first[r]
+            s, dist[rows], t[rows] = nearest_on_segments(p[rows], a[lo:first[r + 1]], a[lo:first[r + 1]] + e[lo:first[r + 1]])
+            seg[rows] = s + lo
+    return seg, dist, t
 
 
 #: Above this many point-segment pairs the nearest segments are found through a k-d tree.
