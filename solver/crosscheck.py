@@ -10,6 +10,10 @@ with a numerical slack of :data:`SLACK` stance scales. Labels are compared along
 not by direction (a straight piece is a single direction): each typed piece of one method is
 sampled away from its ends and the other method's label is read at the nearest boundary point,
 both ways; corners (within :func:`margin` of a piece's end) are not judged.
+
+Both boundaries are laid out as one polyline and all samples of both methods are projected in one
+pass (:func:`solver.polygon.nearest_on_boundaries`, exact for every sample near enough to be
+judged): a few dozen array operations in all, so the comparison costs a small part of a region.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.certified import CertifiedRegion
-from solver.polygon import nearest_on_boundaries, support_difference
+from solver.polygon import ComplexArray, nearest_on_boundaries, support_difference
 from solver.util import round12, round_fixed
 
 __all__ = ["Crosscheck", "crosscheck", "SLACK"]
@@ -110,8 +114,8 @@ class _Layout:
     segments, so one pass samples both and projects every sample on the other region.
     """
 
-    starts: FloatArray
-    ends: FloatArray
+    starts: ComplexArray  # points as x + iy
+    ends: ComplexArray
     cum: FloatArray  # arc length at each segment's start, along the whole polyline
     seg: FloatArray  # each segment's length
     piece: NDArray[np.intp]
@@ -123,23 +127,24 @@ class _Layout:
 
 
 def _layout(regions: tuple[CertifiedRegion, CertifiedRegion]) -> _Layout:
-    pieces = [p for r in regions for p in r.boundary]
+    runs = [[p for p in r.boundary if len(p.points) >= 2] for r in regions]  # a piece is a run of segments
+    pieces = runs[0] + runs[1]
     if not pieces:
         z = np.zeros(0)
         e = np.zeros(0, np.intp)
-        return _Layout(np.zeros((0, 2)), np.zeros((0, 2)), z, z, e, z, z, np.zeros(0, np.int8), e, np.zeros(3, np.intp))
+        c = np.zeros(0, np.complex128)
+        return _Layout(c, c, z, z, e, z, z, np.zeros(0, np.int8), e, np.zeros(3, np.intp))
     n_seg = np.array([len(p.points) - 1 for p in pieces], np.intp)
-    pts = np.concatenate([p.points for p in pieces], dtype=np.float64)
+    pts = np.concatenate([p.points for p in pieces], dtype=np.float64).view(np.complex128)[:, 0]
     piece = np.arange(len(pieces), dtype=np.intp).repeat(n_seg)
     at = np.arange(len(piece)) + piece  # segment j of piece q starts at point j + q: one extra point a piece
     starts, ends = pts[at], pts[at + 1]
-    d = (ends - starts).view(np.complex128)[:, 0]
-    seg = np.abs(d)
+    seg = np.abs(ends - starts)
     cs = np.zeros(len(seg) + 1)
     seg.cumsum(out=cs[1:])
     stop = n_seg.cumsum()
     piece_start = cs[stop - n_seg]
-    n_first = len(regions[0].boundary)
+    n_first = len(runs[0])
     first = np.array([0, stop[n_first - 1] if n_first else 0, stop[-1]], np.intp)
     types = np.array([p.type if p.type in (1, 2, 3) else 0 for p in pieces], np.int8)
     region = (np.arange(len(pieces)) >= n_first).astype(np.intp)
@@ -150,7 +155,7 @@ def _layout(regions: tuple[CertifiedRegion, CertifiedRegion]) -> _Layout:
 _SLOTS = np.arange(MAX_SAMPLES)
 
 
-def _samples(lay: _Layout, m: float, step: float) -> tuple[FloatArray, NDArray[np.intp]]:
+def _samples(lay: _Layout, m: float, step: float) -> tuple[ComplexArray, NDArray[np.intp]]:
     """Points along every typed piece, from ``m`` after its start to ``m`` before its end, and their piece."""
     which = ((lay.types > 0) & (lay.piece_len > 2 * m)).nonzero()[0]
     length = lay.piece_len[which]
@@ -160,14 +165,14 @@ def _samples(lay: _Layout, m: float, step: float) -> tuple[FloatArray, NDArray[n
     at = ((lay.piece_start[which] + m)[:, None] + spacing[:, None] * _SLOTS)[_SLOTS < n[:, None]]
     s = lay.cum.searchsorted(at, side="right") - 1
     t = (at - lay.cum[s]) / np.maximum(lay.seg[s], 1e-300)
-    pts = lay.starts[s] + t[:, None] * (lay.ends[s] - lay.starts[s])
-    return pts, which.repeat(n)
+    a = lay.starts[s]
+    return a + t * (lay.ends[s] - a), which.repeat(n)
 
 
 _NAMES = ("analytic", "socp")
 
 
-def _label_mismatches(lay: _Layout, m: float, step: float, reach: float, centre: FloatArray) -> tuple[
+def _label_mismatches(lay: _Layout, m: float, step: float, reach: float, centre: complex) -> tuple[
         list[dict[str, Any]], int]:
     """Sample the typed pieces of each region and read the other's label at the nearest boundary point."""
     if lay.first[1] == 0 or lay.first[2] == lay.first[1]:  # a region without a boundary: nothing to read
@@ -185,9 +190,21 @@ def _label_mismatches(lay: _Layout, m: float, step: float, reach: float, centre:
     out = []
     for r in (0, 1) if len(bad) else ():  # the first few of each method's
         for i in bad[src[bad] == r][:MAX_SAMPLES].tolist():
-            out.append({"point": [round12(float(pts[i, 0])), round12(float(pts[i, 1]))], "method": _NAMES[r],
+            out.append({"point": [round12(float(pts[i].real)), round12(float(pts[i].imag))], "method": _NAMES[r],
                         "type": int(typ[i]), "other": int(other[i])})
     return out, int(np.count_nonzero(judged))
+
+
+def _area(poly: FloatArray) -> float:
+    r"""Area of a polygon, :math:`\tfrac12 |\mathrm{Im} \sum_i \bar z_i z_{i+1}|` with :math:`z_i` taken from :math:`z_0`.
+
+    One complex dot product; measured from a vertex, the terms do not cancel as they do far from
+    the origin.
+    """
+    if len(poly) < 3:
+        return 0.0
+    z = np.ascontiguousarray(poly, dtype=np.float64).view(np.complex128)[1:, 0] - complex(*poly[0])
+    return 0.5 * abs(float(np.vdot(z[:-1], z[1:]).imag))
 
 
 def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | None = None) -> Crosscheck:
@@ -227,14 +244,15 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     if slack is None:
         slack = SLACK * socp.scale
     allowed = socp.hausdorff_bound + analytic.hausdorff_bound + slack
-    a_s, a_a = socp.area, analytic.area
+    a_s, a_a = _area(socp.polygon), _area(analytic.polygon)
     area_rel = abs(a_s - a_a) / a_s if a_s > 0 else (0.0 if a_a == 0 else math.inf)
     m = margin(socp, analytic)
-    extent = socp.polygon.max(axis=0) - socp.polygon.min(axis=0)
-    scale = max(float(extent.max()), socp.scale * 1e-12)
+    x, y = socp.polygon[:, 0], socp.polygon[:, 1]
+    scale = max(float(x.max() - x.min()), float(y.max() - y.min()), socp.scale * 1e-12)
     step = max(scale / 60, socp.tolerance)  # a few samples a piece find a wrong label; more cost time
     reach = haus + allowed + 3 * socp.tolerance
-    bad, compared = _label_mismatches(_layout((analytic, socp)), m, step, reach, socp.polygon.sum(axis=0) / len(socp.polygon))
+    centre = complex(*(socp.polygon.sum(axis=0) / len(socp.polygon)))
+    bad, compared = _label_mismatches(_layout((analytic, socp)), m, step, reach, centre)
     agree = haus <= allowed and not bad and socp.status == analytic.status
     return Crosscheck("compared", bool(agree), hausdorff=haus, direction=u, allowed=allowed,
                       analytic_excess=-lo, area_relative_difference=area_rel, labels_agree=not bad,

@@ -1,4 +1,4 @@
-r"""Small convex-polygon geometry over numpy arrays: hulls, ring clean-up, widths, support functions.
+r"""Small convex-polygon geometry over numpy arrays: hulls, ring clean-up, widths, support functions, nearest points.
 
 A convex polygon is an ``(m, 2)`` array of vertices, counter-clockwise; a point (``m = 1``) and a
 segment (``m = 2``) are polygons too. The support function of a compact convex set *A* is
@@ -30,6 +30,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
 
 
 def start_lexicographic(p: FloatArray, eps: float) -> FloatArray:
@@ -193,21 +194,27 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     if len(pa) >= 3 and len(pb) >= 3:  # the usual case in one pass over both polygons' edges
         e = np.concatenate((pa[1:], pa[:1], pb[1:], pb[:1])) - np.concatenate((pa, pb))
         lo = np.arctan2(-e[:, 0], e[:, 1])
+        lo %= two_pi
     else:
-        lo = np.concatenate((_edge_normal_angles(pa), _edge_normal_angles(pb), [0.0]))
-    lo %= two_pi
+        lo = np.concatenate((_edge_normal_angles(pa), _edge_normal_angles(pb), [0.0])) % two_pi
     lo.sort()
     width = np.concatenate((lo[1:], lo[:1] + two_pi)) - lo
-    mid = lo + 0.5 * width
-    u = np.stack((np.cos(mid), np.sin(mid)), axis=1)
-    w = pa[_support_vertex(pa, u, mid)] - pb[_support_vertex(pb, u, mid)]
-    wx, wy = w[:, 0], w[:, 1]
-    at_lo = wx * np.cos(lo) + wy * np.sin(lo)
-    psi = np.arctan2(wy, wx)
-    norm = np.hypot(wx, wy)
+    mid = np.exp(1j * (lo + 0.5 * width))
+    if len(pa) > 64 or len(pb) > 64:
+        u = np.stack((mid.real, mid.imag), axis=1)
+        ia, ib = _support_vertex(pa, u, np.angle(mid)), _support_vertex(pb, u, np.angle(mid))
+    else:
+        u = mid.view(np.float64).reshape(-1, 2)
+        ia, ib = (u @ pa.T).argmax(axis=1), (u @ pb.T).argmax(axis=1)
+    w = (pa[ia] - pb[ib]).view(np.complex128)[:, 0]
+    at_lo = (w * np.exp(-1j * lo)).real
+    psi = np.arctan2(w.imag, w.real)
+    norm = np.abs(w)
     # +|w| at psi and -|w| at psi + pi, where they fall inside their interval
-    top = np.where((psi - lo) % two_pi < width, norm, -math.inf)
-    bottom = np.where((psi + (math.pi - lo)) % two_pi < width, -norm, math.inf)
+    off = psi - lo
+    top = np.where(off % two_pi < width, norm, -math.inf)
+    off += math.pi
+    bottom = np.where(off % two_pi < width, -norm, math.inf)
     i, j, k, m = int(at_lo.argmax()), int(top.argmax()), int(at_lo.argmin()), int(bottom.argmin())
     hi_val, hi_phi = (float(top[j]), float(psi[j])) if top[j] > at_lo[i] else (float(at_lo[i]), float(lo[i]))
     lo_val, lo_phi = ((float(bottom[m]), float(psi[m]) + math.pi) if bottom[m] < at_lo[k]
@@ -220,9 +227,9 @@ def _support_vertex(poly: FloatArray, u: FloatArray, angles: FloatArray) -> NDAr
     """Index of the vertex where each direction (unit vectors ``u``, their ``angles``) is supported (ties: any).
 
     A convex CCW polygon's vertex *i* supports the directions between the normals of the edges
-    before and after it, so a sorted search finds it; small or irregular polygons are scanned.
+    before and after it, so a sorted search finds it; irregular polygons are scanned.
     """
-    if len(poly) > 64:
+    if len(poly) > 3:
         e = np.concatenate((poly[1:], poly[:1])) - poly
         alpha = np.unwrap(np.arctan2(-e[:, 0], e[:, 1]))
         if np.all(np.diff(alpha) >= 0) and alpha[-1] - alpha[0] < 2 * math.pi:
@@ -268,21 +275,16 @@ def nearest_on_segments(points: FloatArray, starts: FloatArray, ends: FloatArray
     if len(p) * len(a) > _DENSE_LIMIT:
         return _nearest_sparse(p, a, e)
     cand = np.broadcast_to(np.arange(len(a)), (len(p), len(a)))
-    return _nearest_among(p, cand, a, e)
-
-
-def _nearest_among(p: FloatArray, cand: NDArray[np.intp], a: FloatArray, e: FloatArray) -> tuple[
-        NDArray[np.intp], FloatArray, FloatArray]:
-    """The nearest to each point ``p[i]`` of the segments ``a[c] -> a[c] + e[c]``, ``c`` in ``cand[i]``."""
     return _nearest_complex(_complex(p), cand, _complex(a), _complex(e))
 
 
-def _nearest_complex(zp: NDArray[np.complex128], cand: NDArray[np.intp], za: NDArray[np.complex128],
-                     ze: NDArray[np.complex128]) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
-    r""":func:`_nearest_among` on complex numbers ``x + iy``: one array operation a step for both coordinates.
+def _nearest_complex(zp: ComplexArray, cand: NDArray[np.intp], za: ComplexArray,
+                     ze: ComplexArray) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
+    r"""The nearest to each point ``zp[i]`` of the segments ``za[c] -> za[c] + ze[c]``, ``c`` in ``cand[i]``.
 
-    The foot of :math:`p` on the segment is at :math:`t = \mathrm{Re}((p - a) \bar e) / |e|^2`, clipped
-    to [0, 1]. Ties go to the first candidate.
+    In complex numbers ``x + iy`` (one array operation a step for both coordinates) the foot of
+    :math:`p` on a segment is at :math:`t = \mathrm{Re}((p - a) \bar e) / |e|^2`, clipped to [0, 1].
+    Ties go to the first candidate.
     """
     length = np.abs(ze)
     inv = ze.conj() / np.maximum(length * length, 1e-300)
@@ -295,18 +297,20 @@ def _nearest_complex(zp: NDArray[np.complex128], cand: NDArray[np.intp], za: NDA
     return seg, dist.ravel()[flat], t.ravel()[flat] * length[seg]
 
 
-def _complex(p: FloatArray) -> NDArray[np.complex128]:
+def _complex(p: FloatArray) -> ComplexArray:
     """Points ``(n, 2)`` as complex numbers ``x + iy`` (a view when ``p`` is contiguous)."""
     return np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 2).view(np.complex128)[:, 0]
 
 
-def nearest_on_boundaries(points: FloatArray, which: NDArray[np.intp], starts: FloatArray, ends: FloatArray,
-                          first: NDArray[np.intp], centre: FloatArray, reach: float) -> tuple[
+def nearest_on_boundaries(points: ComplexArray, which: NDArray[np.intp], starts: ComplexArray, ends: ComplexArray,
+                          first: NDArray[np.intp], centre: complex, reach: float) -> tuple[
         NDArray[np.intp], FloatArray, FloatArray]:
     r"""For each point, the nearest segment of its own closed boundary, exact within ``reach``.
 
-    Boundary *r* is the chain of segments ``first[r]`` to ``first[r + 1] - 1``, counter-clockwise
-    round ``centre``; point *i* is projected on boundary ``which[i]`` (non-empty).
+    Points are complex numbers :math:`x + iy` (one array operation a step for both coordinates).
+    Boundary *r* is the chain of segments ``starts[s] -> ends[s]``, ``s`` from ``first[r]`` to
+    ``first[r + 1] - 1``, counter-clockwise round ``centre``; point *i* is projected on boundary
+    ``which[i]`` (non-empty).
 
     A point :math:`p` within ``reach`` :math:`\rho` of a segment sees it from the centre
     :math:`c` inside the angle :math:`\angle(p - c) \pm \arcsin(\rho / |p - c|)`. A boundary that
@@ -324,16 +328,15 @@ def nearest_on_boundaries(points: FloatArray, which: NDArray[np.intp], starts: F
 
     Examples
     --------
-    >>> sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]])
-    >>> s, d, t = nearest_on_boundaries(np.array([[0.5, -0.01], [1.02, 0.5]]), np.array([0, 0]), sq,
-    ...                                 np.roll(sq, -1, axis=0), np.array([0, 4]), np.array([0.5, 0.5]), 0.1)
+    >>> sq = np.array([0, 1, 1 + 1j, 1j])
+    >>> s, d, t = nearest_on_boundaries(np.array([0.5 - 0.01j, 1.02 + 0.5j]), np.array([0, 0]), sq,
+    ...                                 np.roll(sq, -1), np.array([0, 4]), 0.5 + 0.5j, 0.1)
     >>> s.tolist(), np.round(d, 12).tolist(), np.round(t, 12).tolist()
     ([0, 1], [0.01, 0.02], [0.5, 0.5])
     """
     first = np.asarray(first, dtype=np.intp)
     which = np.asarray(which, dtype=np.intp)
-    c = complex(centre[0], centre[1])
-    za, zb, zp = _complex(starts) - c, _complex(ends) - c, _complex(points) - c
+    za, zb, zp = np.asarray(starts) - centre, np.asarray(ends) - centre, np.asarray(points) - centre
     n_seg, n, count = len(za), len(zp), first[1:] - first[:-1]
     two_pi = 2 * math.pi
     z = np.concatenate((za, zp))
@@ -349,26 +352,26 @@ def nearest_on_boundaries(points: FloatArray, which: NDArray[np.intp], starts: F
     nxt[first[1:] - 1] = two_pi
     winds = (turn >= 0.0) & (turn < math.pi - 1e-9) & (a0 + turn <= nxt + 1e-12)
     star = np.bincount(owner, weights=~winds, minlength=len(count)) == 0
-    shift = (4 * two_pi) * which  # boundary r's angles shifted by 8 pi r: one sorted array for all
     rho = np.abs(zp)
     half = np.arcsin(np.minimum(reach / np.maximum(rho, 1e-300), 0.5)) + 1e-9  # and a margin for rounding
     phi = ang[n_seg:] - ref[which]
     q = np.concatenate((phi - half, phi + half))
     q %= two_pi
+    shift = (4 * two_pi) * which  # boundary r's angles shifted by 8 pi r: one sorted array for all
     k = (a0 + (4 * two_pi) * owner).searchsorted(q + np.concatenate((shift, shift)), side="right")
     m = count[which]
     base = first[which]
     lo = k[:n] - base - 1
-    width = (k[n:] - k[:n]) % m + 1
+    width = k[n:] - k[:n]
+    width += np.where(width < 0, m + 1, 1)
     dense = ~star[which] | (width >= m) | (rho <= 2 * reach)
     if dense.any():
         lo[dense] = 0
         width[dense] = m[dense]
     w = int(width.max(initial=1))
     if n * w > _DENSE_LIMIT:  # wide windows on many segments: a k-d tree per boundary
-        return _nearest_each(np.asarray(points, np.float64), which, np.asarray(starts, np.float64),
-                             np.asarray(ends, np.float64) - starts, first)
-    cand = lo[:, None] + _arange(w)  # lo is in [0, m): one wrap unless a window is wider than a boundary
+        return _nearest_each(zp, which, za, zb - za, first)
+    cand = lo[:, None] + np.arange(w)  # lo is in [0, m): one wrap unless a window is wider than a boundary
     if w <= count.min():
         cand = np.where(cand < m[:, None], cand, cand - m[:, None])
     else:
@@ -376,22 +379,16 @@ def nearest_on_boundaries(points: FloatArray, which: NDArray[np.intp], starts: F
     return _nearest_complex(zp, cand + base[:, None], za, zb - za)
 
 
-def _arange(n: int) -> NDArray[np.intp]:
-    return _ARANGE[:n] if n <= len(_ARANGE) else np.arange(n)
-
-
-_ARANGE = np.arange(64)
-
-
-def _nearest_each(p: FloatArray, which: NDArray[np.intp], a: FloatArray, e: FloatArray,
+def _nearest_each(zp: ComplexArray, which: NDArray[np.intp], za: ComplexArray, ze: ComplexArray,
                   first: NDArray[np.intp]) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
     """:func:`nearest_on_boundaries` the slow way: every point against all of its boundary."""
-    seg, dist, t = np.zeros(len(p), np.intp), np.zeros(len(p)), np.zeros(len(p))
+    seg, dist, t = np.zeros(len(zp), np.intp), np.zeros(len(zp)), np.zeros(len(zp))
+    p, a, e = (np.stack((v.real, v.imag), axis=1) for v in (zp, za, ze))
     for r in range(len(first) - 1):
         rows = np.flatnonzero(which == r)
         if len(rows):
-            lo = first[r]
-            s, dist[rows], t[rows] = nearest_on_segments(p[rows], a[lo:first[r + 1]], a[lo:first[r + 1]] + e[lo:first[r + 1]])
+            lo, hi = first[r], first[r + 1]
+            s, dist[rows], t[rows] = nearest_on_segments(p[rows], a[lo:hi], a[lo:hi] + e[lo:hi])
             seg[rows] = s + lo
     return seg, dist, t
 

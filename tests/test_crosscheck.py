@@ -9,10 +9,11 @@ import pytest
 import shapely
 from shapely.geometry import Point, Polygon
 
+import solver.crosscheck as xc
 from solver import Stance, compute_region
 from solver.certified import BoundaryPiece
 from solver.crosscheck import crosscheck
-from solver.polygon import canonical_polygon, hausdorff, support_difference
+from solver.polygon import area, canonical_polygon, hausdorff, nearest_on_boundaries, nearest_on_segments, support_difference
 from tests.stances import PAPER, random_stance
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
@@ -210,3 +211,106 @@ def test_many_contacts_skip_the_analytic_triplet_hull():
     assert out["crosscheck"]["status"] == "not_applicable"
     with pytest.raises(Exception, match="limited to 8"):
         compute_region(data, method="analytic")
+
+
+def _random_ring(rng, k):
+    """A convex CCW ring of ``k`` points (an ellipse sampled unevenly, or a hull), or a flat out-and-back one."""
+    if rng.random() < 0.1:
+        return np.array([[0, 0], [1, 0.3], [2, 0.6], [1, 0.3]]) * rng.uniform(0.1, 2)
+    if rng.random() < 0.5:
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+        return np.c_[rng.uniform(0.2, 1.5) * np.cos(ang), rng.uniform(0.2, 1.5) * np.sin(ang)]
+    return canonical_polygon(rng.normal(size=(k, 2)))
+
+
+def test_windowed_projection_matches_all_segments_within_reach():
+    # The sector search is exact within reach, and beyond reach never reports a point as near.
+    rng = np.random.default_rng(12)
+    near = 0
+    for _ in range(400):
+        rings = [_random_ring(rng, int(rng.integers(3, 80))) + 0.01 * rng.normal(size=2) for _ in range(2)]
+        starts = np.concatenate(rings)
+        ends = np.concatenate([np.roll(q, -1, axis=0) for q in rings])
+        first = np.array([0, len(rings[0]), len(starts)])
+        reach = float(rng.choice([1e-5, 1e-3, 0.05, 0.3]))
+        pts, which = [], []
+        for r, q in enumerate(rings):
+            i, t = rng.integers(0, len(q), 40), rng.random((40, 1))
+            pts.append(q[i] + t * (np.roll(q, -1, axis=0)[i] - q[i]) + rng.normal(size=(40, 2)) * reach * rng.uniform(0, 1.5))
+            which.append(np.full(40, 1 - r))
+        p, w = np.concatenate(pts), np.concatenate(which)
+        centre = rings[0].mean(axis=0) if rng.random() < 0.8 else rng.normal(size=2)
+        z = lambda a: a[:, 0] + 1j * a[:, 1]  # noqa: E731
+        seg, dist, t = nearest_on_boundaries(z(p), w, z(starts), z(ends), first, complex(*centre), reach)
+        for r in (0, 1):
+            rows = w == r
+            lo, hi = first[r], first[r + 1]
+            s2, d2, t2 = nearest_on_segments(p[rows], starts[lo:hi], ends[lo:hi])
+            inside = d2 <= reach
+            near += int(inside.sum())
+            np.testing.assert_allclose(dist[rows][inside], d2[inside], rtol=0, atol=1e-12)
+            assert np.all(dist[rows][~inside] > reach)
+            feet = starts[lo:hi][s2] + t2[:, None] * _unit(ends[lo:hi] - starts[lo:hi])[s2]
+            ours = starts[seg[rows]] + t[rows, None] * _unit(ends - starts)[seg[rows]]
+            np.testing.assert_allclose(ours[inside], feet[inside], rtol=0, atol=1e-9)
+    assert near > 1500
+
+
+def _unit(e):
+    return e / np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-300)[:, None]
+
+
+def test_crosscheck_labels_match_a_projection_on_every_segment():
+    # The windowed projection changes no judgement: the same samples read against every segment.
+    rng = np.random.default_rng(21)
+    done = 0
+    while done < 25:
+        data = random_stance(rng, k=3, max_tilt_deg=float(rng.uniform(0, 40)), mu=(0.1, 1.0))
+        if not Stance.from_dict(data).tame:
+            continue
+        reg = compute_region(data)
+        if reg.status != "bounded":
+            continue
+        done += 1
+        s, a, c = reg.socp, reg.analytic, reg.crosscheck
+        lay = xc._layout((a, s))
+        m = xc.margin(s, a)
+        x, y = s.polygon[:, 0], s.polygon[:, 1]
+        step = max(max(np.ptp(x), np.ptp(y)) / 60, s.tolerance)
+        reach = c.hausdorff + c.allowed + 3 * s.tolerance
+        pts, owner = xc._samples(lay, m, step)
+        src = lay.region[owner]
+        judged = 0
+        for r in (0, 1):
+            rows = src == 1 - r
+            lo, hi = lay.first[r], lay.first[r + 1]
+            ab = lambda v: np.c_[v.real, v.imag]  # noqa: E731
+            sg, dist, t = nearest_on_segments(ab(pts[rows]), ab(lay.starts[lo:hi]), ab(lay.ends[lo:hi]))
+            dst = lay.piece[sg + lo]
+            at = lay.cum[sg + lo] + t - lay.piece_start[dst]
+            other = lay.types[dst]
+            ok = (dist <= reach) & (at >= m) & (at <= lay.piece_len[dst] - m) & (other > 0)
+            judged += int(ok.sum())
+            assert np.all(other[ok] == lay.types[owner[rows]][ok])
+        assert judged == c.labels_compared and c.labels_agree
+
+
+def test_fast_support_difference_on_large_and_nearly_equal_polygons():
+    # The merged-breakpoint evaluation against shapely, on the sizes and the closeness the regions have.
+    rng = np.random.default_rng(6)
+    for _ in range(150):
+        n = int(rng.integers(3, 120))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+        a = canonical_polygon(np.c_[np.cos(ang), 0.6 * np.sin(ang)] * rng.uniform(0.05, 2))
+        b = canonical_polygon(a + rng.normal(size=a.shape) * 10.0 ** rng.uniform(-9, -2))
+        want = max(max(Polygon(b).distance(Point(v)) for v in a), max(Polygon(a).distance(Point(v)) for v in b))
+        got, u = hausdorff(a, b)
+        assert got == pytest.approx(want, abs=1e-12, rel=1e-9)
+        assert abs(np.max(a @ u) - np.max(b @ u)) == pytest.approx(got, abs=1e-15)
+
+
+def test_area_from_a_vertex_matches_the_shoelace():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        p = canonical_polygon(rng.normal(size=(int(rng.integers(1, 30)), 2)) + rng.normal(size=2))
+        assert xc._area(p) == pytest.approx(area(p), rel=1e-12, abs=1e-15)
