@@ -364,7 +364,7 @@ def nearest_on_boundaries(points: ComplexArray, which: NDArray[np.intp], starts:
     lo = k[:n] - base - 1
     width = k[n:] - k[:n]
     width += np.where(width < 0, m + 1, 1)
-    dense = ~star[which] | (width >= m) | (rho <= 2 * reach)
+    dense = ~star[which] | (width >= m) | ~(rho > 2 * reach)  # and every point when reach is nan
     if dense.any():
         lo[dense] = 0
         width[dense] = m[dense]

@@ -314,3 +314,12 @@ def test_area_from_a_vertex_matches_the_shoelace():
     for _ in range(200):
         p = canonical_polygon(rng.normal(size=(int(rng.integers(1, 30)), 2)) + rng.normal(size=2))
         assert xc._area(p) == pytest.approx(area(p), rel=1e-12, abs=1e-15)
+
+
+@pytest.mark.parametrize("bound", [0.0, 1.0, np.inf, np.nan])
+def test_the_crosscheck_never_raises_on_odd_bounds(bound):
+    reg = compute_region(PAPER)
+    for s, a in ((dataclasses.replace(reg.socp, hausdorff_bound=bound), reg.analytic),
+                 (reg.socp, dataclasses.replace(reg.analytic, hausdorff_bound=bound))):
+        c = crosscheck(s, a)
+        assert c.status == "compared" and isinstance(c.agree, bool) and c.to_dict()["status"] == "compared"
