@@ -286,15 +286,14 @@ def _nearest_complex(zp: ComplexArray, cand: NDArray[np.intp], za: ComplexArray,
     :math:`p` on a segment is at :math:`t = \mathrm{Re}((p - a) \bar e) / |e|^2`, clipped to [0, 1].
     Ties go to the first candidate.
     """
-    length = np.abs(ze)
-    inv = ze.conj() / np.maximum(length * length, 1e-300)
+    inv = np.divide(1.0, ze, out=np.zeros_like(ze), where=ze != 0)  # conj(e) / |e|^2
     r = zp[:, None] - za[cand]
     t = (r * inv[cand]).real
     t = np.minimum(np.maximum(t, 0.0), 1.0)
     dist = np.abs(r - t * ze[cand])
     flat = dist.argmin(axis=1) + np.arange(0, dist.size, max(dist.shape[1], 1))
     seg = cand.ravel()[flat]
-    return seg, dist.ravel()[flat], t.ravel()[flat] * length[seg]
+    return seg, dist.ravel()[flat], t.ravel()[flat] * np.abs(ze[seg])
 
 
 def _complex(p: FloatArray) -> ComplexArray:
@@ -317,8 +316,9 @@ def nearest_on_boundaries(points: ComplexArray, which: NDArray[np.intp], starts:
     winds once round the centre, each segment turning counter-clockwise by less than half a turn
     and ending before the next one starts, meets that angle in one run of consecutive segments,
     found by a sorted search on the angles of the segment starts; only that run is measured (the
-    angle widened by 1e-9 for rounding). Other boundaries, and points within ``2 reach`` of the
-    centre, are compared with every segment.
+    widest angle any point needs, widened by 1e-9 for rounding). When a boundary does not wind
+    so, a point lies within ``2 reach`` of the centre or a run would cover a whole boundary, every
+    point is compared with every segment of its boundary.
 
     Returns
     -------
@@ -345,38 +345,32 @@ def nearest_on_boundaries(points: ComplexArray, which: NDArray[np.intp], starts:
     ref = ang[first[:-1]]  # each boundary's angles are measured from its first start
     a0 = ang[:n_seg] - ref[owner]
     a0 %= two_pi
-    with np.errstate(divide="ignore", invalid="ignore"):
-        turn = zb / za  # how far each segment turns round the centre: counter-clockwise, under half a turn
+    turn = zb * za.conj()  # how far each segment turns round the centre: counter-clockwise, under half a turn
     turn = np.arctan2(turn.imag, turn.real)
     nxt = np.concatenate((a0[1:], a0[:1]))
     nxt[first[1:] - 1] = two_pi
-    winds = (turn >= 0.0) & (turn < math.pi - 1e-9) & (a0 + turn <= nxt + 1e-12)
+    winds = (turn >= 0.0) & (turn < math.pi - 1e-9) & (a0 + turn <= nxt + 1e-12) & (za != 0)
     star = np.bincount(owner, weights=~winds, minlength=len(count)) == 0
-    rho = np.abs(zp)
-    half = np.arcsin(np.minimum(reach / np.maximum(rho, 1e-300), 0.5)) + 1e-9  # and a margin for rounding
-    phi = ang[n_seg:] - ref[which]
-    q = np.concatenate((phi - half, phi + half))
-    q %= two_pi
-    shift = (4 * two_pi) * which  # boundary r's angles shifted by 8 pi r: one sorted array for all
-    k = (a0 + (4 * two_pi) * owner).searchsorted(q + np.concatenate((shift, shift)), side="right")
     m = count[which]
-    base = first[which]
-    lo = k[:n] - base - 1
-    width = k[n:] - k[:n]
-    width += np.where(width < 0, m + 1, 1)
-    dense = ~star[which] | (width >= m) | ~(rho > 2 * reach)  # and every point when reach is nan
-    if dense.any():
-        lo[dense] = 0
-        width[dense] = m[dense]
-    w = int(width.max(initial=1))
-    if n * w > _DENSE_LIMIT:  # wide windows on many segments: a k-d tree per boundary
+    base = first[which][:, None]
+    rho = float(np.abs(zp).min(initial=math.inf))
+    if rho > 2 * reach and star.all():  # (false for a nan reach)
+        half = math.asin(reach / rho) + 1e-9  # the widest angle any point needs, and a margin for rounding
+        phi = ang[n_seg:] - ref[which]
+        q = np.concatenate((phi - half, phi + half))
+        q %= two_pi
+        shift = (4 * two_pi) * which  # boundary r's angles shifted by 8 pi r: one sorted array for all
+        k = (a0 + (4 * two_pi) * owner).searchsorted(q + np.concatenate((shift, shift)), side="right")
+        lo = k[:n] - base[:, 0] - 1  # the segment where each point's angle starts, in [0, m)
+        width = k[n:] - k[:n]
+        w = int(np.where(width < 0, width + m, width).max(initial=0)) + 1  # segments in the widest window
+        if w < count.min():  # one wrap at most
+            cand = lo[:, None] + np.arange(w)
+            return _nearest_complex(zp, np.where(cand < m[:, None], cand, cand - m[:, None]) + base, za, zb - za)
+    w = int(count.max())  # every segment of the boundary, repeated round to the longest boundary
+    if n * w > _DENSE_LIMIT:
         return _nearest_each(zp, which, za, zb - za, first)
-    cand = lo[:, None] + np.arange(w)  # lo is in [0, m): one wrap unless a window is wider than a boundary
-    if w <= count.min():
-        cand = np.where(cand < m[:, None], cand, cand - m[:, None])
-    else:
-        cand %= m[:, None]
-    return _nearest_complex(zp, cand + base[:, None], za, zb - za)
+    return _nearest_complex(zp, np.arange(w) % m[:, None] + base, za, zb - za)
 
 
 def _nearest_each(zp: ComplexArray, which: NDArray[np.intp], za: ComplexArray, ze: ComplexArray,
