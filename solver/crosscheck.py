@@ -196,10 +196,10 @@ def _label_mismatches(lay: _Layout, m: float, step: float, reach: float, centre:
 
 
 def _area(poly: FloatArray) -> float:
-    r"""Area of a polygon, :math:`\tfrac12 |\mathrm{Im} \sum_i \bar z_i z_{i+1}|` with :math:`z_i` taken from :math:`z_0`.
+    r"""Area of a polygon, :math:`\tfrac12 |\sum_i \mathrm{Im}(\bar w_i w_{i+1})|` with :math:`w_i = z_i - z_0`.
 
-    One complex dot product; measured from a vertex, the terms do not cancel as they do far from
-    the origin.
+    One complex dot product (:func:`solver.polygon.area` takes five array operations); measured
+    from a vertex, the terms do not cancel as they do far from the origin.
     """
     if len(poly) < 3:
         return 0.0
