@@ -12,7 +12,7 @@ sampled away from its ends and the other method's label is read at the nearest b
 both ways; corners (within :func:`margin` of a piece's end) are not judged.
 
 Both boundaries are laid out as one polyline and all samples of both methods are projected in one
-pass (:func:`solver.polygon.nearest_on_boundaries`, exact for every sample near enough to be
+pass (:func:`solver.nearest.nearest_on_boundaries`, exact for every sample near enough to be
 judged): a few dozen array operations in all, so the comparison costs a small part of a region.
 """
 
@@ -26,7 +26,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.certified import CertifiedRegion
-from solver.polygon import ComplexArray, nearest_on_boundaries, support_difference
+from solver.nearest import ComplexArray, nearest_on_boundaries
+from solver.polygon import support_difference
 from solver.util import round12, round_fixed
 
 __all__ = ["Crosscheck", "crosscheck", "SLACK"]

@@ -13,7 +13,8 @@ import solver.crosscheck as xc
 from solver import Stance, compute_region
 from solver.certified import BoundaryPiece
 from solver.crosscheck import crosscheck
-from solver.polygon import area, canonical_polygon, hausdorff, nearest_on_boundaries, nearest_on_segments, support_difference
+from solver.nearest import nearest_on_boundaries, nearest_on_segments
+from solver.polygon import area, canonical_polygon, hausdorff, support_difference
 from tests.stances import PAPER, random_stance
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
