@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from solver.analytic_hull import Hull, flatten, hull_ring
 from solver.analytic_pieces import Curves, Piece, many_pieces, triplet_pieces
+from solver.analytic_refine import MAX_SPLIT as _MAX_SPLIT
 from solver.analytic_refine import refine
 from solver.certified import STATE_NAMES, CertifiedRegion, finish
 from solver.stance import Stance
@@ -154,10 +155,14 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
         open_ = (hull.edge_gap > target) & ~hull.edge_exact
         if not np.any(open_):
             break
-        # Refine towards the target in steps, the worst edges first, so that a point budget spent
-        # before the target is reached leaves a bound that is even around the ring.
-        worst = float(np.max(np.where(open_ & np.isfinite(hull.edge_gap), hull.edge_gap, 0.0)))
-        level = max(target, worst / 16)
+        # Straight to the target when the arcs' splits (gap ~ length^2, so sqrt(gap / target)
+        # pieces each) fit the point budget: one round, and the next hull certifies it. Else in
+        # steps, the worst edges first, so that a budget spent early leaves an even bound.
+        gaps = hull.edge_gap[open_]
+        need = float(np.sum(np.minimum(_MAX_SPLIT, 1.2 * np.sqrt(gaps / target) + 1), where=np.isfinite(gaps)))
+        worst = float(np.max(gaps, where=np.isfinite(gaps), initial=0.0))
+        fits = len(flat["points"]) + 3 * need <= _MAX_POINTS
+        level = target if fits else max(target, worst / 16)
         todo = np.flatnonzero(open_ & ~(hull.edge_gap <= level)).tolist()
         before = sum(tried.values())
         new = refine(flat, hull, todo, level, curves, tried, st.k)

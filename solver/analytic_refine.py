@@ -19,11 +19,11 @@ from solver.analytic_hull import Hull, pair
 from solver.analytic_pieces import Curves, Piece, type3_piece
 from solver.analytic_type3 import Type3Curve
 
-__all__ = ["refine"]
+__all__ = ["MAX_SPLIT", "refine"]
 
 FloatArray = NDArray[np.float64]
 #: Most pieces one arc is split into per round.
-_MAX_SPLIT = 24
+MAX_SPLIT = 24
 #: Tries at one edge (even split, then guesses crowded towards the ends).
 _ATTEMPTS = 3
 
@@ -58,7 +58,7 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
         if not np.any(both):
             continue
         gap = float(hull.edge_gap[j])
-        pieces = 2 if not math.isfinite(gap) else int(min(_MAX_SPLIT, max(2, math.ceil(1.2 * math.sqrt(gap / target)))))
+        pieces = 2 if not math.isfinite(gap) else int(min(MAX_SPLIT, max(2, math.ceil(1.2 * math.sqrt(gap / target)))))
         frac = np.arange(1, pieces)[:, None] / pieces
         delta = (b - a + np.pi) % (2 * np.pi) - np.pi
         t = int(trip[ra])
