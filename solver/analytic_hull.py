@@ -59,6 +59,10 @@ def flatten(pieces: list[Piece], k: int) -> dict[str, Any]:
         "phi": np.concatenate(phi) if pieces else np.zeros((0, 3)),
         "speed": np.concatenate([q.speed if q.speed is not None else np.full(len(q.points), np.nan) for q in pieces])
         if pieces else np.zeros(0),
+        "tphi": np.concatenate([q.tphi if q.tphi is not None else np.full((len(q.points), 3), np.nan) for q in pieces])
+        if pieces else np.zeros((0, 3)),
+        "dcom": np.concatenate([q.dcom if q.dcom is not None else np.full((len(q.points), 2), np.nan) for q in pieces])
+        if pieces else np.zeros((0, 2)),
     }
 
 

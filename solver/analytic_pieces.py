@@ -42,6 +42,8 @@ class Piece:
     phi: FloatArray | None  # (n, 3) angles of (5) on the triplet's contacts
     normals: FloatArray  # (n, 2) unit, unoriented; NaN where none
     speed: FloatArray | None = None  # (n,) type 3: how fast the COM moves per unit angle along the curve
+    tphi: FloatArray | None = None  # (n, 3) type 3: the curve's tangent in angle space ...
+    dcom: FloatArray | None = None  # (n, 2) ... and the COM's along it (Type3Curve.evaluate)
 
 
 def _perp(v: FloatArray) -> FloatArray:
@@ -87,15 +89,17 @@ def _segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
 
 def type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, m: int) -> Piece | None:
     """The feasible curve points among ``phi`` as a type-3 piece of curve ``m``, normals from the tangents."""
-    c3 = cur.candidate(phi)
-    if c3 is None:
+    pts, f, keep, tphi, dx = cur.evaluate(phi)
+    if not np.any(keep):
         return None
-    forces, states = _globalise(c3, idx, k)
-    assert c3.phi is not None
-    tphi, dx = cur.tangents(c3.phi)
+    tphi, dx = tphi[keep], dx[keep]
+    forces = np.zeros((len(tphi), k, 3))
+    forces[:, list(idx)] = f[keep]
+    states = np.zeros(k, np.int8)
+    states[list(idx)] = _CODE["sliding"]
     with np.errstate(invalid="ignore", divide="ignore"):
         speed = np.hypot(dx[:, 0], dx[:, 1]) / np.sqrt((tphi * tphi).sum(axis=1))
-    return Piece(3, -1, m, c3.points, forces, states, c3.phi, _perp(dx), speed)
+    return Piece(3, -1, m, pts[keep], forces, states, phi[keep], _perp(dx), speed, tphi, dx)
 
 
 def frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:

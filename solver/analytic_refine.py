@@ -17,7 +17,6 @@ from numpy.typing import NDArray
 
 from solver.analytic_hull import Hull, pair
 from solver.analytic_pieces import Curves, Piece, type3_piece
-from solver.analytic_type3 import Type3Curve
 
 __all__ = ["MAX_SPLIT", "refine"]
 
@@ -39,7 +38,7 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
     phi, trip = flat["phi"], flat["triplet"]
     guesses: dict[int, list[FloatArray]] = {}
     values: dict[int, list[list[FloatArray]]] = {}
-    walks: dict[int, list[tuple[FloatArray, FloatArray, FloatArray]]] = {}
+    walks: dict[int, list[tuple[int, FloatArray, FloatArray]]] = {}
     for j in todo:
         ra, rb = pair(hull, j, flat)
         attempt = tried.get((ra, rb), 0)
@@ -52,7 +51,7 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
                 if flat["kind"][start] == 3:
                     chord = flat["points"][end] - flat["points"][start]
                     dist = np.asarray(float(np.hypot(*chord)) * 0.5 ** np.arange(2, 8), dtype=np.float64)
-                    walks.setdefault(int(trip[start]), []).append((phi[start], chord, dist))
+                    walks.setdefault(int(trip[start]), []).append((start, chord, dist))
             continue
         both = np.isfinite(a) & np.isfinite(b)
         if not np.any(both):
@@ -75,7 +74,7 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
             if flat["kind"][start] == 3:
                 chord = flat["points"][end] - flat["points"][start]
                 steps = np.concatenate([frac[:, 0], 0.5 ** np.arange(2, 6)])  # short steps are accurate
-                walks.setdefault(t, []).append((phi[start], chord, steps * float(np.hypot(*chord)) / max(attempt, 1)))
+                walks.setdefault(t, []).append((start, chord, steps * float(np.hypot(*chord)) / max(attempt, 1)))
         if attempt == 0 and np.all(both):
             continue
         # ... and, at a junction or a missed branch, every curve point at interpolated values of an
@@ -85,7 +84,7 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
         per_axis[ax].append(a[ax] + frac[:, 0] * delta[ax])
     out: list[Piece] = []
     for t, todo_walks in walks.items():
-        _walk(curves[t][0], todo_walks, guesses.setdefault(t, []))
+        _walk(flat, todo_walks, guesses.setdefault(t, []))
     for t in sorted(set(guesses) | set(values)):
         cur, idx = curves[t]
         parts = []
@@ -100,12 +99,15 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
     return out
 
 
-def _walk(cur: Type3Curve, walks: list[tuple[FloatArray, FloatArray, FloatArray]], guesses: list[FloatArray]) -> None:
-    """Guesses along the curve's tangent at each ``phi``, the COM moving ``dist`` towards ``chord``'s side."""
-    phi = np.array([w[0] for w in walks])
-    tphi, dx = cur.tangents(phi)
+def _walk(flat: dict[str, Any], walks: list[tuple[int, FloatArray, FloatArray]], guesses: list[FloatArray]) -> None:
+    """Guesses along the curve's tangent at each start row, the COM moving ``dist`` towards ``chord``'s side.
+
+    The tangents are the ones the start rows were made with (:meth:`Type3Curve.evaluate`).
+    """
+    rows = [w[0] for w in walks]
+    phi, tphi, dx = flat["phi"][rows], flat["tphi"][rows], flat["dcom"][rows]
     speed = np.hypot(dx[:, 0], dx[:, 1])
-    for (p0, chord, dist), tp, d, v in zip(walks, tphi, dx, speed.tolist(), strict=True):
+    for (_, chord, dist), p0, tp, d, v in zip(walks, phi, tphi, dx, speed.tolist(), strict=True):
         if v > 0 and math.isfinite(v):
             sign = 1.0 if float(d @ chord) >= 0 else -1.0
             guesses.append(p0 + sign * (dist / v)[:, None] * tp)

@@ -20,15 +20,6 @@ __all__ = ["Type3Curve", "type3_candidates"]
 FloatArray = NDArray[np.float64]
 
 
-def _solve3(cols: FloatArray, rhs: FloatArray) -> FloatArray:
-    r"""Solve :math:`\sum_i c_i\, \text{cols}_i = \text{rhs}` for many 3 x 3 systems (Cramer's rule, NaN if singular)."""
-    a, b, c = cols[:, 0], cols[:, 1], cols[:, 2]
-    bc, ca, ab = _cross(b, c), _cross(c, a), _cross(a, b)
-    det = (a * bc).sum(axis=1)
-    out = np.stack([(rhs * bc).sum(axis=1), (rhs * ca).sum(axis=1), (rhs * ab).sum(axis=1)], axis=1)
-    return np.asarray(out / det[:, None])
-
-
 def _trig_vec(phi: FloatArray) -> FloatArray:
     r""":math:`P = (\cos\phi, \sin\phi, 1)`, shape ``(..., 3)``."""
     out = np.ones((*phi.shape, 3))
@@ -271,47 +262,61 @@ class Type3Curve:
         also needs :math:`|\tau_z| \le` :data:`TAU_TOL` (degenerate solutions of (3) with all
         :math:`u_{i,x} = 0`, say, have :math:`D = 0` but :math:`\tau_z \ne 0`).
         """
+        pts, f, keep, _, _ = self.evaluate(phi, tangents=False)
+        return pts, f, keep
+
+    def tangents(self, phi: FloatArray) -> tuple[FloatArray, FloatArray]:
+        r"""Tangents of the curve at points ``phi (n, 3)``: in angle space ``(n, 3)`` and of the COM ``(n, 2)``.
+
+        See :meth:`evaluate`.
+        """
+        _, _, _, tphi, dx = self.evaluate(phi)
+        return tphi, dx
+
+    def evaluate(self, phi: FloatArray, tangents: bool = True
+                 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray]:
+        r"""COM points, forces, feasibility and (optionally) tangents of curve points ``phi (n, 3)``, at once.
+
+        Forces: :math:`f_i = c_i u_i` with :math:`\sum c_i u_i = e`, by Cramer's rule on the
+        cofactors :math:`X_i = u_{i+1} \times u_{i+2}`: :math:`c_i = e\cdot X_i / \det U`;
+        feasible iff every :math:`c_i > 0` and :math:`|\tau_z| \le` :data:`TAU_TOL` (degenerate
+        solutions of (3) with all :math:`u_{i,x} = 0`, say, have :math:`D = 0` but :math:`\tau_z
+        \ne 0`). Tangent in angle space: :math:`t_\phi = \nabla D \times \nabla G`. Along it
+        :math:`f_i = c_i u_i` moves by :math:`df_i = dc_i\, u_i + c_i t_i u_i'` with
+        :math:`U\, dc = -\sum_i t_i c_i u_i'` (differentiating :math:`U c = e`; the same
+        cofactors), and the COM by the linear map :func:`com_of` of :math:`df`: closed form, no
+        finite differences. Forces are zero on infeasible rows; tangents are NaN when not asked.
+        """
+        n = len(phi)
+        cs, sn = np.cos(phi), np.sin(phi)
         u0, u1, u2 = self._u_cols
-        u = np.cos(phi)[:, :, None] * u0 + np.sin(phi)[:, :, None] * u1 + u2
-        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = u[:, 0].T, u[:, 1].T, u[:, 2].T
-        c = np.empty((len(phi), 3))
-        c[:, 0] = b0 * c1 - b1 * c0  # e_z . (u1 x u2)
-        c[:, 1] = c0 * a1 - c1 * a0
-        c[:, 2] = a0 * b1 - a1 * b0
-        det = a0 * (b1 * c2 - b2 * c1) + a1 * (b2 * c0 - b0 * c2) + a2 * c[:, 0]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            c /= det[:, None]
+        c3, s3 = cs[:, :, None], sn[:, :, None]
+        u = c3 * u0 + s3 * u1 + u2  # (n, contact, xyz)
+        xs = _cross(u[:, [1, 2, 0]], u[:, [2, 0, 1]])  # cofactor rows X_i
+        det = (u[:, 0] * xs[:, 0]).sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            c = xs[:, :, 2] / det[:, None]
         keep = np.all(c > 0, axis=1) & np.all(np.isfinite(c), axis=1)
         f = np.where(keep[:, None], c, 0.0)[:, :, None] * u
         # D = 0 implies tau_z = 0 only if the rows (u_x), (u_y) are independent: check it.
         tau_z = (self.x[:, 0] * f[..., 1]).sum(axis=1) - (self.x[:, 1] * f[..., 0]).sum(axis=1)
         keep &= np.abs(tau_z) <= TAU_TOL
-        return com_of(self.x, f), f, keep
-
-    def tangents(self, phi: FloatArray) -> tuple[FloatArray, FloatArray]:
-        r"""Tangents of the curve at points ``phi (n, 3)``: in angle space ``(n, 3)`` and of the COM ``(n, 2)``.
-
-        The curve's tangent in angle space is :math:`t_\phi = \nabla D \times \nabla G`. Along
-        it :math:`f_i = c_i u_i` moves by :math:`df_i = dc_i\, u_i + c_i t_i u_i'` with
-        :math:`U\, dc = -\sum_i t_i c_i u_i'` (differentiating :math:`U c = e`), and the COM by
-        the linear map :func:`com_of` of :math:`df`: closed form, no finite differences.
-        """
+        pts = com_of(self.x, f)
+        if not tangents:
+            return pts, f, keep, np.full((n, 3), np.nan), np.full((n, 2), np.nan)
         m0, m1, m2 = self._kl_cols
-        cs, sn = np.cos(phi)[None, :, :, None], np.sin(phi)[None, :, :, None]
-        w = m0 * cs + m1 * sn + m2
-        dw = m1 * cs - m0 * sn
-        xs = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])
-        grad = (dw * xs).sum(axis=3)  # (2, n, 3): dD/dphi_i and dG/dphi_i
+        cw, sw = cs[None, :, :, None], sn[None, :, :, None]
+        w = m0 * cw + m1 * sw + m2
+        dw = m1 * cw - m0 * sw
+        wx = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])
+        grad = (dw * wx).sum(axis=3)  # (2, n, 3): dD/dphi_i and dG/dphi_i
         tphi = _cross(grad[0], grad[1])  # (n, 3)
-        u0, u1, u2 = self._u_cols
-        c3, s3 = np.cos(phi)[:, :, None], np.sin(phi)[:, :, None]
-        u = c3 * u0 + s3 * u1 + u2  # (n, contact, 3)
         du = c3 * u1 - s3 * u0
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            c = _solve3(u, np.broadcast_to([0.0, 0.0, 1.0], (len(phi), 3)))
-            dc = -_solve3(u, (tphi[:, :, None] * c[:, :, None] * du).sum(axis=1))
+            rhs = ((tphi * c)[:, :, None] * du).sum(axis=1)
+            dc = -(xs * rhs[:, None, :]).sum(axis=2) / det[:, None]
             df = dc[:, :, None] * u + (c * tphi)[:, :, None] * du
-        return tphi, com_of(self.x, df)
+        return pts, f, keep, tphi, com_of(self.x, df)
 
     def candidate(self, phi: FloatArray) -> Candidate | None:
         """The feasible curve points of ``phi`` as a type-3 :class:`Candidate` (None if none)."""
