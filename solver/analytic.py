@@ -31,7 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.analytic_hull import Hull, flatten, hull_ring
-from solver.analytic_pieces import Curves, Piece, many_pieces, triplet_pieces
+from solver.analytic_many import many_pieces
+from solver.analytic_pieces import Curves, Piece, triplet_pieces
 from solver.analytic_refine import MAX_SPLIT as _MAX_SPLIT
 from solver.analytic_refine import refine
 from solver.certified import STATE_NAMES, CertifiedRegion, finish

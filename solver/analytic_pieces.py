@@ -8,20 +8,18 @@ the piece: a straight segment's own normal, or the normal of a type-3 curve's ta
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import ConvexHull, QhullError
 
 from solver.analytic_curves import Candidate, type1_candidates, type2_candidates
 from solver.analytic_type3 import Type3Curve
 from solver.certified import STATE_NAMES
 from solver.stance import Stance
 
-__all__ = ["Piece", "Curves", "frame", "many_pieces", "triplet_pieces", "type3_piece"]
+__all__ = ["Piece", "Curves", "frame", "segment_piece", "triplet_pieces", "type3_piece"]
 
 FloatArray = NDArray[np.float64]
 #: The type-3 curves found so far, each with the global contacts of its triplet.
@@ -73,14 +71,14 @@ def triplet_pieces(st: Stance, idx: tuple[int, int, int], samples: int, curve0: 
     cur = Type3Curve(x, n, s, t, mu, frame(x))
     curves.append((cur, idx))
     for c in type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10):
-        out.append(_segment_piece(c, idx, st.k, m))
+        out.append(segment_piece(c, idx, st.k, m))
     piece = type3_piece(cur, cur.sample(samples), idx, st.k, m)
     if piece is not None:
         out.append(piece)
     return out
 
 
-def _segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
+def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
     """A straight (type-1 or type-2) candidate as a piece: both end points carry the segment's normal."""
     forces, states = _globalise(c, idx, k)
     nrm = np.broadcast_to(_perp(c.points[-1] - c.points[0]), (len(c.points), 2)).copy()
@@ -118,39 +116,3 @@ def frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     s0, s1, s2 = s0 / ns, s1 / ns, s2 / ns
     return (np.array([s0, s1, s2]), np.array([n1 * s2 - n2 * s1, n2 * s0 - n0 * s2, n0 * s1 - n1 * s0]),
             np.array([n0, n1, n2]))
-
-
-def many_pieces(st: Stance, samples: int, curves: Curves
-          ) -> tuple[list[Piece], list[tuple[int, int, int]]]:
-    """Pieces of every triplet whose triangle is not inside the hull found so far (largest first)."""
-    p = (st.positions[:, :2] - st.centroid[:2]) / st.scale
-    trips = list(itertools.combinations(range(st.k), 3))
-    a = [abs((p[j, 0] - p[i, 0]) * (p[m, 1] - p[i, 1]) - (p[j, 1] - p[i, 1]) * (p[m, 0] - p[i, 0]))
-         for i, j, m in trips]
-    pieces: list[Piece] = []
-    skipped: list[tuple[int, int, int]] = []
-    hull_eq: FloatArray | None = None
-    for order, t in enumerate(sorted(range(len(trips)), key=lambda i: -a[i])):
-        idx = trips[t]
-        sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)])
-        tame = sub.base_plane is not None and sub.tame
-        segments_only = not tame
-        if tame and hull_eq is not None:
-            depth = np.max(p[list(idx)] @ hull_eq[:, :2].T + hull_eq[:, 2], axis=1)
-            if np.all(depth < -1e-9):
-                continue  # Theorem 1: a tame triplet's region lies in its triangle, already inside
-            segments_only = bool(np.all(depth <= 1e-12))  # touching the hull: only its edges' segments can lie on it
-        if not tame:
-            skipped.append(idx)  # its type-1 segments (two-contact problems) are still valid candidates
-        if segments_only:
-            x = (st.positions[list(idx)] - st.centroid) / st.scale
-            pieces += [_segment_piece(c, idx, st.k, -1) for c in type1_candidates(x, sub.normals, sub.mu, 1000 * order)]
-        else:
-            pieces += triplet_pieces(st, idx, samples, 1000 * order, curves)
-        pts = np.concatenate([q.points for q in pieces]) if pieces else np.zeros((0, 2))
-        if len(pts) >= 3:
-            try:
-                hull_eq = ConvexHull(pts).equations
-            except QhullError:
-                hull_eq = None
-    return sorted(pieces, key=lambda q: q.kind), sorted(skipped)

@@ -231,3 +231,26 @@ def test_near_pairs_matches_dense() -> None:
     vi, ci = _near_pairs(pts, verts, eps)
     assert set(zip(vi.tolist(), ci.tolist(), strict=True)) == {(int(a), int(c)) for a, c in want}
     assert len(vi) == len(want)
+
+
+def test_the_triplets_tameness_at_once_is_the_stances():
+    # tame_triplets (one vectorised pass for a k > 3 stance) answers what Stance.tame does for each sub-stance.
+    import itertools
+
+    from solver.analytic_many import tame_triplets
+
+    rng = np.random.default_rng(11)
+    seen = set()
+    for _ in range(60):
+        k = int(rng.integers(4, 8))
+        tilt, az = np.radians(rng.uniform(0, 60, k)), rng.uniform(0, 2 * np.pi, k)
+        n = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], 1)
+        p = np.column_stack([rng.uniform(-1, 1, (k, 2)), rng.uniform(-0.3, 0.3, k)])
+        p[-1] = 0.5 * (p[0] + p[1])  # one collinear triplet
+        st = Stance(p, n, rng.uniform(0.1, 1.0, k))
+        trips = np.array(list(itertools.combinations(range(k), 3)))
+        for t, got in zip(trips.tolist(), tame_triplets(st, trips).tolist(), strict=True):
+            sub = Stance(st.positions[t], st.normals[t], st.mu[t])
+            assert got == (sub.base_plane is not None and sub.tame), t
+            seen.add(got)
+    assert seen == {True, False}

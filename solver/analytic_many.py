@@ -1,0 +1,125 @@
+r"""Candidate pieces of a *k* > 3 tame stance: the triplets' curves (Or & Rimon, section VI).
+
+For *k* > 3 :math:`\tilde{\mathcal R}` is taken as the hull of the tame triplets' regions (an inner
+bound), plus the two-contact (type-1) segments of every pair. Triplets go largest triangle first so
+that the hull grows fast; a tame triplet whose triangle lies strictly inside the hull found so far is
+skipped (Theorem 1: its region lies in its triangle), one that only touches it contributes its
+segments. What is cheap is done once for all: tameness of every triplet in one vectorised pass,
+each pair's segment once, and the hull's depth at every contact only when the hull has grown.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import ConvexHull, QhullError
+
+from solver.analytic_curves import type1_candidates
+from solver.analytic_pieces import Curves, Piece, segment_piece, triplet_pieces
+from solver.stance import GEOMETRY_TOL, Stance
+
+__all__ = ["many_pieces", "tame_triplets"]
+
+FloatArray = NDArray[np.float64]
+
+
+def tame_triplets(st: Stance, trips: NDArray[np.intp]) -> NDArray[np.bool_]:
+    r"""Whether each three-contact sub-stance ``trips (T, 3)`` is tame, all at once.
+
+    The same test as :attr:`Stance.tame` on ``Stance(positions[idx], normals[idx], mu[idx])``: the
+    contacts are not collinear (the base plane's normal is longer than ``GEOMETRY_TOL`` times the
+    sub-stance's scale squared, and the normalised triangle's area above ``GEOMETRY_TOL``), and for
+    every edge :math:`x_i x_j` the third contact's cone gives torques :math:`f\cdot w`,
+    :math:`w = (x_j - x_i)\times(x_m - x_i)`, of the sign :math:`\sigma` of an upward force
+    inside the triangle only: :math:`\sigma\, n_m\cdot\hat w > \mu_m/\sqrt{1+\mu_m^2}` (the
+    edge's own contacts have :math:`w = 0` and pass).
+    """
+    x = st.positions[trips]  # (T, 3, 3)
+    n, mu = st.normals[trips], st.mu[trips]
+    centre = x.mean(axis=1)
+    r = np.sqrt(((x - centre[:, None]) ** 2).sum(axis=2)).max(axis=1)
+    big = np.abs(x).reshape(len(x), -1).max(axis=1)
+    scale = np.where(r > 1e-9 * np.maximum(1.0, big), r, 1.0)
+    a, b = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
+    normal = np.cross(a, b)
+    plane = np.sqrt((normal * normal).sum(axis=1)) > GEOMETRY_TOL * scale**2
+    p = (x[:, :, :2] - centre[:, None, :2]) / scale[:, None, None]
+    turn = ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+            - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))
+    flat_ok = 0.5 * np.abs(turn) > GEOMETRY_TOL
+    ok = plane & flat_ok
+    inside = x[:, :, :2].mean(axis=1)  # (T, 2)
+    bound = mu / np.sqrt(1.0 + mu**2) + GEOMETRY_TOL  # (T, 3)
+    for i, j, m in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        axis = x[:, j] - x[:, i]
+        sigma = np.sign(axis[:, 0] * (inside[:, 1] - x[:, i, 1]) - axis[:, 1] * (inside[:, 0] - x[:, i, 0]))
+        w = np.cross(axis, x[:, m] - x[:, i])
+        length = np.sqrt((w * w).sum(axis=1))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = sigma * (w * n[:, m]).sum(axis=1) / length
+        ok &= (sigma != 0) & ((length <= GEOMETRY_TOL * scale**2) | (cos > bound[:, m]))
+    return np.asarray(ok)
+
+
+def many_pieces(st: Stance, samples: int, curves: Curves) -> tuple[list[Piece], list[tuple[int, int, int]]]:
+    """Pieces of every triplet whose triangle is not inside the hull found so far (largest first).
+
+    Returns the pieces (straight ones first) and the triplets that are not tame (their type-1
+    segments, two-contact problems, are still valid candidates).
+    """
+    p = (st.positions[:, :2] - st.centroid[:2]) / st.scale
+    trips = np.array(list(itertools.combinations(range(st.k), 3)), dtype=np.intp)
+    a, b, c = p[trips[:, 0]], p[trips[:, 1]], p[trips[:, 2]]
+    area = np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    tame = tame_triplets(st, trips).tolist()
+    x_all = (st.positions - st.centroid) / st.scale
+    pieces: list[Piece] = []
+    skipped: list[tuple[int, int, int]] = []
+    done_pairs: set[tuple[int, int]] = set()
+    hull_pts = np.zeros((0, 2))  # the hull's vertices so far (the hull of them is the hull of all)
+    pending: list[FloatArray] = []  # points added since the depths were computed
+    depth: FloatArray | None = None  # each contact's depth outside the hull (negative inside)
+    for order, t in enumerate(np.argsort(-area, kind="stable").tolist()):
+        idx = (int(trips[t, 0]), int(trips[t, 1]), int(trips[t, 2]))
+        segments_only = not tame[t]
+        if tame[t]:
+            if pending:
+                hull_pts, depth = _grow(hull_pts, pending, p)
+                pending = []
+            if depth is not None:
+                d = depth[list(idx)]
+                if np.all(d < -1e-9):
+                    continue  # Theorem 1: a tame triplet's region lies in its triangle, already inside
+                segments_only = bool(np.all(d <= 1e-12))  # touching the hull: only its edges' segments can lie on it
+        if not tame[t]:
+            skipped.append(idx)
+        if segments_only:
+            # A pair's segment is the same in every triplet that holds it: emit it once.
+            cands = type1_candidates(x_all[list(idx)], st.normals[list(idx)], st.mu[list(idx)], 1000 * order)
+            new = []
+            for cand in cands:
+                i, j = ((0, 1), (1, 2), (2, 0))[cand.curve - 1000 * order]
+                key = (min(idx[i], idx[j]), max(idx[i], idx[j]))
+                if key not in done_pairs:
+                    done_pairs.add(key)
+                    new.append(segment_piece(cand, idx, st.k, -1))
+        else:
+            new = triplet_pieces(st, idx, samples, 1000 * order, curves)
+        pieces += new
+        pending += [q.points for q in new]
+    return sorted(pieces, key=lambda q: q.kind), sorted(skipped)
+
+
+def _grow(hull_pts: FloatArray, pending: list[FloatArray], p: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+    """The hull's vertices with the new points, and every contact's depth outside it (None: no hull yet)."""
+    pts = np.concatenate([hull_pts, *pending])
+    if len(pts) < 3:
+        return pts, None
+    try:
+        h = ConvexHull(pts)
+    except QhullError:
+        return pts, None
+    eq = h.equations
+    return pts[h.vertices], np.max(p @ eq[:, :2].T + eq[:, 2], axis=1)
