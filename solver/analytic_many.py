@@ -16,8 +16,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
+from solver.analytic_batch import evaluate_many, sample_many
 from solver.analytic_curves import type1_candidates
-from solver.analytic_pieces import Curves, Piece, segment_piece, triplet_pieces
+from solver.analytic_pieces import Curves, Piece, segment_piece, straight_pieces, type3_piece
 from solver.stance import GEOMETRY_TOL, Stance
 
 __all__ = ["many_pieces", "tame_triplets"]
@@ -105,11 +106,24 @@ def many_pieces(st: Stance, samples: int, curves: Curves) -> tuple[list[Piece], 
                 if key not in done_pairs:
                     done_pairs.add(key)
                     new.append(segment_piece(cand, idx, st.k, -1))
-        else:
-            new = triplet_pieces(st, idx, samples, 1000 * order, curves)
+        else:  # its type-3 curve is sampled below, with every other triplet's
+            new = straight_pieces(st, idx, 1000 * order, curves)
         pieces += new
         pending += [q.points for q in new]
+    pieces += _type3_pieces(curves, samples, st.k)
     return sorted(pieces, key=lambda q: q.kind), sorted(skipped)
+
+
+def _type3_pieces(curves: Curves, samples: int, k: int) -> list[Piece]:
+    """The coarse type-3 pieces of all the triplets' curves, sampled and evaluated in one pass each."""
+    curs = [c for c, _ in curves]
+    phis = sample_many(curs, samples)
+    out = []
+    for m, (phi, ev) in enumerate(zip(phis, evaluate_many(curs, phis), strict=True)):
+        piece = type3_piece(curs[m], phi, curves[m][1], k, m, ev)
+        if piece is not None:
+            out.append(piece)
+    return out
 
 
 def _grow(hull_pts: FloatArray, pending: list[FloatArray], p: FloatArray) -> tuple[FloatArray, FloatArray | None]:

@@ -15,11 +15,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.analytic_curves import Candidate, type1_candidates, type2_candidates
-from solver.analytic_type3 import Type3Curve
+from solver.analytic_type3 import Evaluated, Type3Curve
 from solver.certified import STATE_NAMES
 from solver.stance import Stance
 
-__all__ = ["Piece", "Curves", "frame", "segment_piece", "triplet_pieces", "type3_piece"]
+__all__ = ["Piece", "Curves", "frame", "segment_piece", "straight_pieces", "triplet_pieces", "type3_piece"]
 
 FloatArray = NDArray[np.float64]
 #: The type-3 curves found so far, each with the global contacts of its triplet.
@@ -62,20 +62,24 @@ def _globalise(c: Candidate, idx: tuple[int, ...], k: int) -> tuple[FloatArray, 
 def triplet_pieces(st: Stance, idx: tuple[int, int, int], samples: int, curve0: int,
                     curves: Curves) -> list[Piece]:
     """All candidate pieces of the sub-stance ``idx`` (normalised frame of the whole stance)."""
+    out = straight_pieces(st, idx, curve0, curves)
+    cur = curves[-1][0]
+    piece = type3_piece(cur, cur.sample(samples), idx, st.k, len(curves) - 1)
+    if piece is not None:
+        out.append(piece)
+    return out
+
+
+def straight_pieces(st: Stance, idx: tuple[int, int, int], curve0: int, curves: Curves) -> list[Piece]:
+    """The type-1 and type-2 pieces of the sub-stance ``idx``; its type-3 curve is appended to ``curves``."""
     sel = list(idx)
     x = (st.positions[sel] - st.centroid) / st.scale
     n, mu = st.normals[sel], st.mu[sel]
     s, t = st.tangents[0][sel], st.tangents[1][sel]
-    out: list[Piece] = []
     m = len(curves)
-    cur = Type3Curve(x, n, s, t, mu, frame(x))
-    curves.append((cur, idx))
-    for c in type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10):
-        out.append(segment_piece(c, idx, st.k, m))
-    piece = type3_piece(cur, cur.sample(samples), idx, st.k, m)
-    if piece is not None:
-        out.append(piece)
-    return out
+    curves.append((Type3Curve(x, n, s, t, mu, frame(x)), idx))
+    return [segment_piece(c, idx, st.k, m)
+            for c in type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10)]
 
 
 def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
@@ -85,9 +89,13 @@ def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
     return Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, nrm)
 
 
-def type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, m: int) -> Piece | None:
-    """The feasible curve points among ``phi`` as a type-3 piece of curve ``m``, normals from the tangents."""
-    pts, f, keep, tphi, dx = cur.evaluate(phi)
+def type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, m: int,
+                evaluated: Evaluated | None = None) -> Piece | None:
+    """The feasible curve points among ``phi`` as a type-3 piece of curve ``m``, normals from the tangents.
+
+    ``evaluated`` is :meth:`Type3Curve.evaluate` of ``phi`` when already known (many curves at once).
+    """
+    pts, f, keep, tphi, dx = cur.evaluate(phi) if evaluated is None else evaluated
     if not np.any(keep):
         return None
     tphi, dx = tphi[keep], dx[keep]

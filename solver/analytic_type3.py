@@ -13,11 +13,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.analytic_curves import TAU_TOL, Candidate, _cross, com_of
+from solver.analytic_curves import TAU_TOL, Candidate, _cross
 
-__all__ = ["Type3Curve", "type3_candidates"]
+__all__ = ["Evaluated", "Type3Curve", "type3_candidates"]
 
 FloatArray = NDArray[np.float64]
+#: What :meth:`Type3Curve.evaluate` returns: COM points, forces, feasibility, tangents in angle space and of the COM.
+Evaluated = tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray]
 
 
 def _trig_vec(phi: FloatArray) -> FloatArray:
@@ -41,7 +43,7 @@ _GRID = 64
 _PHI_GRID = 2 * np.pi * np.arange(_GRID) / _GRID
 _BASIS_GRID_T = _fourier_basis(_PHI_GRID).T
 #: 9 samples -> real Fourier coefficients: f = C @ basis(th).T, so C = f @ _FIT.
-_FIT = np.linalg.inv(_fourier_basis(2 * np.pi * np.arange(9) / 9).T)
+_FIT: FloatArray = np.linalg.inv(_fourier_basis(2 * np.pi * np.arange(9) / 9).T).astype(np.float64)
 _P9 = _trig_vec(2 * np.pi * np.arange(9) / 9)
 _K14 = np.arange(1.0, 5.0)
 #: Relative size of :math:`F` at a local extremum accepted as a double root.
@@ -72,6 +74,19 @@ def _derivative(coef: FloatArray) -> FloatArray:
     return out
 
 
+#: Rows per matrix product in :func:`_rows_matmul`: 400 x 9 x 64 stays below OpenBLAS's
+#: multithreading threshold (m n k < 262144), past which, on a loaded machine, the product waits
+#: for threads and takes milliseconds instead of microseconds.
+_ROWS = 400
+
+
+def _rows_matmul(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a @ b`` for ``a (N, 9)``, in blocks of :data:`_ROWS` rows (single-threaded BLAS each)."""
+    if len(a) <= _ROWS:
+        return np.asarray(a @ b)
+    return np.concatenate([a[i:i + _ROWS] @ b for i in range(0, len(a), _ROWS)])
+
+
 def _brackets(values: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Row and grid cell of every sign change of ``values (N, grid)`` (cyclic)."""
     pos = values > 0
@@ -95,7 +110,7 @@ def _all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     """
     ct = coef.T
     dct = _derivative(ct)
-    vals, dvals = coef @ _BASIS_GRID_T, dct.T @ _BASIS_GRID_T
+    vals, dvals = _rows_matmul(coef, _BASIS_GRID_T), _rows_matmul(dct.T, _BASIS_GRID_T)
     r1, c1 = _brackets(vals)
     r2, c2 = _brackets(dvals)
     h = 2 * np.pi / _GRID
@@ -125,6 +140,97 @@ def _all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     dbl = np.abs(val) <= _DOUBLE_ROOT_TOL * np.abs(coef).max(axis=1)[r2]
     keep = np.concatenate([np.ones(n1, bool), dbl])
     return rows[keep], phi[keep]
+
+
+def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDArray[np.intp], phi_a: FloatArray
+                 ) -> tuple[FloatArray, NDArray[np.intp]]:
+    r"""Curve points with :math:`\phi_a` fixed, for rows of curves ``tri`` and axes ``axis`` (:meth:`Type3Curve.sample`).
+
+    ``stack`` holds each curve's :math:`K_i`, :math:`K_b`, :math:`K_c`, :math:`L_i` ``(T, 3, 3, 3)``
+    and the cross products of :math:`K_b`, :math:`K_c` (and of the *L*) columns ``(T, 3, 9, 3)``,
+    so that many curves are sampled in one pass. Returns the points and the curve of each.
+    """
+    if len(phi_a) == 0:
+        return np.zeros((0, 3)), np.zeros(0, np.intp)
+    k_mat, kb, kc, l_mat, ck, cl = stack
+    pa = _trig_vec(phi_a)
+    wa = (pa[:, None, :] * k_mat[tri, axis]).sum(axis=2)  # (N, 3): H_a u_a
+    va = (pa[:, None, :] * l_mat[tri, axis]).sum(axis=2)
+    # A[n, j, k] = det[wa, K_b[:, j], K_c[:, k]] (and B likewise)
+    amat = np.einsum("nk,njk->nj", wa, ck[tri, axis]).reshape(-1, 3, 3)
+    bmat = np.einsum("nk,njk->nj", va, cl[tri, axis]).reshape(-1, 3, 3)
+    q = _cross(_P9 @ amat, _P9 @ bmat)  # (N, 9, 3)
+    f = q[..., 0] ** 2 + q[..., 1] ** 2 - q[..., 2] ** 2
+    rows, phi_b = _all_roots(_rows_matmul(f, _FIT))
+    ar, tr = axis[rows], tri[rows]
+    pbv = _trig_vec(phi_b)
+    gb = (pbv[:, :, None] * bmat[rows]).sum(axis=1)  # G = gb . P_c
+    # (3) in closed form: alpha cos + beta sin + gamma = 0; keep the solutions of (7).
+    kbp = (kb[tr, ar] * pbv[:, None, :]).sum(axis=2)
+    abg = (_cross(wa[rows], kbp)[:, :, None] * kc[tr, ar]).sum(axis=1)
+    al, be, ga = abg[:, 0], abg[:, 1], abg[:, 2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d = np.arccos(-ga / np.hypot(al, be))
+    base = np.arctan2(be, al)
+    cand = np.stack([base - d, base + d], axis=1)  # (n, 2)
+    gval = gb[:, 0, None] * np.cos(cand) + gb[:, 1, None] * np.sin(cand) + gb[:, 2, None]
+    ok2 = np.isfinite(cand) & (np.abs(gval) <= 1e-6 * np.sqrt((gb * gb).sum(axis=1))[:, None])
+    ok2[:, 1] &= d > 1e-9  # a double root once
+    ii, jj = np.nonzero(ok2)
+    a_i = ar[ii]
+    out = np.empty((len(ii), 3))
+    at = np.arange(len(ii))
+    out[at, a_i] = phi_a[rows[ii]]
+    out[at, (a_i + 1) % 3] = phi_b[ii]
+    out[at, (a_i + 2) % 3] = cand[ii, jj]
+    return out, tr[ii]
+
+
+def _evaluate(x: FloatArray, u_cols: tuple[FloatArray, ...], kl_cols: tuple[FloatArray, ...], phi: FloatArray,
+              tangents: bool) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray]:
+    """:meth:`Type3Curve.evaluate` on one curve's matrices, or on each row's own (many curves at once).
+
+    ``x`` is ``(3, 3)`` or ``(n, 3, 3)``, the columns of :math:`U_i` likewise, those of
+    :math:`K_i, L_i` ``(2, 1 or n, 3, 3)``: every product below broadcasts over the rows.
+    """
+    n = len(phi)
+    cs, sn = np.cos(phi), np.sin(phi)
+    u0, u1, u2 = u_cols
+    c3, s3 = cs[:, :, None], sn[:, :, None]
+    u = c3 * u0 + s3 * u1 + u2  # (n, contact, xyz)
+    xs = _cross(u[:, [1, 2, 0]], u[:, [2, 0, 1]])  # cofactor rows X_i
+    det = (u[:, 0] * xs[:, 0]).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        c = xs[:, :, 2] / det[:, None]
+    keep = np.all(c > 0, axis=1) & np.all(np.isfinite(c), axis=1)
+    f = np.where(keep[:, None], c, 0.0)[:, :, None] * u
+    # D = 0 implies tau_z = 0 only if the rows (u_x), (u_y) are independent: check it.
+    tau_z = (x[..., 0] * f[..., 1]).sum(axis=1) - (x[..., 1] * f[..., 0]).sum(axis=1)
+    keep &= np.abs(tau_z) <= TAU_TOL
+    pts = _com(x, f)
+    if not tangents:
+        return pts, f, keep, np.full((n, 3), np.nan), np.full((n, 2), np.nan)
+    m0, m1, m2 = kl_cols
+    cw, sw = cs[None, :, :, None], sn[None, :, :, None]
+    w = m0 * cw + m1 * sw + m2
+    dw = m1 * cw - m0 * sw
+    wx = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])
+    grad = (dw * wx).sum(axis=3)  # (2, n, 3): dD/dphi_i and dG/dphi_i
+    tphi = _cross(grad[0], grad[1])  # (n, 3)
+    du = c3 * u1 - s3 * u0
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        rhs = ((tphi * c)[:, :, None] * du).sum(axis=1)
+        dc = -(xs * rhs[:, None, :]).sum(axis=2) / det[:, None]
+        df = dc[:, :, None] * u + (c * tphi)[:, :, None] * du
+    return pts, f, keep, tphi, _com(x, df)
+
+
+def _com(x: FloatArray, forces: FloatArray) -> FloatArray:
+    r""":func:`~solver.analytic_curves.com_of` with positions ``(3, 3)`` or per row ``(n, 3, 3)``: :math:`(-\tau_y, \tau_x)`."""
+    out = np.empty((*forces.shape[:-2], 2))
+    out[..., 0] = (forces[..., 2] * x[..., 0]).sum(axis=-1) - (forces[..., 0] * x[..., 2]).sum(axis=-1)
+    out[..., 1] = (forces[..., 2] * x[..., 1]).sum(axis=-1) - (forces[..., 1] * x[..., 2]).sum(axis=-1)
+    return out
 
 
 class Type3Curve:
@@ -161,6 +267,12 @@ class Type3Curve:
         self.l_mat = e @ ell.transpose(0, 2, 1)
         # columns j of K_i and L_i stacked (2, 1, contact, 3), for :meth:`project`
         self._kl_cols = tuple(np.stack([self.k_mat[..., j], self.l_mat[..., j]])[:, None] for j in range(3))
+        # For sampling (_sample_rows): K_a, K_b, K_c and the cross products of the columns of K_b, K_c.
+        nb, nc = [1, 2, 0], [2, 0, 1]
+        kb, kc, lb, lc = self.k_mat[nb], self.k_mat[nc], self.l_mat[nb], self.l_mat[nc]
+        ck = _cross(kb.transpose(0, 2, 1)[:, :, None, :], kc.transpose(0, 2, 1)[:, None, :, :]).reshape(3, 9, 3)
+        cl = _cross(lb.transpose(0, 2, 1)[:, :, None, :], lc.transpose(0, 2, 1)[:, None, :, :]).reshape(3, 9, 3)
+        self._stack = (self.k_mat[None], kb[None], kc[None], self.l_mat[None], ck[None], cl[None])
 
     def sample(self, samples: int) -> FloatArray:
         r"""Points :math:`(\phi_1, \phi_2, \phi_3)` of (3) and (7), shape ``(n, 3)``.
@@ -180,45 +292,9 @@ class Type3Curve:
 
     def sample_at(self, values: list[FloatArray]) -> FloatArray:
         r"""All curve points with :math:`\phi_a` at the given values, for each axis ``a`` (see :meth:`sample`)."""
-        nb, nc = [1, 2, 0], [2, 0, 1]
         axis = np.concatenate([np.full(len(v), a, np.intp) for a, v in enumerate(values)])
         phi_a = np.concatenate([np.asarray(v, float) for v in values])
-        if len(phi_a) == 0:
-            return np.zeros((0, 3))
-        kb, kc, lb, lc = self.k_mat[nb], self.k_mat[nc], self.l_mat[nb], self.l_mat[nc]
-        pa = _trig_vec(phi_a)
-        wa = (pa[:, None, :] * self.k_mat[axis]).sum(axis=2)  # (N, 3): H_a u_a
-        va = (pa[:, None, :] * self.l_mat[axis]).sum(axis=2)
-        # A[n, j, k] = det[wa, K_b[:, j], K_c[:, k]] (and B likewise)
-        ck = _cross(kb.transpose(0, 2, 1)[:, :, None, :], kc.transpose(0, 2, 1)[:, None, :, :]).reshape(3, 9, 3)
-        cl = _cross(lb.transpose(0, 2, 1)[:, :, None, :], lc.transpose(0, 2, 1)[:, None, :, :]).reshape(3, 9, 3)
-        amat = np.einsum("nk,njk->nj", wa, ck[axis]).reshape(-1, 3, 3)
-        bmat = np.einsum("nk,njk->nj", va, cl[axis]).reshape(-1, 3, 3)
-        q = _cross(_P9 @ amat, _P9 @ bmat)  # (N, 9, 3)
-        f = q[..., 0] ** 2 + q[..., 1] ** 2 - q[..., 2] ** 2
-        rows, phi_b = _all_roots(f @ _FIT)
-        ar = axis[rows]
-        pbv = _trig_vec(phi_b)
-        gb = (pbv[:, :, None] * bmat[rows]).sum(axis=1)  # G = gb . P_c
-        # (3) in closed form: alpha cos + beta sin + gamma = 0; keep the solutions of (7).
-        kbp = (kb[ar] * pbv[:, None, :]).sum(axis=2)
-        abg = (_cross(wa[rows], kbp)[:, :, None] * kc[ar]).sum(axis=1)
-        al, be, ga = abg[:, 0], abg[:, 1], abg[:, 2]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            d = np.arccos(-ga / np.hypot(al, be))
-        base = np.arctan2(be, al)
-        cand = np.stack([base - d, base + d], axis=1)  # (n, 2)
-        gval = gb[:, 0, None] * np.cos(cand) + gb[:, 1, None] * np.sin(cand) + gb[:, 2, None]
-        ok2 = np.isfinite(cand) & (np.abs(gval) <= 1e-6 * np.sqrt((gb * gb).sum(axis=1))[:, None])
-        ok2[:, 1] &= d > 1e-9  # a double root once
-        ii, jj = np.nonzero(ok2)
-        a_i = ar[ii]
-        out = np.empty((len(ii), 3))
-        at = np.arange(len(ii))
-        out[at, a_i] = phi_a[rows[ii]]
-        out[at, (a_i + 1) % 3] = phi_b[ii]
-        out[at, (a_i + 2) % 3] = cand[ii, jj]
-        return out
+        return _sample_rows(self._stack, np.zeros(len(axis), np.intp), axis, phi_a)[0]
 
     def project(self, phi: FloatArray, iterations: int = 3) -> tuple[FloatArray, NDArray[np.bool_]]:
         r"""Nearest curve points to guesses ``phi (n, 3)``: minimum-norm Newton on (D, G) = 0.
@@ -284,39 +360,10 @@ class Type3Curve:
         \ne 0`). Tangent in angle space: :math:`t_\phi = \nabla D \times \nabla G`. Along it
         :math:`f_i = c_i u_i` moves by :math:`df_i = dc_i\, u_i + c_i t_i u_i'` with
         :math:`U\, dc = -\sum_i t_i c_i u_i'` (differentiating :math:`U c = e`; the same
-        cofactors), and the COM by the linear map :func:`com_of` of :math:`df`: closed form, no
+        cofactors), and the COM by the linear map :func:`~solver.analytic_curves.com_of` of :math:`df`: closed form, no
         finite differences. Forces are zero on infeasible rows; tangents are NaN when not asked.
         """
-        n = len(phi)
-        cs, sn = np.cos(phi), np.sin(phi)
-        u0, u1, u2 = self._u_cols
-        c3, s3 = cs[:, :, None], sn[:, :, None]
-        u = c3 * u0 + s3 * u1 + u2  # (n, contact, xyz)
-        xs = _cross(u[:, [1, 2, 0]], u[:, [2, 0, 1]])  # cofactor rows X_i
-        det = (u[:, 0] * xs[:, 0]).sum(axis=1)
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            c = xs[:, :, 2] / det[:, None]
-        keep = np.all(c > 0, axis=1) & np.all(np.isfinite(c), axis=1)
-        f = np.where(keep[:, None], c, 0.0)[:, :, None] * u
-        # D = 0 implies tau_z = 0 only if the rows (u_x), (u_y) are independent: check it.
-        tau_z = (self.x[:, 0] * f[..., 1]).sum(axis=1) - (self.x[:, 1] * f[..., 0]).sum(axis=1)
-        keep &= np.abs(tau_z) <= TAU_TOL
-        pts = com_of(self.x, f)
-        if not tangents:
-            return pts, f, keep, np.full((n, 3), np.nan), np.full((n, 2), np.nan)
-        m0, m1, m2 = self._kl_cols
-        cw, sw = cs[None, :, :, None], sn[None, :, :, None]
-        w = m0 * cw + m1 * sw + m2
-        dw = m1 * cw - m0 * sw
-        wx = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])
-        grad = (dw * wx).sum(axis=3)  # (2, n, 3): dD/dphi_i and dG/dphi_i
-        tphi = _cross(grad[0], grad[1])  # (n, 3)
-        du = c3 * u1 - s3 * u0
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            rhs = ((tphi * c)[:, :, None] * du).sum(axis=1)
-            dc = -(xs * rhs[:, None, :]).sum(axis=2) / det[:, None]
-            df = dc[:, :, None] * u + (c * tphi)[:, :, None] * du
-        return pts, f, keep, tphi, com_of(self.x, df)
+        return _evaluate(self.x, self._u_cols, self._kl_cols, phi, tangents)
 
     def candidate(self, phi: FloatArray) -> Candidate | None:
         """The feasible curve points of ``phi`` as a type-3 :class:`Candidate` (None if none)."""

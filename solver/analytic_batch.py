@@ -1,0 +1,47 @@
+r"""Many triplets' type-3 curves at once: sampling and evaluation in one vectorised pass.
+
+A *k* > 3 stance has up to :math:`\binom{k}{3}` triplets, each with its own curves (3) and (7);
+the work per triplet is a few dozen small array operations, so doing them one triplet at a time
+costs mostly interpreter overhead. Here each row carries its curve's index and the per-curve
+matrices are gathered by row (:func:`solver.analytic_type3._sample_rows`, ``_evaluate``): the
+same arithmetic, one pass for all.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solver.analytic_type3 import Evaluated, Type3Curve, _evaluate, _sample_rows
+
+__all__ = ["evaluate_many", "sample_many"]
+
+FloatArray = NDArray[np.float64]
+
+
+def sample_many(curves: list[Type3Curve], samples: int) -> list[FloatArray]:
+    """:meth:`Type3Curve.sample` of many curves in one vectorised pass: the points of each curve."""
+    if not curves:
+        return []
+    stack = tuple(np.concatenate(parts) for parts in zip(*(c._stack for c in curves), strict=True))
+    phi_a = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
+    tri = np.repeat(np.arange(len(curves)), 3 * samples)
+    axis = np.tile(np.repeat(np.arange(3), samples), len(curves))
+    out, which = _sample_rows(stack, tri, axis, np.tile(phi_a, 3 * len(curves)))
+    order = np.argsort(which, kind="stable")
+    return np.split(out[order], np.searchsorted(which[order], np.arange(1, len(curves))))
+
+
+def evaluate_many(curves: list[Type3Curve], phis: list[FloatArray]) -> list[Evaluated]:
+    """:meth:`Type3Curve.evaluate` (with tangents) of points ``phis[i]`` on ``curves[i]``, in one pass."""
+    if not curves:
+        return []
+    counts = [len(p) for p in phis]
+    tri = np.repeat(np.arange(len(curves)), counts)
+    x = np.stack([c.x for c in curves])[tri]
+    u_cols = tuple(np.stack([c._u_cols[j] for c in curves])[tri] for j in range(3))
+    kl_cols = tuple(np.concatenate([c._kl_cols[j] for c in curves], axis=1)[:, tri] for j in range(3))
+    out = _evaluate(x, u_cols, kl_cols, np.concatenate(phis), True)
+    cuts = np.cumsum(counts)[:-1]
+    parts = [np.split(a, cuts) for a in out]
+    return [(p, f, k, t, d) for p, f, k, t, d in zip(*parts, strict=True)]
