@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from solver.analytic_hull import Hull, flatten, hull_ring
 from solver.analytic_many import many_pieces
-from solver.analytic_pieces import Curves, Piece, triplet_pieces
+from solver.analytic_pieces import Curves, Piece, triplet_pieces, with_tangents
 from solver.analytic_refine import MAX_SPLIT as _MAX_SPLIT
 from solver.analytic_refine import refine
 from solver.certified import STATE_NAMES, CertifiedRegion, finish
@@ -133,7 +133,7 @@ def analytic_region(stance: Stance, tolerance: float | None = None, samples: int
         states[i] = _CODE["sticking"]
         x0 = (stance.positions[i, :2] - stance.centroid[:2]) / stance.scale
         pieces.append(Piece(0, -10 - int(i), -1, x0[None, :], f, states, None, np.full((1, 2), np.nan)))
-    region = _certified(stance, pieces, curves, tol)
+    region = _certified(stance, with_tangents(pieces, curves, k), curves, tol)
     region.inner_bound_only = k > 3
     region.skipped_triplets = skipped
     if k > 3:

@@ -32,16 +32,16 @@ def sample_many(curves: list[Type3Curve], samples: int) -> list[FloatArray]:
     return np.split(out[order], np.searchsorted(which[order], np.arange(1, len(curves))))
 
 
-def evaluate_many(curves: list[Type3Curve], phis: list[FloatArray]) -> list[Evaluated]:
-    """:meth:`Type3Curve.evaluate` (with tangents) of points ``phis[i]`` on ``curves[i]``, in one pass."""
+def evaluate_many(curves: list[Type3Curve], phis: list[FloatArray], tangents: bool = True) -> list[Evaluated]:
+    """:meth:`Type3Curve.evaluate` of points ``phis[i]`` on ``curves[i]``, in one pass."""
     if not curves:
         return []
     counts = [len(p) for p in phis]
     tri = np.repeat(np.arange(len(curves)), counts)
     x = np.stack([c.x for c in curves])[tri]
     u_cols = tuple(np.stack([c._u_cols[j] for c in curves])[tri] for j in range(3))
-    kl_cols = tuple(np.concatenate([c._kl_cols[j] for c in curves], axis=1)[:, tri] for j in range(3))
-    out = _evaluate(x, u_cols, kl_cols, np.concatenate(phis), True)
+    kl_cols = tuple(np.concatenate([c._kl_cols[j] for c in curves], axis=1)[:, tri] for j in range(3)) if tangents else ()
+    out = _evaluate(x, u_cols, kl_cols, np.concatenate(phis), tangents)
     cuts = np.cumsum(counts)[:-1]
     parts = [np.split(a, cuts) for a in out]
     return [(p, f, k, t, d) for p, f, k, t, d in zip(*parts, strict=True)]

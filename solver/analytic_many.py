@@ -119,8 +119,8 @@ def _type3_pieces(curves: Curves, samples: int, k: int) -> list[Piece]:
     curs = [c for c, _ in curves]
     phis = sample_many(curs, samples)
     out = []
-    for m, (phi, ev) in enumerate(zip(phis, evaluate_many(curs, phis), strict=True)):
-        piece = type3_piece(curs[m], phi, curves[m][1], k, m, ev)
+    for m, (phi, ev) in enumerate(zip(phis, evaluate_many(curs, phis, tangents=False), strict=True)):
+        piece = type3_piece(curs[m], phi, curves[m][1], k, m, ev, tangents=False)
         if piece is not None:
             out.append(piece)
     return out

@@ -13,18 +13,22 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import ConvexHull, QhullError
 
+from solver.analytic_batch import evaluate_many
 from solver.analytic_curves import Candidate, type1_candidates, type2_candidates
 from solver.analytic_type3 import Evaluated, Type3Curve
 from solver.certified import STATE_NAMES
 from solver.stance import Stance
 
-__all__ = ["Piece", "Curves", "frame", "segment_piece", "straight_pieces", "triplet_pieces", "type3_piece"]
+__all__ = ["Piece", "Curves", "frame", "segment_piece", "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents"]
 
 FloatArray = NDArray[np.float64]
 #: The type-3 curves found so far, each with the global contacts of its triplet.
 Curves = list[tuple[Type3Curve, tuple[int, ...]]]
 _CODE = {name: i for i, name in enumerate(STATE_NAMES)}
+#: Depth (stance scales) inside the candidates' hull past which a point is dropped: twice the hull's coincidence EPS.
+_INSIDE = 2e-9
 
 
 @dataclass
@@ -64,7 +68,7 @@ def triplet_pieces(st: Stance, idx: tuple[int, int, int], samples: int, curve0: 
     """All candidate pieces of the sub-stance ``idx`` (normalised frame of the whole stance)."""
     out = straight_pieces(st, idx, curve0, curves)
     cur = curves[-1][0]
-    piece = type3_piece(cur, cur.sample(samples), idx, st.k, len(curves) - 1)
+    piece = type3_piece(cur, cur.sample(samples), idx, st.k, len(curves) - 1, tangents=False)
     if piece is not None:
         out.append(piece)
     return out
@@ -90,19 +94,23 @@ def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
 
 
 def type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, m: int,
-                evaluated: Evaluated | None = None) -> Piece | None:
+                evaluated: Evaluated | None = None, tangents: bool = True) -> Piece | None:
     """The feasible curve points among ``phi`` as a type-3 piece of curve ``m``, normals from the tangents.
 
-    ``evaluated`` is :meth:`Type3Curve.evaluate` of ``phi`` when already known (many curves at once).
+    ``evaluated`` is :meth:`Type3Curve.evaluate` of ``phi`` when already known (many curves at
+    once). Without ``tangents`` the piece has no normals yet (NaN): a coarse sample, most of whose
+    points fall inside the hull, gets them only where needed (:func:`with_tangents`).
     """
-    pts, f, keep, tphi, dx = cur.evaluate(phi) if evaluated is None else evaluated
+    pts, f, keep, tphi, dx = cur.evaluate(phi, tangents) if evaluated is None else evaluated
     if not np.any(keep):
         return None
-    tphi, dx = tphi[keep], dx[keep]
-    forces = np.zeros((len(tphi), k, 3))
+    forces = np.zeros((int(np.count_nonzero(keep)), k, 3))
     forces[:, list(idx)] = f[keep]
     states = np.zeros(k, np.int8)
     states[list(idx)] = _CODE["sliding"]
+    if not tangents:
+        return Piece(3, -1, m, pts[keep], forces, states, phi[keep], np.full((len(forces), 2), np.nan))
+    tphi, dx = tphi[keep], dx[keep]
     with np.errstate(invalid="ignore", divide="ignore"):
         speed = np.hypot(dx[:, 0], dx[:, 1]) / np.sqrt((tphi * tphi).sum(axis=1))
     return Piece(3, -1, m, pts[keep], forces, states, phi[keep], _perp(dx), speed, tphi, dx)
@@ -124,3 +132,51 @@ def frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     s0, s1, s2 = s0 / ns, s1 / ns, s2 / ns
     return (np.array([s0, s1, s2]), np.array([n1 * s2 - n2 * s1, n2 * s0 - n0 * s2, n0 * s1 - n1 * s0]),
             np.array([n0, n1, n2]))
+
+
+def with_tangents(pieces: list[Piece], curves: Curves, k: int) -> list[Piece]:
+    r"""The pieces without the points strictly inside their hull, type-3 normals computed for the rest.
+
+    A point deeper than :data:`_INSIDE` inside the hull of all candidates is never a vertex of
+    the hull again (refinement only adds points, so the hull only grows), and nothing reads its
+    normal; the coarse type-3 samples are mostly such points. The others get their tangents
+    (:meth:`Type3Curve.evaluate`), all curves in one pass.
+    """
+    pts = np.concatenate([q.points for q in pieces]) if pieces else np.zeros((0, 2))
+    keep = np.ones(len(pts), bool)
+    if len(pts) >= 3:
+        try:
+            eq = ConvexHull(pts).equations
+            keep = np.max(pts @ eq[:, :2].T + eq[:, 2], axis=1) >= -_INSIDE
+        except QhullError:
+            pass  # a degenerate hull: keep every point
+    out: list[Piece | None] = []
+    lazy: list[tuple[int, Piece, FloatArray]] = []  # (slot in out, piece, its points' angles to keep)
+    start = 0
+    for q in pieces:
+        mask = keep[start:start + len(q.points)]
+        start += len(q.points)
+        if q.kind == 3 and q.tphi is None:
+            if np.any(mask):
+                assert q.phi is not None
+                lazy.append((len(out), q, q.phi[mask]))
+                out.append(None)
+        elif np.all(mask) or q.kind != 3:
+            out.append(q)  # straight pieces stay whole: their two ends share the segment's id
+        elif np.any(mask):
+            out.append(_rows(q, mask))
+    if lazy:
+        curs = [curves[q.triplet][0] for _, q, _ in lazy]
+        evaluated = evaluate_many(curs, [phi for _, _, phi in lazy])
+        for (slot, q, phi), cur, ev in zip(lazy, curs, evaluated, strict=True):
+            out[slot] = type3_piece(cur, phi, curves[q.triplet][1], k, q.triplet, ev)
+    return [q for q in out if q is not None]
+
+
+def _rows(q: Piece, mask: NDArray[np.bool_]) -> Piece:
+    """The rows ``mask`` of a type-3 piece."""
+    def take(a: FloatArray | None) -> FloatArray | None:
+        return None if a is None else a[mask]
+
+    return Piece(q.kind, q.curve, q.triplet, q.points[mask], q.forces[mask], q.states, take(q.phi), q.normals[mask],
+                 take(q.speed), take(q.tphi), take(q.dcom))
