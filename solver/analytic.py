@@ -148,8 +148,11 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
     target = max(tol, 2 * FLOOR * scale) / scale
     tried: dict[tuple[int, int], int] = {}
     hull: Hull | None = None
+    flat = flatten(pieces, st.k)
+    new: list[Piece] = []
     for _ in range(_MAX_ROUNDS):
-        flat = flatten(pieces, st.k)
+        flat = _extend(flat, new, st.k)  # the rows so far stay where they are: ``tried`` keys on them
+        new = []
         hull = hull_ring(st, flat)
         if hull is None:
             break
@@ -168,9 +171,10 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
         before = sum(tried.values())
         new = refine(flat, hull, todo, level, curves, tried, st.k)
         if sum(tried.values()) == before or sum(len(q.points) for q in pieces) > _MAX_POINTS:
+            new = []
             break  # every open edge has had all its tries, or the budget is spent
         pieces += new
-    flat = flatten(pieces, st.k)
+    flat = _extend(flat, new, st.k)
     common: dict[str, Any] = dict(
         candidate_points=st.centroid[:2] + scale * flat["points"],
         candidate_forces=flat["forces"] * st.weight,
@@ -190,3 +194,11 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
     finish(out, scale * (gaps + hull.slack), scale * hull.outer + st.centroid[:2], 2 * FLOOR * scale,
            1e-12 * scale, limit)
     return out
+
+
+def _extend(flat: dict[str, Any], new: list[Piece], k: int) -> dict[str, Any]:
+    """``flatten(pieces + new)`` from ``flat = flatten(pieces)``: only the new pieces are flattened."""
+    if not new:
+        return flat
+    more = flatten(new, k)
+    return {key: np.concatenate([flat[key], more[key]]) for key in flat}

@@ -137,6 +137,8 @@ def frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
 def with_tangents(pieces: list[Piece], curves: Curves, k: int) -> list[Piece]:
     r"""The pieces without the points strictly inside their hull, type-3 normals computed for the rest.
 
+    A straight piece is dropped only when both its ends are inside.
+
     A point deeper than :data:`_INSIDE` inside the hull of all candidates is never a vertex of
     the hull again (refinement only adds points, so the hull only grows), and nothing reads its
     normal; the coarse type-3 samples are mostly such points. The others get their tangents
@@ -161,7 +163,7 @@ def with_tangents(pieces: list[Piece], curves: Curves, k: int) -> list[Piece]:
                 assert q.phi is not None
                 lazy.append((len(out), q, q.phi[mask]))
                 out.append(None)
-        elif np.all(mask) or q.kind != 3:
+        elif np.all(mask) or (q.kind != 3 and np.any(mask)):
             out.append(q)  # straight pieces stay whole: their two ends share the segment's id
         elif np.any(mask):
             out.append(_rows(q, mask))
