@@ -74,6 +74,11 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
             if flat["kind"][start] == 3:
                 chord = flat["points"][end] - flat["points"][start]
                 steps = np.concatenate([frac[:, 0], 0.5 ** np.arange(2, 6)])  # short steps are accurate
+                if flat["kind"][end] == 1 and math.isfinite(gap):
+                    # At a tipping segment's end the arc often meets it at a corner, where the gap
+                    # shrinks only linearly with the last chord: halve towards it down to gap / target.
+                    halves = max(6, math.ceil(math.log2(gap / target)) + 3)
+                    steps = np.concatenate([steps, 1.0 - 0.5 ** np.arange(2, halves)])
                 walks.setdefault(t, []).append((start, chord, steps * float(np.hypot(*chord)) / max(attempt, 1)))
         if attempt == 0 and np.all(both):
             continue
