@@ -84,7 +84,8 @@ def _wedge_angles(n: list[float], mu: float, h: list[float]) -> tuple[float, flo
 
 
 def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int = 0,
-                     s: FloatArray | None = None, t: FloatArray | None = None) -> list[Candidate]:
+                     s: FloatArray | None = None, t: FloatArray | None = None,
+                     only: tuple[int, ...] = (0, 1, 2)) -> list[Candidate]:
     r"""Type-1 (tipping) segments: one force zero, Lemma IV.1.2 and Corollary IV.3.1.
 
     For the pair (i, j) with the third contact lifted, :math:`f_i + f_j = e` and
@@ -99,12 +100,16 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
     among 0, *e* and the crossings of their extreme rays; the extreme :math:`\sigma` are the
     segment's exact end points. With tangents ``s``, ``t`` the candidates carry the force
     angles ``phi`` (NaN for the lifted contact), starting points for type-3 refinement.
+    ``only`` lists the pairs wanted, as positions in ((0, 1), (1, 2), (2, 0)); pair *p* gets
+    curve id ``curve0 + p``.
     """
     xl, nl, mul = x.tolist(), n.tolist(), [float(m) for m in mu]
     sl = s.tolist() if s is not None else None
     tl = t.tolist() if t is not None else None
     out: list[Candidate] = []
     for curve, (i, j) in enumerate(((0, 1), (1, 2), (2, 0)), start=curve0):
+        if curve - curve0 not in only:
+            continue
         lifted = 3 - i - j
         r = [xl[j][d] - xl[i][d] for d in range(3)]
         rho = math.hypot(r[0], r[1])

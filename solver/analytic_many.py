@@ -82,12 +82,13 @@ def many_pieces(st: Stance, samples: int, curves: Curves) -> tuple[list[Piece], 
     hull_pts = np.zeros((0, 2))  # the hull's vertices so far (the hull of them is the hull of all)
     pending: list[FloatArray] = []  # points added since the depths were computed
     depth: FloatArray | None = None  # each contact's depth outside the hull (negative inside)
+    eq: FloatArray | None = None  # the hull's facets
     for order, t in enumerate(np.argsort(-area, kind="stable").tolist()):
         idx = (int(trips[t, 0]), int(trips[t, 1]), int(trips[t, 2]))
         segments_only = not tame[t]
         if tame[t]:
             if pending:
-                hull_pts, depth = _grow(hull_pts, pending, p)
+                hull_pts, depth, eq = _grow(hull_pts, pending, p, eq, depth)
                 pending = []
             if depth is not None:
                 d = depth[list(idx)]
@@ -98,14 +99,11 @@ def many_pieces(st: Stance, samples: int, curves: Curves) -> tuple[list[Piece], 
             skipped.append(idx)
         if segments_only:
             # A pair's segment is the same in every triplet that holds it: emit it once.
-            cands = type1_candidates(x_all[list(idx)], st.normals[list(idx)], st.mu[list(idx)], 1000 * order)
-            new = []
-            for cand in cands:
-                i, j = ((0, 1), (1, 2), (2, 0))[cand.curve - 1000 * order]
-                key = (min(idx[i], idx[j]), max(idx[i], idx[j]))
-                if key not in done_pairs:
-                    done_pairs.add(key)
-                    new.append(segment_piece(cand, idx, st.k, -1))
+            keys = [(min(idx[i], idx[j]), max(idx[i], idx[j])) for i, j in ((0, 1), (1, 2), (2, 0))]
+            todo = tuple(p_ for p_, key in enumerate(keys) if key not in done_pairs)
+            done_pairs.update(keys)
+            new = [segment_piece(c, idx, st.k, -1) for c in type1_candidates(
+                x_all[list(idx)], st.normals[list(idx)], st.mu[list(idx)], 1000 * order, only=todo)] if todo else []
         else:  # its type-3 curve is sampled below, with every other triplet's
             new = straight_pieces(st, idx, 1000 * order, curves)
         pieces += new
@@ -126,14 +124,20 @@ def _type3_pieces(curves: Curves, samples: int, k: int) -> list[Piece]:
     return out
 
 
-def _grow(hull_pts: FloatArray, pending: list[FloatArray], p: FloatArray) -> tuple[FloatArray, FloatArray | None]:
-    """The hull's vertices with the new points, and every contact's depth outside it (None: no hull yet)."""
-    pts = np.concatenate([hull_pts, *pending])
+def _grow(hull_pts: FloatArray, pending: list[FloatArray], p: FloatArray, eq: FloatArray | None,
+          depth: FloatArray | None) -> tuple[FloatArray, FloatArray | None, FloatArray | None]:
+    """The hull's vertices with the new points, every contact's depth outside it (None: no hull yet), its facets.
+
+    When every new point lies inside the hull already (``eq``), nothing changes: no new hull.
+    """
+    new = np.concatenate(pending)
+    if eq is not None and depth is not None and np.all(new @ eq[:, :2].T + eq[:, 2] <= 0.0):
+        return hull_pts, depth, eq
+    pts = np.concatenate([hull_pts, new])
     if len(pts) < 3:
-        return pts, None
+        return pts, None, None
     try:
         h = ConvexHull(pts)
     except QhullError:
-        return pts, None
-    eq = h.equations
-    return pts[h.vertices], np.max(p @ eq[:, :2].T + eq[:, 2], axis=1)
+        return pts, None, None
+    return pts[h.vertices], np.max(p @ h.equations[:, :2].T + h.equations[:, 2], axis=1), h.equations
