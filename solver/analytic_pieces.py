@@ -54,15 +54,6 @@ def _perp(v: FloatArray) -> FloatArray:
     return np.asarray(n)
 
 
-def _globalise(c: Candidate, idx: tuple[int, ...], k: int) -> tuple[FloatArray, NDArray[np.int8]]:
-    forces = np.zeros((len(c.points), k, 3))
-    states = np.zeros(k, np.int8)
-    for local, g in enumerate(idx):
-        forces[:, g] = c.forces[:, local]
-        states[g] = _CODE[c.states[local]]
-    return forces, states
-
-
 def triplet_pieces(st: Stance, idx: tuple[int, int, int], samples: int, curve0: int,
                     curves: Curves) -> list[Piece]:
     """All candidate pieces of the sub-stance ``idx`` (normalised frame of the whole stance)."""
@@ -88,8 +79,14 @@ def straight_pieces(st: Stance, idx: tuple[int, int, int], curve0: int, curves: 
 
 def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
     """A straight (type-1 or type-2) candidate as a piece: both end points carry the segment's normal."""
-    forces, states = _globalise(c, idx, k)
-    nrm = np.broadcast_to(_perp(c.points[-1] - c.points[0]), (len(c.points), 2)).copy()
+    n = len(c.points)
+    forces = np.zeros((n, k, 3))
+    forces[:, list(idx)] = c.forces
+    states = np.zeros(k, np.int8)
+    states[list(idx)] = [_CODE[name] for name in c.states]
+    (x0, y0), (x1, y1) = c.points[0].tolist(), c.points[-1].tolist()
+    length = math.hypot(x1 - x0, y1 - y0)  # the normal (dy, -dx) / length, NaN for a point
+    nrm = np.full((n, 2), math.nan) if length == 0 else np.tile([(y1 - y0) / length, -(x1 - x0) / length], (n, 1))
     return Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, nrm)
 
 
