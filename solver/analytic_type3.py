@@ -101,9 +101,10 @@ def _all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     r"""Roots of :math:`F(\phi) = c_0 + \sum_{k=1}^4 (c_{2k-1}\cos k\phi + c_{2k}\sin k\phi)`.
 
     ``coef`` is ``(N, 9)``. Simple roots: grid cells of :data:`_PHI_GRID` where *F* changes
-    sign. Double roots: cells where *F'* changes sign and *F* is small at an end (by
-    Bernstein's inequality :math:`|F''| \le 16 \max|F|`, a double root is within
-    :math:`8h^2\max|F|` of a cell end), kept when :math:`|F| \le` ``_DOUBLE_ROOT_TOL``
+    sign. Double roots: cells where *F'* changes sign and *F* is small at both ends (by
+    :math:`|F''| \le B = \sum_k k^2 |c_k|`, a double root :math:`\phi^*` puts
+    :math:`|F| \le \epsilon + B d^2/2` at both cell ends, *d* their distances to
+    :math:`\phi^*`, which add up to the cell's width), kept when :math:`|F| \le \epsilon =` ``_DOUBLE_ROOT_TOL``
     :math:`\max|c|` at the extremum. Every bracket is refined by safeguarded Newton
     (bisection when a step leaves the bracket), all at once. Returns the row of each root
     and the root.
@@ -115,7 +116,15 @@ def _all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     r2, c2 = _brackets(dvals)
     h = 2 * np.pi / _GRID
     absv = np.abs(vals)
-    near = np.minimum(absv[r2, c2], absv[r2, (c2 + 1) % _GRID]) <= 8.0 * h * h * absv.max(axis=1)[r2]
+    # A double root phi* in a cell [a, a + h] puts |F| <= tol + B d^2 / 2 at both ends, d their
+    # distances to phi* (d_a + d_b = h) and B = sum k^2 |c_k| >= |F''|: cells where that cannot
+    # hold need no Newton.
+    bound = (np.hypot(coef[:, 1::2], coef[:, 2::2]) @ (_K14 * _K14))[r2]
+    tol = _DOUBLE_ROOT_TOL * np.abs(coef).max(axis=1)[r2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        da = np.sqrt(2.0 * np.maximum(absv[r2, c2] - tol, 0.0) / bound)
+        db = np.sqrt(2.0 * np.maximum(absv[r2, (c2 + 1) % _GRID] - tol, 0.0) / bound)
+    near = ~(da + db > h)  # NaN (a zero polynomial) is kept
     r2, c2 = r2[near], c2[near]
     n1 = len(r1)
     rows, cols = np.concatenate([r1, r2]), np.concatenate([c1, c2])
@@ -130,7 +139,7 @@ def _all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
         phi = lo - flo * h / (fhi - flo)
     phi = np.where((phi > lo) & (phi < hi), phi, lo + 0.5 * h)
     for _ in range(_NEWTON_STEPS):
-        f, df = (fd * _basis_rec(phi)).sum(axis=1)
+        f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi))
         same = (f > 0) == (flo > 0)
         lo, flo, hi = np.where(same, phi, lo), np.where(same, f, flo), np.where(same, hi, phi)
         with np.errstate(invalid="ignore", divide="ignore"):
