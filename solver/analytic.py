@@ -18,7 +18,9 @@ vertex's normal is used only where its line supports the hull; whether the curve
 For *k* > 3 tame stances section VI states that :math:`\tilde{\mathcal R}` is the hull of the
 triplets' regions; that hull is computed (an inner bound, flagged ``inner_bound_only``), skipping
 every tame triplet whose support triangle lies inside the hull already found (its region lies in
-its triangle, Theorem 1). No conic solver is used here.
+its triangle, Theorem 1), the remaining triplets' curves sampled in one vectorised pass
+(:mod:`solver.analytic_many`). Before refining, candidates strictly inside the hull are dropped
+and only the rest get their type-3 tangents. No conic solver is used here.
 """
 
 from __future__ import annotations

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.analytic_curves import TAU_TOL, Candidate, _cross
+from solver.analytic_roots import FIT, all_roots, rows_matmul
 
 __all__ = ["Evaluated", "Type3Curve", "type3_candidates"]
 
@@ -30,125 +31,8 @@ def _trig_vec(phi: FloatArray) -> FloatArray:
     return out
 
 
-def _fourier_basis(phi: FloatArray) -> FloatArray:
-    r"""Rows :math:`(1, \cos\phi, \sin\phi, \dots, \cos 4\phi, \sin 4\phi)`, shape ``(n, 9)``."""
-    kp = phi[:, None] * np.arange(1, 5)[None, :]
-    out = np.ones((len(phi), 9))
-    out[:, 1::2], out[:, 2::2] = np.cos(kp), np.sin(kp)
-    return out
-
-
-#: Grid of :math:`\phi_b` on which sign changes bracket the roots.
-_GRID = 64
-_PHI_GRID = 2 * np.pi * np.arange(_GRID) / _GRID
-_BASIS_GRID_T = _fourier_basis(_PHI_GRID).T
-#: 9 samples -> real Fourier coefficients: f = C @ basis(th).T, so C = f @ _FIT.
-_FIT: FloatArray = np.linalg.inv(_fourier_basis(2 * np.pi * np.arange(9) / 9).T).astype(np.float64)
+#: The trigonometric vectors at the 9 sample angles of a degree-4 polynomial's coefficients.
 _P9 = _trig_vec(2 * np.pi * np.arange(9) / 9)
-_K14 = np.arange(1.0, 5.0)
-#: Relative size of :math:`F` at a local extremum accepted as a double root.
-_DOUBLE_ROOT_TOL = 1e-9
-
-
-#: Safeguarded Newton steps after the secant start in a grid cell (quadratic convergence).
-_NEWTON_STEPS = 4
-
-
-def _basis_rec(phi: FloatArray) -> FloatArray:
-    """:func:`_fourier_basis` transposed, ``(9, n)``, by the angle-addition recurrence."""
-    out = np.empty((9, len(phi)))
-    out[0] = 1.0
-    c1, s1 = np.cos(phi), np.sin(phi)
-    c2, s2 = c1 * c1 - s1 * s1, 2.0 * s1 * c1
-    out[1], out[2], out[3], out[4] = c1, s1, c2, s2
-    out[5], out[6] = c2 * c1 - s2 * s1, s2 * c1 + c2 * s1
-    out[7], out[8] = c2 * c2 - s2 * s2, 2.0 * s2 * c2
-    return out
-
-
-def _derivative(coef: FloatArray) -> FloatArray:
-    """Fourier coefficients ``(9, n)`` of the derivative (layout of :func:`_basis_rec`)."""
-    out = np.zeros_like(coef)
-    out[1::2] = coef[2::2] * _K14[:, None]
-    out[2::2] = -coef[1::2] * _K14[:, None]
-    return out
-
-
-#: Rows per matrix product in :func:`_rows_matmul`: 400 x 9 x 64 stays below OpenBLAS's
-#: multithreading threshold (m n k < 262144), past which, on a loaded machine, the product waits
-#: for threads and takes milliseconds instead of microseconds.
-_ROWS = 400
-
-
-def _rows_matmul(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``a @ b`` for ``a (N, 9)``, in blocks of :data:`_ROWS` rows (single-threaded BLAS each)."""
-    if len(a) <= _ROWS:
-        return np.asarray(a @ b)
-    return np.concatenate([a[i:i + _ROWS] @ b for i in range(0, len(a), _ROWS)])
-
-
-def _brackets(values: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """Row and grid cell of every sign change of ``values (N, grid)`` (cyclic)."""
-    pos = values > 0
-    change = np.empty_like(pos)
-    change[:, :-1] = pos[:, :-1] != pos[:, 1:]
-    change[:, -1] = pos[:, -1] != pos[:, 0]
-    rows, cols = np.nonzero(change)
-    return rows, cols
-
-
-def _all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
-    r"""Roots of :math:`F(\phi) = c_0 + \sum_{k=1}^4 (c_{2k-1}\cos k\phi + c_{2k}\sin k\phi)`.
-
-    ``coef`` is ``(N, 9)``. Simple roots: grid cells of :data:`_PHI_GRID` where *F* changes
-    sign. Double roots: cells where *F'* changes sign and *F* is small at both ends (by
-    :math:`|F''| \le B = \sum_k k^2 |c_k|`, a double root :math:`\phi^*` puts
-    :math:`|F| \le \epsilon + B d^2/2` at both cell ends, *d* their distances to
-    :math:`\phi^*`, which add up to the cell's width), kept when :math:`|F| \le \epsilon =` ``_DOUBLE_ROOT_TOL``
-    :math:`\max|c|` at the extremum. Every bracket is refined by safeguarded Newton
-    (bisection when a step leaves the bracket), all at once. Returns the row of each root
-    and the root.
-    """
-    ct = coef.T
-    dct = _derivative(ct)
-    vals, dvals = _rows_matmul(coef, _BASIS_GRID_T), _rows_matmul(dct.T, _BASIS_GRID_T)
-    r1, c1 = _brackets(vals)
-    r2, c2 = _brackets(dvals)
-    h = 2 * np.pi / _GRID
-    absv = np.abs(vals)
-    # A double root phi* in a cell [a, a + h] puts |F| <= tol + B d^2 / 2 at both ends, d their
-    # distances to phi* (d_a + d_b = h) and B = sum k^2 |c_k| >= |F''|: cells where that cannot
-    # hold need no Newton.
-    bound = (np.hypot(coef[:, 1::2], coef[:, 2::2]) @ (_K14 * _K14))[r2]
-    tol = _DOUBLE_ROOT_TOL * np.abs(coef).max(axis=1)[r2]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        da = np.sqrt(2.0 * np.maximum(absv[r2, c2] - tol, 0.0) / bound)
-        db = np.sqrt(2.0 * np.maximum(absv[r2, (c2 + 1) % _GRID] - tol, 0.0) / bound)
-    near = ~(da + db > h)  # NaN (a zero polynomial) is kept
-    r2, c2 = r2[near], c2[near]
-    n1 = len(r1)
-    rows, cols = np.concatenate([r1, r2]), np.concatenate([c1, c2])
-    fun = np.concatenate([ct[:, r1], dct[:, r2]], axis=1)  # (9, R): the function whose root we want
-    fd = np.stack([fun, _derivative(fun)])  # the function and its derivative, evaluated together
-    both = np.concatenate([vals, dvals])
-    lo = _PHI_GRID[cols]
-    hi = lo + h
-    sel = np.concatenate([r1, r2 + len(vals)])
-    flo, fhi = both[sel, cols], both[sel, (cols + 1) % _GRID]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        phi = lo - flo * h / (fhi - flo)
-    phi = np.where((phi > lo) & (phi < hi), phi, lo + 0.5 * h)
-    for _ in range(_NEWTON_STEPS):
-        f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi))
-        same = (f > 0) == (flo > 0)
-        lo, flo, hi = np.where(same, phi, lo), np.where(same, f, flo), np.where(same, hi, phi)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            step = phi - f / df
-        phi = np.where((step > lo) & (step < hi), step, 0.5 * (lo + hi))
-    val = (ct[:, r2] * _basis_rec(phi[n1:])).sum(axis=0)
-    dbl = np.abs(val) <= _DOUBLE_ROOT_TOL * np.abs(coef).max(axis=1)[r2]
-    keep = np.concatenate([np.ones(n1, bool), dbl])
-    return rows[keep], phi[keep]
 
 
 def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDArray[np.intp], phi_a: FloatArray
@@ -170,7 +54,7 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
     bmat = np.einsum("nk,njk->nj", va, cl[tri, axis]).reshape(-1, 3, 3)
     q = _cross(_P9 @ amat, _P9 @ bmat)  # (N, 9, 3)
     f = q[..., 0] ** 2 + q[..., 1] ** 2 - q[..., 2] ** 2
-    rows, phi_b = _all_roots(_rows_matmul(f, _FIT))
+    rows, phi_b = all_roots(rows_matmul(f, FIT))
     ar, tr = axis[rows], tri[rows]
     pbv = _trig_vec(phi_b)
     gb = (pbv[:, :, None] * bmat[rows]).sum(axis=1)  # G = gb . P_c
@@ -293,7 +177,7 @@ class Type3Curve:
         is of the form :math:`(\cos, \sin, 1)` iff :math:`F(\phi_b) = q_1^2 + q_2^2 - q_3^2 = 0`,
         a trigonometric polynomial of degree 4: its coefficients come from 9 samples, its
         roots from sign changes of :math:`F` and (double roots) of :math:`F'` on a grid,
-        refined by Newton (:func:`_all_roots`). Finally :math:`\phi_c` is re-solved from (3)
+        refined by Newton (:func:`~solver.analytic_roots.all_roots`). Finally :math:`\phi_c` is re-solved from (3)
         in closed form (so :math:`\tau_z = 0` to rounding) and kept where (7) holds.
         """
         phi_a = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)

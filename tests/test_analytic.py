@@ -254,3 +254,36 @@ def test_the_triplets_tameness_at_once_is_the_stances():
             assert got == (sub.base_plane is not None and sub.tame), t
             seen.add(got)
     assert seen == {True, False}
+
+
+def test_many_triplets_at_once_are_each_triplet_alone():
+    # sample_many / evaluate_many (one vectorised pass over a k > 3 stance's triplets) give what
+    # Type3Curve.sample / evaluate give curve by curve; with_tangents keeps every hull vertex.
+    import itertools
+
+    from solver.analytic_batch import evaluate_many, sample_many
+    from solver.analytic_pieces import frame, triplet_pieces, with_tangents
+
+    rng = np.random.default_rng(21)
+    st = random_tame(rng, 6)
+    curs = []
+    for idx in itertools.combinations(range(st.k), 3):
+        sel = list(idx)
+        x = (st.positions[sel] - st.centroid) / st.scale
+        curs.append(Type3Curve(x, st.normals[sel], st.tangents[0][sel], st.tangents[1][sel], st.mu[sel], frame(x)))
+    phis = sample_many(curs, 12)
+    for cur, phi, ev in zip(curs, phis, evaluate_many(curs, phis), strict=True):
+        np.testing.assert_allclose(phi, cur.sample(12), rtol=0, atol=1e-12)
+        for got, want in zip(ev, cur.evaluate(phi), strict=True):
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    curves: list = []
+    pieces = triplet_pieces(paper(0.3), (0, 1, 2), 24, 0, curves)
+    kept = with_tangents(pieces, curves, 3)
+    everything = np.concatenate([q.points for q in pieces])
+    some = np.concatenate([q.points for q in kept])
+    assert len(some) < len(everything)
+    from scipy.spatial import ConvexHull
+
+    hull_all, hull_kept = (p[ConvexHull(p).vertices] for p in (everything, some))  # CCW
+    assert abs(support_difference(hull_all, hull_kept)[0]) <= 1e-12
+    assert all(np.all(np.isfinite(q.normals)) for q in kept if q.kind == 3)

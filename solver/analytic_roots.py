@@ -1,0 +1,152 @@
+r"""Real roots of degree-4 trigonometric polynomials, many at once (the type-3 curves' sampling).
+
+:math:`F(\phi) = c_0 + \sum_{k=1}^4 (c_{2k-1}\cos k\phi + c_{2k}\sin k\phi)` for a batch of
+coefficient rows: brackets from sign changes on a fixed grid (of *F* for simple roots, of *F'* for
+double roots), then safeguarded Newton on every bracket at once. Used by
+:mod:`solver.analytic_type3`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["FIT", "all_roots", "rows_matmul"]
+
+FloatArray = NDArray[np.float64]
+
+
+def _fourier_basis(phi: FloatArray) -> FloatArray:
+    r"""Rows :math:`(1, \cos\phi, \sin\phi, \dots, \cos 4\phi, \sin 4\phi)`, shape ``(n, 9)``."""
+    kp = phi[:, None] * np.arange(1, 5)[None, :]
+    out = np.ones((len(phi), 9))
+    out[:, 1::2], out[:, 2::2] = np.cos(kp), np.sin(kp)
+    return out
+
+
+#: Grid of :math:`\phi_b` on which sign changes bracket the roots.
+_GRID = 64
+_PHI_GRID = 2 * np.pi * np.arange(_GRID) / _GRID
+_BASIS_GRID_T = _fourier_basis(_PHI_GRID).T
+#: 9 samples -> real Fourier coefficients: f = C @ basis(th).T, so C = f @ FIT.
+FIT: FloatArray = np.linalg.inv(_fourier_basis(2 * np.pi * np.arange(9) / 9).T).astype(np.float64)
+_K14 = np.arange(1.0, 5.0)
+#: Relative size of :math:`F` at a local extremum accepted as a double root.
+_DOUBLE_ROOT_TOL = 1e-9
+
+
+#: Safeguarded Newton steps after the secant start in a grid cell (quadratic convergence).
+_NEWTON_STEPS = 4
+
+
+def _basis_rec(phi: FloatArray) -> FloatArray:
+    """:func:`_fourier_basis` transposed, ``(9, n)``, by the angle-addition recurrence."""
+    out = np.empty((9, len(phi)))
+    out[0] = 1.0
+    c1, s1 = np.cos(phi), np.sin(phi)
+    c2, s2 = c1 * c1 - s1 * s1, 2.0 * s1 * c1
+    out[1], out[2], out[3], out[4] = c1, s1, c2, s2
+    out[5], out[6] = c2 * c1 - s2 * s1, s2 * c1 + c2 * s1
+    out[7], out[8] = c2 * c2 - s2 * s2, 2.0 * s2 * c2
+    return out
+
+
+def _derivative(coef: FloatArray) -> FloatArray:
+    """Fourier coefficients ``(9, n)`` of the derivative (layout of :func:`_basis_rec`)."""
+    out = np.zeros_like(coef)
+    out[1::2] = coef[2::2] * _K14[:, None]
+    out[2::2] = -coef[1::2] * _K14[:, None]
+    return out
+
+
+#: Rows per matrix product in :func:`rows_matmul`: 400 x 9 x 64 stays below OpenBLAS's
+#: multithreading threshold (m n k < 262144), past which, on a loaded machine, the product waits
+#: for threads and takes milliseconds instead of microseconds.
+_ROWS = 400
+
+
+def rows_matmul(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a @ b`` for ``a (N, 9)``, in blocks of :data:`_ROWS` rows (single-threaded BLAS each).
+
+    Examples
+    --------
+    >>> a = np.arange(9000.0).reshape(1000, 9)
+    >>> bool(np.allclose(rows_matmul(a, FIT), a @ FIT, rtol=1e-14, atol=0))
+    True
+    """
+    if len(a) <= _ROWS:
+        return np.asarray(a @ b)
+    return np.concatenate([a[i:i + _ROWS] @ b for i in range(0, len(a), _ROWS)])
+
+
+def _brackets(values: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Row and grid cell of every sign change of ``values (N, grid)`` (cyclic)."""
+    pos = values > 0
+    change = np.empty_like(pos)
+    change[:, :-1] = pos[:, :-1] != pos[:, 1:]
+    change[:, -1] = pos[:, -1] != pos[:, 0]
+    rows, cols = np.nonzero(change)
+    return rows, cols
+
+
+def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
+    r"""Roots of :math:`F(\phi) = c_0 + \sum_{k=1}^4 (c_{2k-1}\cos k\phi + c_{2k}\sin k\phi)`.
+
+    ``coef`` is ``(N, 9)``. Simple roots: grid cells of :data:`_PHI_GRID` where *F* changes
+    sign. Double roots: cells where *F'* changes sign and *F* is small at both ends (by
+    :math:`|F''| \le B = \sum_k k^2 |c_k|`, a double root :math:`\phi^*` puts
+    :math:`|F| \le \epsilon + B d^2/2` at both cell ends, *d* their distances to
+    :math:`\phi^*`, which add up to the cell's width), kept when :math:`|F| \le \epsilon =` ``_DOUBLE_ROOT_TOL``
+    :math:`\max|c|` at the extremum. Every bracket is refined by safeguarded Newton
+    (bisection when a step leaves the bracket), all at once. Returns the row of each root
+    and the root.
+
+    Examples
+    --------
+    >>> coef = np.array([[0.2, 1.0, 0.3, 0, 0, 0, 0, 0, 0]])  # 0.2 + cos + 0.3 sin
+    >>> rows, phi = all_roots(coef)
+    >>> rows.tolist(), np.round(phi, 6).tolist()
+    ([0, 0], [2.05501, 4.811089])
+    >>> bool(np.all(np.abs(0.2 + np.cos(phi) + 0.3 * np.sin(phi)) < 1e-9))
+    True
+    """
+    ct = coef.T
+    dct = _derivative(ct)
+    vals, dvals = rows_matmul(coef, _BASIS_GRID_T), rows_matmul(dct.T, _BASIS_GRID_T)
+    r1, c1 = _brackets(vals)
+    r2, c2 = _brackets(dvals)
+    h = 2 * np.pi / _GRID
+    absv = np.abs(vals)
+    # A double root phi* in a cell [a, a + h] puts |F| <= tol + B d^2 / 2 at both ends, d their
+    # distances to phi* (d_a + d_b = h) and B = sum k^2 |c_k| >= |F''|: cells where that cannot
+    # hold need no Newton.
+    bound = (np.hypot(coef[:, 1::2], coef[:, 2::2]) @ (_K14 * _K14))[r2]
+    tol = _DOUBLE_ROOT_TOL * np.abs(coef).max(axis=1)[r2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        da = np.sqrt(2.0 * np.maximum(absv[r2, c2] - tol, 0.0) / bound)
+        db = np.sqrt(2.0 * np.maximum(absv[r2, (c2 + 1) % _GRID] - tol, 0.0) / bound)
+    near = ~(da + db > h)  # NaN (a zero polynomial) is kept
+    r2, c2 = r2[near], c2[near]
+    n1 = len(r1)
+    rows, cols = np.concatenate([r1, r2]), np.concatenate([c1, c2])
+    fun = np.concatenate([ct[:, r1], dct[:, r2]], axis=1)  # (9, R): the function whose root we want
+    fd = np.stack([fun, _derivative(fun)])  # the function and its derivative, evaluated together
+    both = np.concatenate([vals, dvals])
+    lo = _PHI_GRID[cols]
+    hi = lo + h
+    sel = np.concatenate([r1, r2 + len(vals)])
+    flo, fhi = both[sel, cols], both[sel, (cols + 1) % _GRID]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        phi = lo - flo * h / (fhi - flo)
+    phi = np.where((phi > lo) & (phi < hi), phi, lo + 0.5 * h)
+    for _ in range(_NEWTON_STEPS):
+        f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi))
+        same = (f > 0) == (flo > 0)
+        lo, flo, hi = np.where(same, phi, lo), np.where(same, f, flo), np.where(same, hi, phi)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            step = phi - f / df
+        phi = np.where((step > lo) & (step < hi), step, 0.5 * (lo + hi))
+    val = (ct[:, r2] * _basis_rec(phi[n1:])).sum(axis=0)
+    dbl = np.abs(val) <= _DOUBLE_ROOT_TOL * np.abs(coef).max(axis=1)[r2]
+    keep = np.concatenate([np.ones(n1, bool), dbl])
+    return rows[keep], phi[keep]
