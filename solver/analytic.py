@@ -18,7 +18,9 @@ vertex's normal is used only where its line supports the hull; whether the curve
 For *k* > 3 tame stances section VI states that :math:`\tilde{\mathcal R}` is the hull of the
 triplets' regions; that hull is computed (an inner bound, flagged ``inner_bound_only``), skipping
 every tame triplet whose support triangle lies inside the hull already found (its region lies in
-its triangle, Theorem 1). No conic solver is used here.
+its triangle, Theorem 1), the remaining triplets' curves sampled in one vectorised pass
+(:mod:`solver.analytic_many`). Before refining, candidates strictly inside the hull are dropped
+and only the rest get their type-3 tangents. No conic solver is used here.
 """
 
 from __future__ import annotations
@@ -31,7 +33,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.analytic_hull import Hull, flatten, hull_ring
-from solver.analytic_pieces import Curves, Piece, many_pieces, triplet_pieces
+from solver.analytic_many import many_pieces
+from solver.analytic_pieces import Curves, Piece, triplet_pieces, with_tangents
+from solver.analytic_refine import MAX_SPLIT as _MAX_SPLIT
 from solver.analytic_refine import refine
 from solver.certified import STATE_NAMES, CertifiedRegion, finish
 from solver.stance import Stance
@@ -131,7 +135,7 @@ def analytic_region(stance: Stance, tolerance: float | None = None, samples: int
         states[i] = _CODE["sticking"]
         x0 = (stance.positions[i, :2] - stance.centroid[:2]) / stance.scale
         pieces.append(Piece(0, -10 - int(i), -1, x0[None, :], f, states, None, np.full((1, 2), np.nan)))
-    region = _certified(stance, pieces, curves, tol)
+    region = _certified(stance, with_tangents(pieces, curves, k), curves, tol)
     region.inner_bound_only = k > 3
     region.skipped_triplets = skipped
     if k > 3:
@@ -146,25 +150,33 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
     target = max(tol, 2 * FLOOR * scale) / scale
     tried: dict[tuple[int, int], int] = {}
     hull: Hull | None = None
+    flat = flatten(pieces, st.k)
+    new: list[Piece] = []
     for _ in range(_MAX_ROUNDS):
-        flat = flatten(pieces, st.k)
+        flat = _extend(flat, new, st.k)  # the rows so far stay where they are: ``tried`` keys on them
+        new = []
         hull = hull_ring(st, flat)
         if hull is None:
             break
         open_ = (hull.edge_gap > target) & ~hull.edge_exact
         if not np.any(open_):
             break
-        # Refine towards the target in steps, the worst edges first, so that a point budget spent
-        # before the target is reached leaves a bound that is even around the ring.
-        worst = float(np.max(np.where(open_ & np.isfinite(hull.edge_gap), hull.edge_gap, 0.0)))
-        level = max(target, worst / 16)
+        # Straight to the target when the arcs' splits (gap ~ length^2, so sqrt(gap / target)
+        # pieces each) fit the point budget: one round, and the next hull certifies it. Else in
+        # steps, the worst edges first, so that a budget spent early leaves an even bound.
+        gaps = hull.edge_gap[open_]
+        need = float(np.sum(np.minimum(_MAX_SPLIT, 1.2 * np.sqrt(gaps / target) + 1), where=np.isfinite(gaps)))
+        worst = float(np.max(gaps, where=np.isfinite(gaps), initial=0.0))
+        fits = len(flat["points"]) + 3 * need <= _MAX_POINTS
+        level = target if fits else max(target, worst / 16)
         todo = np.flatnonzero(open_ & ~(hull.edge_gap <= level)).tolist()
         before = sum(tried.values())
         new = refine(flat, hull, todo, level, curves, tried, st.k)
         if sum(tried.values()) == before or sum(len(q.points) for q in pieces) > _MAX_POINTS:
+            new = []
             break  # every open edge has had all its tries, or the budget is spent
         pieces += new
-    flat = flatten(pieces, st.k)
+    flat = _extend(flat, new, st.k)
     common: dict[str, Any] = dict(
         candidate_points=st.centroid[:2] + scale * flat["points"],
         candidate_forces=flat["forces"] * st.weight,
@@ -184,3 +196,11 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
     finish(out, scale * (gaps + hull.slack), scale * hull.outer + st.centroid[:2], 2 * FLOOR * scale,
            1e-12 * scale, limit)
     return out
+
+
+def _extend(flat: dict[str, Any], new: list[Piece], k: int) -> dict[str, Any]:
+    """``flatten(pieces + new)`` from ``flat = flatten(pieces)``: only the new pieces are flattened."""
+    if not new:
+        return flat
+    more = flatten(new, k)
+    return {key: np.concatenate([flat[key], more[key]]) for key in flat}

@@ -8,7 +8,6 @@ the piece: a straight segment's own normal, or the normal of a type-3 curve's ta
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 
@@ -16,17 +15,20 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
+from solver.analytic_batch import evaluate_many
 from solver.analytic_curves import Candidate, type1_candidates, type2_candidates
-from solver.analytic_type3 import Type3Curve
+from solver.analytic_type3 import Evaluated, Type3Curve
 from solver.certified import STATE_NAMES
 from solver.stance import Stance
 
-__all__ = ["Piece", "Curves", "frame", "many_pieces", "triplet_pieces", "type3_piece"]
+__all__ = ["Piece", "Curves", "frame", "segment_piece", "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents"]
 
 FloatArray = NDArray[np.float64]
 #: The type-3 curves found so far, each with the global contacts of its triplet.
 Curves = list[tuple[Type3Curve, tuple[int, ...]]]
 _CODE = {name: i for i, name in enumerate(STATE_NAMES)}
+#: Depth (stance scales) inside the candidates' hull past which a point is dropped: twice the hull's coincidence EPS.
+_INSIDE = 2e-9
 
 
 @dataclass
@@ -42,6 +44,8 @@ class Piece:
     phi: FloatArray | None  # (n, 3) angles of (5) on the triplet's contacts
     normals: FloatArray  # (n, 2) unit, unoriented; NaN where none
     speed: FloatArray | None = None  # (n,) type 3: how fast the COM moves per unit angle along the curve
+    tphi: FloatArray | None = None  # (n, 3) type 3: the curve's tangent in angle space ...
+    dcom: FloatArray | None = None  # (n, 2) ... and the COM's along it (Type3Curve.evaluate)
 
 
 def _perp(v: FloatArray) -> FloatArray:
@@ -50,52 +54,63 @@ def _perp(v: FloatArray) -> FloatArray:
     return np.asarray(n)
 
 
-def _globalise(c: Candidate, idx: tuple[int, ...], k: int) -> tuple[FloatArray, NDArray[np.int8]]:
-    forces = np.zeros((len(c.points), k, 3))
-    states = np.zeros(k, np.int8)
-    for local, g in enumerate(idx):
-        forces[:, g] = c.forces[:, local]
-        states[g] = _CODE[c.states[local]]
-    return forces, states
-
-
 def triplet_pieces(st: Stance, idx: tuple[int, int, int], samples: int, curve0: int,
                     curves: Curves) -> list[Piece]:
     """All candidate pieces of the sub-stance ``idx`` (normalised frame of the whole stance)."""
-    sel = list(idx)
-    x = (st.positions[sel] - st.centroid) / st.scale
-    n, mu = st.normals[sel], st.mu[sel]
-    s, t = st.tangents[0][sel], st.tangents[1][sel]
-    out: list[Piece] = []
-    m = len(curves)
-    cur = Type3Curve(x, n, s, t, mu, frame(x))
-    curves.append((cur, idx))
-    for c in type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10):
-        out.append(_segment_piece(c, idx, st.k, m))
-    piece = type3_piece(cur, cur.sample(samples), idx, st.k, m)
+    out = straight_pieces(st, idx, curve0, curves)
+    cur = curves[-1][0]
+    piece = type3_piece(cur, cur.sample(samples), idx, st.k, len(curves) - 1, tangents=False)
     if piece is not None:
         out.append(piece)
     return out
 
 
-def _segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
+def straight_pieces(st: Stance, idx: tuple[int, int, int], curve0: int, curves: Curves) -> list[Piece]:
+    """The type-1 and type-2 pieces of the sub-stance ``idx``; its type-3 curve is appended to ``curves``."""
+    sel = list(idx)
+    x = (st.positions[sel] - st.centroid) / st.scale
+    n, mu = st.normals[sel], st.mu[sel]
+    s, t = st.tangents[0][sel], st.tangents[1][sel]
+    m = len(curves)
+    curves.append((Type3Curve(x, n, s, t, mu, frame(x)), idx))
+    return [segment_piece(c, idx, st.k, m)
+            for c in type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10)]
+
+
+def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
     """A straight (type-1 or type-2) candidate as a piece: both end points carry the segment's normal."""
-    forces, states = _globalise(c, idx, k)
-    nrm = np.broadcast_to(_perp(c.points[-1] - c.points[0]), (len(c.points), 2)).copy()
+    n = len(c.points)
+    forces = np.zeros((n, k, 3))
+    forces[:, list(idx)] = c.forces
+    states = np.zeros(k, np.int8)
+    states[list(idx)] = [_CODE[name] for name in c.states]
+    (x0, y0), (x1, y1) = c.points[0].tolist(), c.points[-1].tolist()
+    length = math.hypot(x1 - x0, y1 - y0)  # the normal (dy, -dx) / length, NaN for a point
+    nrm = np.full((n, 2), math.nan) if length == 0 else np.tile([(y1 - y0) / length, -(x1 - x0) / length], (n, 1))
     return Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, nrm)
 
 
-def type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, m: int) -> Piece | None:
-    """The feasible curve points among ``phi`` as a type-3 piece of curve ``m``, normals from the tangents."""
-    c3 = cur.candidate(phi)
-    if c3 is None:
+def type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, m: int,
+                evaluated: Evaluated | None = None, tangents: bool = True) -> Piece | None:
+    """The feasible curve points among ``phi`` as a type-3 piece of curve ``m``, normals from the tangents.
+
+    ``evaluated`` is :meth:`Type3Curve.evaluate` of ``phi`` when already known (many curves at
+    once). Without ``tangents`` the piece has no normals yet (NaN): a coarse sample, most of whose
+    points fall inside the hull, gets them only where needed (:func:`with_tangents`).
+    """
+    pts, f, keep, tphi, dx = cur.evaluate(phi, tangents) if evaluated is None else evaluated
+    if not np.any(keep):
         return None
-    forces, states = _globalise(c3, idx, k)
-    assert c3.phi is not None
-    tphi, dx = cur.tangents(c3.phi)
+    forces = np.zeros((int(np.count_nonzero(keep)), k, 3))
+    forces[:, list(idx)] = f[keep]
+    states = np.zeros(k, np.int8)
+    states[list(idx)] = _CODE["sliding"]
+    if not tangents:
+        return Piece(3, -1, m, pts[keep], forces, states, phi[keep], np.full((len(forces), 2), np.nan))
+    tphi, dx = tphi[keep], dx[keep]
     with np.errstate(invalid="ignore", divide="ignore"):
         speed = np.hypot(dx[:, 0], dx[:, 1]) / np.sqrt((tphi * tphi).sum(axis=1))
-    return Piece(3, -1, m, c3.points, forces, states, c3.phi, _perp(dx), speed)
+    return Piece(3, -1, m, pts[keep], forces, states, phi[keep], _perp(dx), speed, tphi, dx)
 
 
 def frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -116,37 +131,51 @@ def frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
             np.array([n0, n1, n2]))
 
 
-def many_pieces(st: Stance, samples: int, curves: Curves
-          ) -> tuple[list[Piece], list[tuple[int, int, int]]]:
-    """Pieces of every triplet whose triangle is not inside the hull found so far (largest first)."""
-    p = (st.positions[:, :2] - st.centroid[:2]) / st.scale
-    trips = list(itertools.combinations(range(st.k), 3))
-    a = [abs((p[j, 0] - p[i, 0]) * (p[m, 1] - p[i, 1]) - (p[j, 1] - p[i, 1]) * (p[m, 0] - p[i, 0]))
-         for i, j, m in trips]
-    pieces: list[Piece] = []
-    skipped: list[tuple[int, int, int]] = []
-    hull_eq: FloatArray | None = None
-    for order, t in enumerate(sorted(range(len(trips)), key=lambda i: -a[i])):
-        idx = trips[t]
-        sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)])
-        tame = sub.base_plane is not None and sub.tame
-        segments_only = not tame
-        if tame and hull_eq is not None:
-            depth = np.max(p[list(idx)] @ hull_eq[:, :2].T + hull_eq[:, 2], axis=1)
-            if np.all(depth < -1e-9):
-                continue  # Theorem 1: a tame triplet's region lies in its triangle, already inside
-            segments_only = bool(np.all(depth <= 1e-12))  # touching the hull: only its edges' segments can lie on it
-        if not tame:
-            skipped.append(idx)  # its type-1 segments (two-contact problems) are still valid candidates
-        if segments_only:
-            x = (st.positions[list(idx)] - st.centroid) / st.scale
-            pieces += [_segment_piece(c, idx, st.k, -1) for c in type1_candidates(x, sub.normals, sub.mu, 1000 * order)]
-        else:
-            pieces += triplet_pieces(st, idx, samples, 1000 * order, curves)
-        pts = np.concatenate([q.points for q in pieces]) if pieces else np.zeros((0, 2))
-        if len(pts) >= 3:
-            try:
-                hull_eq = ConvexHull(pts).equations
-            except QhullError:
-                hull_eq = None
-    return sorted(pieces, key=lambda q: q.kind), sorted(skipped)
+def with_tangents(pieces: list[Piece], curves: Curves, k: int) -> list[Piece]:
+    r"""The pieces without the points strictly inside their hull, type-3 normals computed for the rest.
+
+    A straight piece is dropped only when both its ends are inside.
+
+    A point deeper than :data:`_INSIDE` inside the hull of all candidates is never a vertex of
+    the hull again (refinement only adds points, so the hull only grows), and nothing reads its
+    normal; the coarse type-3 samples are mostly such points. The others get their tangents
+    (:meth:`Type3Curve.evaluate`), all curves in one pass.
+    """
+    pts = np.concatenate([q.points for q in pieces]) if pieces else np.zeros((0, 2))
+    keep = np.ones(len(pts), bool)
+    if len(pts) >= 3:
+        try:
+            eq = ConvexHull(pts).equations
+            keep = np.max(pts @ eq[:, :2].T + eq[:, 2], axis=1) >= -_INSIDE
+        except QhullError:
+            pass  # a degenerate hull: keep every point
+    out: list[Piece | None] = []
+    lazy: list[tuple[int, Piece, FloatArray]] = []  # (slot in out, piece, its points' angles to keep)
+    start = 0
+    for q in pieces:
+        mask = keep[start:start + len(q.points)]
+        start += len(q.points)
+        if q.kind == 3 and q.tphi is None:
+            if np.any(mask):
+                assert q.phi is not None
+                lazy.append((len(out), q, q.phi[mask]))
+                out.append(None)
+        elif np.all(mask) or (q.kind != 3 and np.any(mask)):
+            out.append(q)  # straight pieces stay whole: their two ends share the segment's id
+        elif np.any(mask):
+            out.append(_rows(q, mask))
+    if lazy:
+        curs = [curves[q.triplet][0] for _, q, _ in lazy]
+        evaluated = evaluate_many(curs, [phi for _, _, phi in lazy])
+        for (slot, q, phi), cur, ev in zip(lazy, curs, evaluated, strict=True):
+            out[slot] = type3_piece(cur, phi, curves[q.triplet][1], k, q.triplet, ev)
+    return [q for q in out if q is not None]
+
+
+def _rows(q: Piece, mask: NDArray[np.bool_]) -> Piece:
+    """The rows ``mask`` of a type-3 piece."""
+    def take(a: FloatArray | None) -> FloatArray | None:
+        return None if a is None else a[mask]
+
+    return Piece(q.kind, q.curve, q.triplet, q.points[mask], q.forces[mask], q.states, take(q.phi), q.normals[mask],
+                 take(q.speed), take(q.tphi), take(q.dcom))
