@@ -35,8 +35,9 @@ _K14 = np.arange(1.0, 5.0)
 _DOUBLE_ROOT_TOL = 1e-9
 
 
-#: Safeguarded Newton steps after the secant start in a grid cell (quadratic convergence).
-_NEWTON_STEPS = 4
+#: Safeguarded Newton steps after the secant start in a grid cell: 6 bring every root of 30000
+#: random rows, half of them with a root on a grid node, to a residual below 2e-13 (4 left 2e-5).
+_NEWTON_STEPS = 6
 
 
 def _basis_rec(phi: FloatArray) -> FloatArray:
@@ -138,14 +139,17 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     flo, fhi = both[sel, cols], both[sel, (cols + 1) % _GRID]
     with np.errstate(invalid="ignore", divide="ignore"):
         phi = lo - flo * h / (fhi - flo)
-    phi = np.where((phi > lo) & (phi < hi), phi, lo + 0.5 * h)
+    phi = np.where((phi >= lo) & (phi <= hi), phi, lo + 0.5 * h)
+    slack = 1e-9 * h  # a root on a grid node: Newton may land an ulp outside its cell
     for _ in range(_NEWTON_STEPS):
         f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi))
         same = (f > 0) == (flo > 0)
         lo, flo, hi = np.where(same, phi, lo), np.where(same, f, flo), np.where(same, hi, phi)
         with np.errstate(invalid="ignore", divide="ignore"):
             step = phi - f / df
-        phi = np.where((step > lo) & (step < hi), step, 0.5 * (lo + hi))
+        # A closed bracket: once Newton has converged the step lands on its own end (f = 0 there, or
+        # the end just moved to it), and an open one would throw the root away for a bisection.
+        phi = np.where((step >= lo - slack) & (step <= hi + slack), step, 0.5 * (lo + hi))
     val = (ct[:, r2] * _basis_rec(phi[n1:])).sum(axis=0)
     dbl = np.abs(val) <= _DOUBLE_ROOT_TOL * np.abs(coef).max(axis=1)[r2]
     keep = np.concatenate([np.ones(n1, bool), dbl])

@@ -130,7 +130,7 @@ def test_type3_normals_are_the_curve_normals() -> None:
     pts, _, keep = cur.forces(phi)
     phi, pts = phi[keep], pts[keep]
     tphi, dx = cur.tangents(phi)
-    step = 1e-5 / np.linalg.norm(dx, axis=1)  # move the COM by about 1e-5 stance scales
+    step = 1e-6 / np.linalg.norm(dx, axis=1)  # move the COM by about 1e-6 stance scales
     for sign in (1.0, -1.0):
         guess = phi + sign * step[:, None] * tphi
         near, ok = cur.project(guess)
@@ -287,3 +287,29 @@ def test_many_triplets_at_once_are_each_triplet_alone():
     hull_all, hull_kept = (p[ConvexHull(p).vertices] for p in (everything, some))  # CCW
     assert abs(support_difference(hull_all, hull_kept)[0]) <= 1e-12
     assert all(np.all(np.isfinite(q.normals)) for q in kept if q.kind == 3)
+
+
+def test_trigonometric_roots_are_roots_even_on_the_grid() -> None:
+    """Every root all_roots returns has a residual at rounding level, also where a root sits on a grid node.
+
+    Newton once stopped short of roots on a grid node or at a bracket's end (an open bracket threw
+    the converged step away for a bisection): cos 2 phi came back at 0.2510 pi, random rows with
+    residuals up to 8e-2.
+    """
+    from solver.analytic_roots import all_roots
+
+    def value(c: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        k = np.arange(1, 5)
+        return np.asarray(c[:, 0] + (c[:, 1::2] * np.cos(phi[:, None] * k)).sum(1)
+                          + (c[:, 2::2] * np.sin(phi[:, None] * k)).sum(1))
+
+    rows, phi = all_roots(np.array([[0, 0, 0, 1.0, 0, 0, 0, 0, 0]]))
+    np.testing.assert_allclose(np.sort(phi), np.pi * np.array([0.25, 0.75, 1.25, 1.75]), atol=1e-12)
+    rng = np.random.default_rng(0)
+    coef = rng.normal(size=(2000, 9))
+    nodes = 2 * np.pi * rng.integers(0, 64, 2000) / 64
+    coef[1000:, 0] -= value(coef[1000:], nodes[1000:])  # half of them with a root on a grid node
+    rows, phi = all_roots(coef)
+    assert len(rows) > 3000
+    residual = np.abs(value(coef[rows], phi)) / np.abs(coef[rows]).max(axis=1)
+    assert residual.max() < 1e-10
