@@ -122,7 +122,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.service = service
     app.state.metrics = lambda: exposition(registry)
-    app.dependency_overrides[get_settings] = lambda: settings
     install_handlers(app)
     app.include_router(regions.router)
     app.include_router(equilibrium.router)
