@@ -1,8 +1,12 @@
 """The compute side of the service: region cache, admission, deadlines, cancellation, metrics.
 
-The solver is CPU-bound and synchronous, so every computation runs in a worker thread
+The solver is CPU-bound and synchronous, so a computation runs in a worker thread
 (``anyio.to_thread.run_sync`` behind a :class:`anyio.CapacityLimiter`); the event loop keeps
-answering ``/healthz`` meanwhile.
+answering ``/healthz`` meanwhile. Work that costs less than the hop to a thread and back
+(~0.1-0.3 ms of CPU) is answered on the event loop instead: a cached region, and an
+equilibrium test whose region is cached (one conic solve, on stances of at most
+:data:`INLINE_CONTACTS` contacts). Such answers take no computation slot, so they are never
+shed and cannot outlast a deadline.
 
 Admission: a request is shed with 503 only when it could not finish within its deadline,
 i.e. when the computations ahead of it in this process, at the recent compute time (an
@@ -31,7 +35,7 @@ from app.schemas import PAPER_STANCE, StanceRequest
 from app.settings import Settings
 from solver.errors import Cancelled, SolverFailure, StanceError
 from solver.region import Region, compute_region
-from solver.socp import SupportSolver, SupportStatus
+from solver.socp import SupportResult, SupportSolver, SupportStatus
 from solver.stance import Stance
 from solver.util import round12 as _r
 
@@ -43,6 +47,10 @@ T = TypeVar("T")
 EWMA_WEIGHT = 0.1
 #: Recent compute time assumed before anything was measured (s).
 FIRST_ESTIMATE = 0.02
+#: Most contacts of a stance whose equilibrium test runs on the event loop when its region is
+#: cached: one solve takes ~0.1 ms at 3 contacts and ~0.2 ms at 16 (0.7 ms at 64), the order of
+#: the thread hop it saves; a larger one takes a thread and keeps its deadline.
+INLINE_CONTACTS = 16
 
 
 def region_dict(region: Region, detail: str = "full") -> dict[str, Any]:
@@ -73,6 +81,7 @@ class RegionService:
         self._mark: float | None = None  # when the process became busy, then the last completion
         self._limiter: anyio.CapacityLimiter | None = None
         self._holders: OrderedDict[Any, tuple[threading.Lock, SupportSolver]] = OrderedDict()
+        self._stances: OrderedDict[bytes, Stance] = OrderedDict()
         self.ready = False
         self.solves = Counter("stance_region_solves", "Conic solves (support queries and equilibrium tests).", registry=registry)
         self.failures = Counter("stance_region_solver_failures", "Solver failures answered as problems.", registry=registry)
@@ -234,12 +243,11 @@ class RegionService:
         """The region of a validated request (dict), from the cache when possible."""
         self.check_limits(request)
         if stance is None:
-            stance = Stance.from_dict(solver_request(request))
+            stance = self.stance_of(request)
         key = self._key(stance, request, method, detail)
-        hit = self.cache.get(key)
+        hit = self._hit(key)
         if hit is not None:
-            self.cache_hits.inc()
-            return hit.copy(True)
+            return hit
         try:
             region = compute_region(
                 stance,
@@ -259,6 +267,44 @@ class RegionService:
         entry = RegionEntry.of(d)
         self._keep(key, entry)
         return entry
+
+    def cached(self, request: Mapping[str, Any]) -> RegionEntry | None:
+        """The region of a validated request if it is cached (no solve: for the event loop), else None.
+
+        Raises
+        ------
+        StanceError
+            As :meth:`region_entry` would, for a stance over the service's limits or invalid.
+        """
+        self.check_limits(request)
+        return self._hit(self._key(self.stance_of(request), request, None, None))
+
+    def stance_of(self, request: Mapping[str, Any]) -> Stance:
+        """The request's :class:`Stance`, kept per stance fields (LRU, as many as the region cache).
+
+        Building one validates and normalises its arrays (~40-100 us); an equilibrium request
+        repeats the stance of the last with another COM, and a kept stance also keeps the
+        geometry its region and solver set-up derive from it (its ``_cache``).
+        """
+        fields = dumps((request.get("contacts"), request.get("mu"), request.get("weight")))
+        with self._lock:
+            stance = self._stances.get(fields)
+            if stance is not None:
+                self._stances.move_to_end(fields)
+                return stance
+        stance = Stance.from_dict(solver_request(request))
+        with self._lock:
+            self._stances[fields] = stance
+            while len(self._stances) > max(self.settings.cache_size, 1):
+                self._stances.popitem(last=False)
+        return stance
+
+    def _hit(self, key: Any) -> RegionEntry | None:
+        hit = self.cache.get(key)
+        if hit is None:
+            return None
+        self.cache_hits.inc()
+        return hit.copy(True)
 
     def _keep(self, key: Any, entry: RegionEntry) -> None:
         self.cache.put(key, entry)
@@ -304,7 +350,7 @@ class RegionService:
 
         entry = self.region_entry(request, cancel=cancel)
         if entry.svg is None:
-            stance = Stance.from_dict(solver_request(request))
+            stance = self.stance_of(request)
             # the request draws contacts, normals and cones
             entry.svg = region_svg(entry.region, solver_request(request))
             self._keep(self._key(stance, request, None, None), entry)  # re-measured with its picture
@@ -313,17 +359,54 @@ class RegionService:
     def equilibrium(self, request: Mapping[str, Any], cancel: threading.Event | None = None) -> dict[str, Any]:
         """Whether the COM holds (one solve) and its margin (from the cached SOCP region)."""
         self.check_limits(request)
-        stance = Stance.from_dict(solver_request(request))
+        stance = self.stance_of(request)
+        key = self._key(stance, request, "socp", "summary")
+        entry = self._hit(key)
         com = np.asarray(request["com"], dtype=np.float64)
-        lock, solver = self._holder(stance, self._key(stance, request, "socp", "summary"), com)
+        lock, solver = self._holder(stance, key, com)
         with lock:  # a Clarabel solver is not shared between threads at once
             res = solver.hold(com)
+        self._check(res)
+        if entry is None:
+            entry = self.region_entry(request, method="socp", stance=stance, cancel=cancel, detail="summary")
+        return self._answer(entry, com, res)
+
+    def equilibrium_cached(self, request: Mapping[str, Any]) -> dict[str, Any] | None:
+        """:meth:`equilibrium` for the event loop, or None when it should take a thread.
+
+        None when the stance's region is not cached (computing it takes milliseconds), when the
+        stance has more than :data:`INLINE_CONTACTS` contacts, or when its solver is in use by
+        a thread (the event loop never waits for a lock).
+        """
+        self.check_limits(request)
+        stance = self.stance_of(request)
+        if stance.k > INLINE_CONTACTS:
+            return None
+        key = self._key(stance, request, "socp", "summary")
+        entry = self._hit(key)
+        if entry is None:
+            return None
+        com = np.asarray(request["com"], dtype=np.float64)
+        lock, solver = self._holder(stance, key, com)
+        if not lock.acquire(blocking=False):
+            return None
+        try:
+            res = solver.hold(com)
+        finally:
+            lock.release()
+        self._check(res)
+        return self._answer(entry, com, res)
+
+    def _check(self, res: SupportResult) -> None:
+        """Count the solve; :class:`SolverFailure` when it failed."""
         self.solves.inc()
         if res.status is SupportStatus.FAILED:
             self.failures.inc()
             raise SolverFailure("Clarabel could not decide whether this centre of mass balances (after a retry)")
+
+    def _answer(self, entry: RegionEntry, com: Any, res: SupportResult) -> dict[str, Any]:
+        """The equilibrium answer from the test's result and the region's cached entry."""
         holds = res.status is SupportStatus.OPTIMAL
-        entry = self.region_entry(request, method="socp", stance=stance, cancel=cancel, detail="summary")
         socp, status = entry.socp, entry.status
         out: dict[str, Any] = {
             "holds": holds,

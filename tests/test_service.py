@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from app.main import create_app
-from app.schemas import BatchResponse, EquilibriumResponse, Problem, RegionResponse
+from app.schemas import BatchResponse, EquilibriumRequest, EquilibriumResponse, Problem, RegionResponse, StanceRequest
+from app.service import INLINE_CONTACTS
 from app.settings import Settings
 from solver.region import compute_region
 from solver.stance import Stance
@@ -308,6 +309,48 @@ def test_equilibrium_validation(client, paper_stance):
     assert_problem(raw(client, json.dumps(paper_stance)[:-1] + ', "com": [NaN, 0]}', "/v1/equilibrium"), 422, "/com/0")
 
 
+def test_equilibrium_on_the_event_loop_is_the_threads_answer(paper_stance):
+    """With its region cached an equilibrium test runs inline, and answers exactly as the worker thread does."""
+    with TestClient(create_app(Settings(warm=False, deadline_seconds=60.0))) as c:
+        service = c.app.state.service
+        body = {**paper_stance, "com": [0.08, 0.04], "weight": 9.0}
+        req = EquilibriumRequest.model_validate(body).model_dump(exclude_none=True)
+        assert service.equilibrium_cached(req) is None  # no region yet: a thread computes it
+        threaded = c.post("/v1/equilibrium", json=body).json()
+        assert service.equilibrium_cached(req) == threaded == c.post("/v1/equilibrium", json=body).json()
+        outside = {**req, "com": [0.3, 0.3]}
+        assert service.equilibrium_cached(outside) == service.equilibrium(outside)
+        many = {
+            "contacts": [{"position": [np.cos(a), np.sin(a), 0.0], "normal": [0, 0, 1]} for a in np.linspace(0, 6, 17)],
+            "com": [0.0, 0.0],
+        }
+        assert len(many["contacts"]) > INLINE_CONTACTS
+        assert service.equilibrium_cached(EquilibriumRequest.model_validate(many).model_dump(exclude_none=True)) is None
+
+
+def test_a_cache_hit_takes_no_computation_slot(paper_stance):
+    """A cached region is answered even when no computation may start (it needs none)."""
+    with TestClient(create_app(Settings(max_in_flight=0, warm=False))) as c:
+        assert_problem(c.post("/v1/regions", json=paper_stance), 503)
+        service = c.app.state.service
+        service.region_entry(StanceRequest.model_validate(paper_stance).model_dump(exclude_none=True))
+        r = c.post("/v1/regions", json=paper_stance)
+        assert r.status_code == 200 and r.headers["x-cache"] == "hit"
+        assert strip_seconds(r.json()) == strip_seconds(compute_region(paper_stance).to_dict())
+
+
+def test_stances_are_kept_per_fields(paper_stance):
+    with TestClient(create_app(Settings(warm=False, cache_size=2))) as c:
+        service = c.app.state.service
+        a = StanceRequest.model_validate(paper_stance).model_dump(exclude_none=True)
+        assert service.stance_of(a) is service.stance_of({**a, "method": "socp", "com": [0, 0]})
+        other = service.stance_of({**a, "mu": 0.3})
+        assert other is not service.stance_of(a) and other.mu.tolist() == [0.3] * 3
+        service.stance_of({**a, "mu": 0.4})
+        service.stance_of({**a, "mu": 0.5})
+        assert len(service._stances) == 2  # bounded as the region cache
+
+
 # ------------------------------------------------------------------ health and metrics
 def test_health_ready_metrics(client, paper_stance):
     assert client.get("/healthz").json() == {"status": "ok"}
@@ -320,6 +363,12 @@ def test_health_ready_metrics(client, paper_stance):
     assert "stance_region_solver_failures_total" in text
     assert 'http_requests_total{handler="/v1/regions",method="POST",status="4xx"}' in text
     assert 'http_request_duration_seconds_bucket{handler="/v1/regions"' in text
+    client.get("/nope")
+    text = client.get("/metrics").text
+    assert 'http_requests_total{handler="none",method="GET",status="4xx"}' in text  # unmatched paths share one label
+    assert 'handler="/metrics"' not in text
+    assert 'http_request_duration_highr_seconds_bucket{le="60.0"}' in text
+    assert 'http_response_size_bytes_count{handler="/healthz"}' in text
 
 
 def test_not_ready_before_warm_up():

@@ -40,5 +40,8 @@ async def post_equilibrium(
     distance to the inner polygon, and the true boundary lies within ``margin_bound`` of it.
     So ``margin > 0`` implies ``holds`` and ``margin < -margin_bound`` implies not.
     """
-    out = await service.run(service.equilibrium, body.model_dump(exclude_none=True))
+    req = body.model_dump(exclude_none=True)
+    out = service.equilibrium_cached(req)  # one solve on the event loop: cheaper than the thread hop
+    if out is None:
+        out = await service.run(service.equilibrium, req)
     return Response(dumps(out), media_type="application/json")

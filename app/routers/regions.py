@@ -70,7 +70,9 @@ async def post_region(
                 slug="plot-extra-missing",
             ) from None
         return Response(svg, media_type="image/svg+xml", headers={"Vary": "Accept"})
-    entry: RegionEntry = await service.run(service.region, req)
+    entry: RegionEntry | None = service.cached(req)  # a hit needs no thread
+    if entry is None:
+        entry = await service.run(service.region, req)
     return Response(
         entry.body,
         media_type="application/json",
