@@ -14,8 +14,8 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from fastapi.staticfiles import StaticFiles
 from prometheus_client import CollectorRegistry, generate_latest, multiprocess
-from prometheus_fastapi_instrumentator import Instrumentator
 
+from app.metrics import HttpMetrics, MetricsMiddleware
 from app.middleware import BodyLimitMiddleware
 from app.problems import PROBLEM_JSON, install_handlers
 from app.routers import equilibrium, health, rays, regions
@@ -133,7 +133,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         max_drain_bytes=settings.max_drain_bytes,
         max_depth=settings.max_json_depth,
     )
-    Instrumentator(registry=registry, excluded_handlers=["/metrics"]).instrument(app)
+    app.add_middleware(MetricsMiddleware, metrics=HttpMetrics(registry), excluded_handlers=["/metrics"])
     if health.STATIC.is_dir():
         app.mount("/static", StaticFiles(directory=health.STATIC), name="static")
 
