@@ -29,7 +29,9 @@ processes, user + system, over the measured slices) and the in-process CPU time 
 (``time.process_time``). Throughput on this shared machine moves with other processes' load;
 CPU time per request moves much less, so it is the figure to read for where a request's cost
 goes (server CPU per request minus the in-process CPU of the same library work is the service's
-own cost: framework, validation, threads, JSON).
+own cost: framework, validation, threads, JSON). ``client CPU`` is the client processes' CPU per
+request (``http.client`` and ``json.dumps``): they share the server's cores, so it bounds what
+any server could do here, and it weighs most on the cheapest requests (``/healthz``).
 
 The machine is shared, so load changes during a run. Every measurement is therefore cut into
 ``--rounds`` slices, run round-robin (one slice of every in-process rate and every scenario per
@@ -52,6 +54,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from importlib.util import find_spec
 from pathlib import Path
 
 import numpy as np
@@ -83,6 +86,7 @@ def client(port: int, scenario: str, seconds: float, seed: int, base: int, out: 
     lat: list[float] = []
     errors = 0
     i = 0
+    cpu0 = time.process_time()
     start = time.perf_counter()
     end = start + seconds
     while time.perf_counter() < end and i < max_requests:
@@ -112,11 +116,13 @@ def client(port: int, scenario: str, seconds: float, seed: int, base: int, out: 
         lat.append(time.perf_counter() - t0)
         errors += not ok
         i += 1
-    out.put((lat, errors, time.perf_counter() - start))
+    out.put((lat, errors, time.perf_counter() - start, time.process_time() - cpu0))
 
 
-def drive(port: int, scenario: str, seconds: float, clients: int, max_requests: int, base: int) -> tuple[list[float], int, float]:
-    """One slice: ``clients`` processes for ``seconds``; returns latencies, errors and the slice's duration."""
+def drive(
+    port: int, scenario: str, seconds: float, clients: int, max_requests: int, base: int
+) -> tuple[list[float], int, float, float]:
+    """One slice: ``clients`` processes for ``seconds``; returns latencies, errors, the slice's duration and the clients' CPU."""
     q: mp.Queue = mp.Queue()
     procs = [mp.Process(target=client, args=(port, scenario, seconds, k + 1, base + k * SLICE_INDEX, q, max_requests))
              for k in range(clients)]
@@ -128,7 +134,7 @@ def drive(port: int, scenario: str, seconds: float, clients: int, max_requests: 
     lat = [x for r in results for x in r[0]]
     # Clients run side by side; the slice lasts as long as its longest client (< seconds only if
     # --max-requests stopped them).
-    return lat, sum(r[1] for r in results), max(r[2] for r in results)
+    return lat, sum(r[1] for r in results), max(r[2] for r in results), sum(r[3] for r in results)
 
 
 def tree_cpu_seconds(pid: int) -> float:
@@ -218,7 +224,10 @@ def main() -> int:
         print(f"stance-region service benchmark: {args.workers} uvicorn workers, {args.clients} client processes, "
               f"{args.seconds:g} s per scenario in {args.rounds} interleaved rounds, {os.cpu_count()} CPUs shared "
               f"by server and clients")
-        print(f"load average at start: {os.getloadavg()[0]:.2f} (other processes on this machine distort the figures)")
+        http_impl = "httptools" if find_spec("httptools") else "h11"
+        loop_impl = "uvloop" if find_spec("uvloop") else "asyncio"
+        print(f"uvicorn http={http_impl} loop={loop_impl} (its 'auto' choice); load average at start: {os.getloadavg()[0]:.2f} "
+              f"(other processes on this machine distort the figures)")
         work = in_process_work()
         for fn in work.values():
             fn(0)  # warm-up
@@ -226,7 +235,7 @@ def main() -> int:
             drive(port, scenario, 1.0, args.clients, args.max_requests, base=(10 + k) * args.clients * SLICE_INDEX)
         inproc = {name: [0, 0.0, 0.0] for name in work}
         http_res: dict[str, dict[str, list[float]]] = {
-            s: {"lat": [], "errors": [], "time": [], "cpu": []} for s in SCENARIOS
+            s: {"lat": [], "errors": [], "time": [], "cpu": [], "client": []} for s in SCENARIOS
         }
         for rnd in range(args.rounds):
             for name, fn in work.items():
@@ -237,8 +246,9 @@ def main() -> int:
             for scenario in SCENARIOS:
                 base = (100 + rnd) * args.clients * SLICE_INDEX  # distinct mu in every slice: misses stay misses
                 c0 = tree_cpu_seconds(server.pid)
-                lat, errors, t = drive(port, scenario, slice_s, args.clients, args.max_requests, base)
+                lat, errors, t, client_cpu = drive(port, scenario, slice_s, args.clients, args.max_requests, base)
                 http_res[scenario]["cpu"].append(tree_cpu_seconds(server.pid) - c0)
+                http_res[scenario]["client"].append(client_cpu)
                 http_res[scenario]["lat"] += lat
                 http_res[scenario]["errors"].append(errors)
                 http_res[scenario]["time"].append(t)
@@ -252,7 +262,7 @@ def main() -> int:
                                   ("equilibrium", "SupportSolver.hold (reused solver)", "solves/s ")):
             print(f"  {label:37s} {ip_rate[name]:9.1f} {unit}  CPU {ip_cpu[name]:7.3f} ms each")
         print(f"{'HTTP scenario':26s} {'req/s':>8s} {'p50 ms':>7s} {'p99 ms':>7s} {'errors':>15s} "
-              f"{'CPU ms/req':>10s} {'in-process/s':>12s} {'x in-proc':>9s} {'x healthz':>9s}")
+              f"{'CPU ms/req':>10s} {'in-process/s':>12s} {'x in-proc':>9s} {'x healthz':>9s} {'client CPU':>10s}")
         health = rate["healthz"]
         for scenario, r in http_res.items():
             lat = np.asarray(r["lat"])
@@ -261,7 +271,7 @@ def main() -> int:
             cpu = 1e3 * sum(r["cpu"]) / len(lat)
             print(f"{NAMES[scenario]:26s} {rate[scenario]:8.1f} {1e3 * np.percentile(lat, 50):7.2f} "
                   f"{1e3 * np.percentile(lat, 99):7.2f} {int(sum(r['errors'])):>6d} of {len(lat):<6d} "
-                  f"{cpu:10.3f} {ip_txt} {rate[scenario] / health:9.2f}")
+                  f"{cpu:10.3f} {ip_txt} {rate[scenario] / health:9.2f} {1e3 * sum(r['client']) / len(lat):10.3f}")
         socp_ratio = rate["regions-miss-socp"] / ip_rate["regions-miss-socp"]
         eq_ratio = rate["equilibrium"] / health
         print(f"target: computed socp regions over HTTP ({args.workers} workers) / in-process socp on one core = "
