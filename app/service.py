@@ -383,7 +383,7 @@ class RegionService:
         if stance.k > INLINE_CONTACTS:
             return None
         key = self._key(stance, request, "socp", "summary")
-        entry = self._hit(key)
+        entry = self.cache.get(key)
         if entry is None:
             return None
         com = np.asarray(request["com"], dtype=np.float64)
@@ -394,6 +394,7 @@ class RegionService:
             res = solver.hold(com)
         finally:
             lock.release()
+        self.cache_hits.inc()  # counted here: a request handed to a thread is counted there
         self._check(res)
         return self._answer(entry, com, res)
 
