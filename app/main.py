@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 import os
 from collections.abc import AsyncIterator
@@ -108,6 +109,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if settings.warm:
             seconds = await anyio.to_thread.run_sync(service.warm)
             log.info("solver warmed on the paper example in %.3f s", seconds)
+        # The objects built at start-up (modules, FastAPI, pydantic, the warm-up's caches) live as
+        # long as the process: out of the collector's sight, a full collection scans only what
+        # requests made (~35 ms less each, about one per hundred computed regions).
+        gc.collect()
+        gc.freeze()
         service.ready = True
         yield
 
