@@ -116,6 +116,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         gc.freeze()
         service.ready = True
         yield
+        gc.unfreeze()  # an embedding process (the tests) outlives the application
 
     app = FastAPI(
         title="stance-region",
