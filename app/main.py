@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 import os
 from collections.abc import AsyncIterator
@@ -14,8 +15,8 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from fastapi.staticfiles import StaticFiles
 from prometheus_client import CollectorRegistry, generate_latest, multiprocess
-from prometheus_fastapi_instrumentator import Instrumentator
 
+from app.metrics import HttpMetrics, MetricsMiddleware
 from app.middleware import BodyLimitMiddleware
 from app.problems import PROBLEM_JSON, install_handlers
 from app.routers import equilibrium, health, rays, regions
@@ -108,8 +109,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if settings.warm:
             seconds = await anyio.to_thread.run_sync(service.warm)
             log.info("solver warmed on the paper example in %.3f s", seconds)
+        # The objects built at start-up (modules, FastAPI, pydantic, the warm-up's caches) live as
+        # long as the process: out of the collector's sight, a full collection scans only what
+        # requests made (~35 ms less each, about one per hundred computed regions).
+        gc.collect()
+        gc.freeze()
         service.ready = True
         yield
+        gc.unfreeze()  # an embedding process (the tests) outlives the application
 
     app = FastAPI(
         title="stance-region",
@@ -122,7 +129,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.service = service
     app.state.metrics = lambda: exposition(registry)
-    app.dependency_overrides[get_settings] = lambda: settings
     install_handlers(app)
     app.include_router(regions.router)
     app.include_router(equilibrium.router)
@@ -134,7 +140,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         max_drain_bytes=settings.max_drain_bytes,
         max_depth=settings.max_json_depth,
     )
-    Instrumentator(registry=registry, excluded_handlers=["/metrics"]).instrument(app)
+    app.add_middleware(MetricsMiddleware, metrics=HttpMetrics(registry), excluded_handlers=["/metrics"])
     if health.STATIC.is_dir():
         app.mount("/static", StaticFiles(directory=health.STATIC), name="static")
 
