@@ -18,7 +18,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from solver.analytic_batch import evaluate_many, sample_many
 from solver.analytic_curves import type1_candidates
-from solver.analytic_pieces import Curves, Piece, segment_piece, straight_pieces, type3_piece
+from solver.analytic_pieces import Curves, Piece, curve_ends, segment_piece, straight_pieces, type3_piece
 from solver.stance import GEOMETRY_TOL, Stance
 
 __all__ = ["many_pieces", "tame_triplets"]
@@ -80,6 +80,7 @@ def many_pieces(st: Stance, samples: int, curves: Curves) -> tuple[list[Piece], 
     skipped: list[tuple[int, int, int]] = []
     done_pairs: set[tuple[int, int]] = set()
     hull_pts = np.zeros((0, 2))  # the hull's vertices so far (the hull of them is the hull of all)
+    ends: list[FloatArray] = []  # each curve's points at its type-2 segments' ends (curve_ends)
     pending: list[FloatArray] = []  # points added since the depths were computed
     depth: FloatArray | None = None  # each contact's depth outside the hull (negative inside)
     eq: FloatArray | None = None  # the hull's facets
@@ -106,16 +107,17 @@ def many_pieces(st: Stance, samples: int, curves: Curves) -> tuple[list[Piece], 
                 x_all[list(idx)], st.normals[list(idx)], st.mu[list(idx)], 1000 * order, only=todo)] if todo else []
         else:  # its type-3 curve is sampled below, with every other triplet's
             new = straight_pieces(st, idx, 1000 * order, curves)
+            ends.append(curve_ends(new))
         pieces += new
         pending += [q.points for q in new]
-    pieces += _type3_pieces(curves, samples, st.k)
+    pieces += _type3_pieces(curves, samples, st.k, ends)
     return sorted(pieces, key=lambda q: q.kind), sorted(skipped)
 
 
-def _type3_pieces(curves: Curves, samples: int, k: int) -> list[Piece]:
-    """The coarse type-3 pieces of all the triplets' curves, sampled and evaluated in one pass each."""
+def _type3_pieces(curves: Curves, samples: int, k: int, ends: list[FloatArray]) -> list[Piece]:
+    """The coarse type-3 pieces of all the triplets' curves, sampled and evaluated in one pass each, with their ``ends``."""
     curs = [c for c, _ in curves]
-    phis = sample_many(curs, samples)
+    phis = [np.concatenate([phi, e]) for phi, e in zip(sample_many(curs, samples), ends, strict=True)]
     out = []
     for m, (phi, ev) in enumerate(zip(phis, evaluate_many(curs, phis, tangents=False), strict=True)):
         piece = type3_piece(curs[m], phi, curves[m][1], k, m, ev, tangents=False)

@@ -21,7 +21,7 @@ from solver.analytic_type3 import Evaluated, Type3Curve
 from solver.certified import STATE_NAMES
 from solver.stance import Stance
 
-__all__ = ["Piece", "Curves", "frame", "segment_piece", "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents"]
+__all__ = ["Piece", "Curves", "curve_ends", "frame", "segment_piece", "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents"]
 
 FloatArray = NDArray[np.float64]
 #: The type-3 curves found so far, each with the global contacts of its triplet.
@@ -59,7 +59,8 @@ def triplet_pieces(st: Stance, idx: tuple[int, int, int], samples: int, curve0: 
     """All candidate pieces of the sub-stance ``idx`` (normalised frame of the whole stance)."""
     out = straight_pieces(st, idx, curve0, curves)
     cur = curves[-1][0]
-    piece = type3_piece(cur, cur.sample(samples), idx, st.k, len(curves) - 1, tangents=False)
+    phi = np.concatenate([cur.sample(samples), curve_ends(out)])
+    piece = type3_piece(cur, phi, idx, st.k, len(curves) - 1, tangents=False)
     if piece is not None:
         out.append(piece)
     return out
@@ -75,6 +76,18 @@ def straight_pieces(st: Stance, idx: tuple[int, int, int], curve0: int, curves: 
     curves.append((Type3Curve(x, n, s, t, mu, frame(x)), idx))
     return [segment_piece(c, idx, st.k, m)
             for c in type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10)]
+
+
+def curve_ends(pieces: list[Piece]) -> FloatArray:
+    """The angles of the type-2 end points that are type-3 curve points too (every force on its cone).
+
+    Where a type-2 segment ends because the rolling contact's force reaches its cone, all three
+    contacts slide: the point is on the triplet's type-3 curve, and often the only one known of a
+    short feasible arc between it and the next piece (the coarse sampling steps over such arcs).
+    As a type-3 row it carries the curve's tangent, so that the refinement can walk the arc from it.
+    """
+    rows = [q.phi[np.all(np.isfinite(q.phi), axis=1)] for q in pieces if q.kind == 2 and q.phi is not None]
+    return np.concatenate(rows) if rows else np.zeros((0, 3))
 
 
 def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
