@@ -152,10 +152,11 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
     hull: Hull | None = None
     flat = flatten(pieces, st.k)
     new: list[Piece] = []
+    drop = False  # whether the ring skips vertices without a supporting normal (hull_ring)
     for _ in range(_MAX_ROUNDS):
         flat = _extend(flat, new, st.k)  # the rows so far stay where they are: ``tried`` keys on them
         new = []
-        hull = hull_ring(st, flat)
+        hull = hull_ring(st, flat, drop)
         if hull is None:
             break
         open_ = (hull.edge_gap > target) & ~hull.edge_exact
@@ -172,10 +173,17 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
         todo = np.flatnonzero(open_ & ~(hull.edge_gap <= level)).tolist()
         before = sum(tried.values())
         new = refine(flat, hull, todo, level, curves, tried, st.k)
-        if sum(tried.values()) == before or sum(len(q.points) for q in pieces) > _MAX_POINTS:
+        if sum(len(q.points) for q in pieces) > _MAX_POINTS:
             new = []
-            break  # every open edge has had all its tries, or the budget is spent
+            break  # the budget is spent
+        if sum(tried.values()) == before:
+            if drop or np.all(np.isfinite(hull.edge_gap)):
+                break  # every open edge has had all its tries
+            drop, new = True, []  # uncertified edges left: skip their normal-less vertices, refine the new edges
+            continue
         pieces += new
+    if hull is not None and not drop and not np.all(np.isfinite(hull.edge_gap)):
+        hull = hull_ring(st, flat, True)  # the budget ran out with uncertified edges
     flat = _extend(flat, new, st.k)
     common: dict[str, Any] = dict(
         candidate_points=st.centroid[:2] + scale * flat["points"],

@@ -81,7 +81,7 @@ def near_pairs(pts: FloatArray, verts: NDArray[np.intp], eps: float) -> tuple[ND
     return vi[ok], ci[ok]
 
 
-def hull_ring(st: Stance, flat: dict[str, Any]) -> Hull | None:
+def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | None:
     """The ring of the candidates' hull: each vertex with the supporting line of each edge's piece.
 
     Every vertex carries the normals of the candidates that coincide with it, oriented outward
@@ -121,6 +121,17 @@ def hull_ring(st: Stance, flat: dict[str, Any]) -> Hull | None:
         viol[near_edge] = np.max(nrm[near_edge] @ vp.T, axis=1) - here[near_edge]
     valid = np.isfinite(viol) & (viol <= EPS)
     slack = float(np.max(viol[valid], initial=0.0))
+    # A vertex none of whose normals supports the hull (a type-1 end where other triplets' curves
+    # pass just outside its segment, a sample on a tight turn of a curve) leaves both its edges
+    # uncertified. With ``drop`` it leaves the ring: it lies under its neighbours' lines (they were
+    # checked against it), so the edge that skips it is certified by them, its depth in that gap.
+    # Only once the refinement has stalled: its rows are what refines the two edges.
+    has = np.bincount(vi[valid], minlength=m) > 0
+    if drop and not np.all(has) and np.count_nonzero(has) >= 3:
+        new_index = np.cumsum(has) - 1
+        sel = has[vi]
+        verts, vp, m = verts[has], vp[has], int(np.count_nonzero(has))
+        vi, ci, nrm, valid = new_index[vi[sel]], ci[sel], nrm[sel], valid[sel]
     kind, curve = flat["kind"][ci].tolist(), flat["curve"][ci].tolist()
     rows_of: list[list[int]] = [[] for _ in range(m)]
     for r, a in enumerate(vi.tolist()):

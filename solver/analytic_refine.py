@@ -57,7 +57,9 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
         if not np.any(both):
             continue
         gap = float(hull.edge_gap[j])
-        pieces = 2 if not math.isfinite(gap) else int(min(MAX_SPLIT, max(2, math.ceil(1.2 * math.sqrt(gap / target)))))
+        # An edge with no certificate (an end without a supporting normal: a tight turn of the curve
+        # the samples stepped over) gets the most pieces: its arc's length in angles is unknown.
+        pieces = MAX_SPLIT if not math.isfinite(gap) else int(min(MAX_SPLIT, max(2, math.ceil(1.2 * math.sqrt(gap / target)))))
         frac = np.arange(1, pieces)[:, None] / pieces
         delta = (b - a + np.pi) % (2 * np.pi) - np.pi
         t = int(trip[ra])
@@ -84,9 +86,11 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
             continue
         # ... and, at a junction or a missed branch, every curve point at interpolated values of an
         # angle both ends know.
-        ax = int(np.argmax(np.where(both, np.abs(delta), -1.0)))
+        # Along every such angle: one parametrisation may lose the arc (close root pairs, a branch
+        # nearly constant in it) where another finds it.
         per_axis = values.setdefault(t, [[], [], []])
-        per_axis[ax].append(a[ax] + frac[:, 0] * delta[ax])
+        for ax in np.flatnonzero(both & (np.abs(delta) > 1e-9)).tolist():
+            per_axis[ax].append(a[ax] + frac[:, 0] * delta[ax])
     out: list[Piece] = []
     for t, todo_walks in walks.items():
         _walk(flat, todo_walks, guesses.setdefault(t, []))
