@@ -131,7 +131,7 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
         new_index = np.cumsum(has) - 1
         sel = has[vi]
         verts, vp, m = verts[has], vp[has], int(np.count_nonzero(has))
-        vi, ci, nrm, valid = new_index[vi[sel]], ci[sel], nrm[sel], valid[sel]
+        vi, ci, nrm, valid, viol = new_index[vi[sel]], ci[sel], nrm[sel], valid[sel], viol[sel]
     kind, curve = flat["kind"][ci].tolist(), flat["curve"][ci].tolist()
     rows_of: list[list[int]] = [[] for _ in range(m)]
     for r, a in enumerate(vi.tolist()):
@@ -159,7 +159,16 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
             typ_of[2 * a], exact_l[2 * a] = t, True
             continue
         sa, sb = _closest(ra, ok, ang, base[a], -1), _closest(rb, ok, ang, base[a], +1)
-        pick[2 * a], pick[2 * a + 1] = sa, sb
+        if sa >= 0 and sb >= 0 and -4 * _SIDE < (ang[sb] - ang[sa] + math.pi) % (2 * math.pi) - math.pi < 0:
+            # Both normals within _SIDE of a tiny edge's own but in reverse order: the lines cross on
+            # the wrong side and certify nothing (a span of almost a turn). The start's line, moved
+            # to the end point, holds up to their offset along it: added to the slack.
+            na = nrm[sa]
+            slack = max(slack, float(viol[sa]) + max(0.0, float(na @ (vp[a] - vp[b]))))
+            sb_normal = sa
+        else:
+            sb_normal = sb
+        pick[2 * a], pick[2 * a + 1] = sa, sb_normal
         rep[2 * a], rep[2 * a + 1] = (sa if sa >= 0 else ra[0]), (sb if sb >= 0 else rb[0])
         three = [r for r in ra + rb if kind[r] == 3]
         if three:

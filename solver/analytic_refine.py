@@ -50,7 +50,7 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
             for start, end in ((ra, rb), (rb, ra)):
                 if flat["kind"][start] == 3:
                     chord = flat["points"][end] - flat["points"][start]
-                    dist = np.asarray(float(np.hypot(*chord)) * 0.5 ** np.arange(2, 8), dtype=np.float64)
+                    dist = np.asarray(float(np.hypot(*chord)) * 0.5 ** np.arange(2, 16), dtype=np.float64)
                     walks.setdefault(int(trip[start]), []).append((start, chord, dist))
             continue
         both = np.isfinite(a) & np.isfinite(b)
