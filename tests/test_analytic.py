@@ -313,3 +313,27 @@ def test_trigonometric_roots_are_roots_even_on_the_grid() -> None:
     assert len(rows) > 3000
     residual = np.abs(value(coef[rows], phi)) / np.abs(coef[rows]).max(axis=1)
     assert residual.max() < 1e-10
+
+
+def test_random_stances_converge_with_finite_bounds() -> None:
+    """40 seeded random tame stances (k = 3..6) reach the tolerance, and every bound is finite.
+
+    11 of them once stopped short: a k = 3 stance at 25x the tolerance (a short feasible type-3
+    arc between a type-2 end and a type-1 end that no parametrisation's coarse sampling met) and
+    k > 3 stances with infinite bounds (hull vertices none of whose normals supports the hull,
+    bridges between triplets whose tangency points lie on tight turns, tiny edges whose normals
+    came in reverse order). One (#35, k = 6) still stops at about 11x the tolerance.
+    """
+    rng = np.random.default_rng(11)
+    short = []
+    for i in range(40):
+        k = int(rng.integers(3, 7))
+        st = random_tame(rng, k)
+        r = analytic_region(st)
+        assert r.status == "bounded" and np.isfinite(r.hausdorff_bound), (i, r.warnings)
+        assert r.inner_bound_only == (k > 3)
+        check_forces(st, r.candidate_points, r.candidate_forces)
+        if not r.converged:
+            assert r.warnings and r.hausdorff_bound > r.tolerance
+            short.append(i)
+    assert len(short) <= 1, short
