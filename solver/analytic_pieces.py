@@ -21,7 +21,10 @@ from solver.analytic_type3 import Evaluated, Type3Curve
 from solver.certified import STATE_NAMES
 from solver.stance import Stance
 
-__all__ = ["Piece", "Curves", "curve_ends", "frame", "segment_piece", "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents"]
+__all__ = [
+    "Piece", "Curves", "curve_ends", "frame", "segment_piece", "straight_pieces", "triplet_pieces", "type3_piece",
+    "with_tangents",
+]
 
 FloatArray = NDArray[np.float64]
 #: The type-3 curves found so far, each with the global contacts of its triplet.
