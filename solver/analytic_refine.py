@@ -25,6 +25,8 @@ FloatArray = NDArray[np.float64]
 MAX_SPLIT = 24
 #: Tries at one edge (even split, then guesses crowded towards the ends).
 _ATTEMPTS = 3
+#: Offsets (rad) from a segment end's angles at which a bridge looks for its triplet's curve.
+_NEAR = np.concatenate([-0.5 ** np.arange(1, 14), 0.5 ** np.arange(1, 14)])
 
 
 def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, curves: Curves,
@@ -52,6 +54,12 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
                     chord = flat["points"][end] - flat["points"][start]
                     dist = np.asarray(float(np.hypot(*chord)) * 0.5 ** np.arange(2, 16), dtype=np.float64)
                     walks.setdefault(int(trip[start]), []).append((start, chord, dist))
+                elif trip[start] >= 0:
+                    # A segment's end (no tangent to walk along) where the triplet's curve may
+                    # leave the segment: curve points at angles ever closer to the end's own.
+                    per_axis = values.setdefault(int(trip[start]), [[], [], []])
+                    for ax in np.flatnonzero(np.isfinite(phi[start])).tolist():
+                        per_axis[ax].append(phi[start, ax] + _NEAR)
             continue
         both = np.isfinite(a) & np.isfinite(b)
         if not np.any(both):
