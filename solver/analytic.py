@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from solver.analytic_corner import corner_cones
 from solver.analytic_hull import Hull, flatten, hull_ring
 from solver.analytic_many import many_pieces
 from solver.analytic_pieces import Curves, Piece, triplet_pieces, with_tangents
@@ -180,9 +181,11 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
             if drop or np.all(np.isfinite(hull.edge_gap)):
                 break  # every open edge has had all its tries
             drop, new = True, []  # uncertified edges left: skip their normal-less vertices, refine the new edges
+            _corners(flat, hull, curves)
             continue
         pieces += new
     if hull is not None and not drop and not np.all(np.isfinite(hull.edge_gap)):
+        _corners(flat, hull, curves)
         hull = hull_ring(st, flat, True)  # the budget ran out with uncertified edges
     flat = _extend(flat, new, st.k)
     common: dict[str, Any] = dict(
@@ -204,6 +207,16 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
     finish(out, scale * (gaps + hull.slack), scale * hull.outer + st.centroid[:2], 2 * FLOOR * scale,
            1e-12 * scale, limit)
     return out
+
+
+def _corners(flat: dict[str, Any], hull: Hull, curves: Curves) -> None:
+    """The curves' normals at the hull's type-1 corners (:func:`~solver.analytic_corner.corner_cones`)."""
+    vp = flat["points"][hull.verts]
+    e = np.roll(vp, -1, axis=0) - vp
+    edge_n = np.stack([e[:, 1], -e[:, 0]], axis=1) / np.hypot(e[:, 0], e[:, 1])[:, None]
+    out = edge_n + np.roll(edge_n, 1, axis=0)  # each vertex between its two edges' outward normals
+    rows = [r for vr in hull.vertex_rows for r in vr]
+    corner_cones(flat, rows, np.repeat(out, [len(vr) for vr in hull.vertex_rows], axis=0), curves)
 
 
 def _extend(flat: dict[str, Any], new: list[Piece], k: int) -> dict[str, Any]:

@@ -63,6 +63,8 @@ def flatten(pieces: list[Piece], k: int) -> dict[str, Any]:
         if pieces else np.zeros((0, 3)),
         "dcom": np.concatenate([q.dcom if q.dcom is not None else np.full((len(q.points), 2), np.nan) for q in pieces])
         if pieces else np.zeros((0, 2)),
+        # a corner's second normal (solver.analytic_corner), filled only where the ring needs it
+        "cone": np.full((sum(counts), 2), np.nan),
     }
 
 
@@ -126,12 +128,25 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
     # uncertified. With ``drop`` it leaves the ring: it lies under its neighbours' lines (they were
     # checked against it), so the edge that skips it is certified by them, its depth in that gap.
     # Only once the refinement has stalled: its rows are what refines the two edges.
-    has = np.bincount(vi[valid], minlength=m) > 0
+    # A corner (solver.analytic_corner) supports its triplet's region along every normal between
+    # its segment's and its curve's: the cone [lo, lo + width] of each near pair.
+    cn = flat["cone"][ci]  # oriented already
+    a1, a3 = np.arctan2(nrm[:, 1], nrm[:, 0]), np.arctan2(cn[:, 1], cn[:, 0])
+    width = (a3 - a1 + math.pi) % (2 * math.pi) - math.pi
+    lo, width = np.where(width >= 0, a1, a3), np.abs(width)
+    e = np.roll(vp, -1, axis=0) - vp
+    base0 = np.arctan2(-e[:, 0], e[:, 1])
+    covered = (_in_cone(base0[vi], lo, width) & _in_cone(base0[(vi - 1) % m], lo, width)) & (width < math.pi)
+    has = (np.bincount(vi[valid], minlength=m) > 0) | (np.bincount(vi[covered], minlength=m) > 0)
+    skips = np.zeros(m, bool)  # edges that skip a dropped vertex: their own line does not support the hull
     if drop and not np.all(has) and np.count_nonzero(has) >= 3:
         new_index = np.cumsum(has) - 1
+        kept = np.flatnonzero(has)
+        skips = (np.roll(kept, -1) - kept) % m != 1
         sel = has[vi]
         verts, vp, m = verts[has], vp[has], int(np.count_nonzero(has))
         vi, ci, nrm, valid, viol = new_index[vi[sel]], ci[sel], nrm[sel], valid[sel], viol[sel]
+        lo, width = lo[sel], width[sel]
     kind, curve = flat["kind"][ci].tolist(), flat["curve"][ci].tolist()
     rows_of: list[list[int]] = [[] for _ in range(m)]
     for r, a in enumerate(vi.tolist()):
@@ -140,6 +155,8 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
     base = np.arctan2(-e[:, 0], e[:, 1]).tolist()  # each edge's outward normal
     ang = np.arctan2(nrm[:, 1], nrm[:, 0]).tolist()
     ok = valid.tolist()
+    lo_l, width_l = lo.tolist(), np.where(width < math.pi, width, np.nan).tolist()
+    over = [math.nan] * (2 * m)  # a ring entry's normal angle from a corner's cone (NaN: none)
     pick = [-1] * (2 * m)  # the near pair whose normal each ring entry takes (-1: none)
     rep = [0] * (2 * m)  # the near pair whose forces and states it shows
     typ_of = [0] * (2 * m)
@@ -169,12 +186,18 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
         else:
             sb_normal = sb
         pick[2 * a], pick[2 * a + 1] = sa, sb_normal
+        if not skips[a]:  # the edge's own line supports the hull: take it where a corner's cone holds it
+            for slot, rows in ((2 * a, ra), (2 * a + 1, rb)):
+                if any((base[a] - lo_l[r]) % (2 * math.pi) <= width_l[r] for r in rows):
+                    over[slot] = base[a]
         rep[2 * a], rep[2 * a + 1] = (sa if sa >= 0 else ra[0]), (sb if sb >= 0 else rb[0])
         three = [r for r in ra + rb if kind[r] == 3]
         if three:
             typ_of[2 * a], label[2 * a] = 3, three[0]
     picked = np.array(pick)
     ring_n = np.where((picked >= 0)[:, None], nrm[np.maximum(picked, 0)], np.nan)
+    over_a = np.array(over)
+    ring_n = np.where(np.isfinite(over_a)[:, None], np.stack([np.cos(over_a), np.sin(over_a)], axis=1), ring_n)
     ring_rows = ci[np.array(rep)]
     lab = np.array(label)
     edge_states = np.where((lab >= 0)[:, None], flat["states"][ci[np.maximum(lab, 0)]], -1).astype(np.int8)
@@ -193,6 +216,12 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
     cands = ci.tolist()
     return Hull(verts, world, ring_rows, gaps[0::2], exact[0::2], outer, slack,
                  [[cands[r] for r in rows] for rows in rows_of])
+
+
+def _in_cone(t: FloatArray, lo: FloatArray, width: FloatArray) -> NDArray[np.bool_]:
+    """Whether each angle ``t`` lies in ``[lo, lo + width]`` (mod 2 pi; False where the cone is NaN)."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray((t - lo) % (2 * math.pi) <= width)
 
 
 def _closest(rows: list[int], ok: list[bool], ang: list[float], base: float, side: int) -> int:
