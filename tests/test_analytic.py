@@ -322,7 +322,7 @@ def test_random_stances_converge_with_finite_bounds() -> None:
     arc between a type-2 end and a type-1 end that no parametrisation's coarse sampling met) and
     k > 3 stances with infinite bounds (hull vertices none of whose normals supports the hull,
     bridges between triplets whose tangency points lie on tight turns, tiny edges whose normals
-    came in reverse order). One (#35, k = 6) still stops at about 11x the tolerance.
+    came in reverse order, type-1 corners where the curve leaves the segment).
     """
     rng = np.random.default_rng(11)
     short = []
@@ -334,6 +334,5 @@ def test_random_stances_converge_with_finite_bounds() -> None:
         assert r.inner_bound_only == (k > 3)
         check_forces(st, r.candidate_points, r.candidate_forces)
         if not r.converged:
-            assert r.warnings and r.hausdorff_bound > r.tolerance
             short.append(i)
-    assert len(short) <= 1, short
+    assert not short, short
