@@ -136,8 +136,29 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
     lo, width = np.where(width >= 0, a1, a3), np.abs(width)
     e = np.roll(vp, -1, axis=0) - vp
     base0 = np.arctan2(-e[:, 0], e[:, 1])
-    covered = (_in_cone(base0[vi], lo, width) & _in_cone(base0[(vi - 1) % m], lo, width)) & (width < math.pi)
-    has = (np.bincount(vi[valid], minlength=m) > 0) | (np.bincount(vi[covered], minlength=m) > 0)
+    # A line at a vertex must support every piece through it: each row's cone must hold its normal,
+    # or the row's own normal be it (a row without a normal, a single point, holds every one).
+    free = np.isnan(nrm[:, 0])
+    cone_ok = width < math.pi
+    ang0 = np.arctan2(nrm[:, 1], nrm[:, 0])
+    held = []
+    for side in (base0[vi], base0[(vi - 1) % m]):  # the vertex's two edges' own lines
+        own = np.abs((ang0 - side + math.pi) % (2 * math.pi) - math.pi) <= _SIDE
+        held.append(free | own | (cone_ok & _in_cone(side, lo, width)))
+    covered = held[0] & held[1]
+    # A segment's end with no cone of its own on the same line as a corner's segment (a pair's
+    # segment emitted by several triplets) is that segment: the corner's cone holds it.
+    seg = (flat["kind"][ci] == 1) & ~cone_ok & ~free
+    if np.any(seg) and np.any(cone_ok):
+        cv, ca = vi[cone_ok], ang0[cone_ok]
+        for p_ in np.flatnonzero(seg).tolist():
+            same = (cv == vi[p_]) & (np.abs(np.sin(ca - ang0[p_])) <= _SIDE)
+            if np.any(same):
+                k_ = np.flatnonzero(cone_ok)[same][0]
+                covered[p_] = covered[k_]
+                lo[p_], width[p_] = lo[k_], width[k_]  # the ring's picks read the same cone
+    has = (np.bincount(vi[valid], minlength=m) > 0) | (
+        (np.bincount(vi[~covered], minlength=m) == 0) & (np.bincount(vi[cone_ok], minlength=m) > 0))
     skips = np.zeros(m, bool)  # edges that skip a dropped vertex: their own line does not support the hull
     if drop and not np.all(has) and np.count_nonzero(has) >= 3:
         new_index = np.cumsum(has) - 1
@@ -186,9 +207,10 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
         else:
             sb_normal = sb
         pick[2 * a], pick[2 * a + 1] = sa, sb_normal
-        if not skips[a]:  # the edge's own line supports the hull: take it where a corner's cone holds it
+        if not skips[a]:  # the edge's own line supports the hull: take it at a corner where every piece holds it
             for slot, rows in ((2 * a, ra), (2 * a + 1, rb)):
-                if any((base[a] - lo_l[r]) % (2 * math.pi) <= width_l[r] for r in rows):
+                if any(not math.isnan(width_l[r]) for r in rows) and all(_holds(base[a], r, ang, lo_l, width_l)
+                                                                       for r in rows):
                     over[slot] = base[a]
         rep[2 * a], rep[2 * a + 1] = (sa if sa >= 0 else ra[0]), (sb if sb >= 0 else rb[0])
         three = [r for r in ra + rb if kind[r] == 3]
@@ -216,6 +238,15 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
     cands = ci.tolist()
     return Hull(verts, world, ring_rows, gaps[0::2], exact[0::2], outer, slack,
                  [[cands[r] for r in rows] for rows in rows_of])
+
+
+def _holds(t: float, r: int, ang: list[float], lo: list[float], width: list[float]) -> bool:
+    """Whether near pair ``r``'s piece is supported along angle ``t``: NaN normal, its own normal, or in its cone."""
+    if ang[r] != ang[r]:
+        return True
+    if abs((ang[r] - t + math.pi) % (2 * math.pi) - math.pi) <= _SIDE:
+        return True
+    return (t - lo[r]) % (2 * math.pi) <= width[r]  # False for a NaN cone
 
 
 def _in_cone(t: FloatArray, lo: FloatArray, width: FloatArray) -> NDArray[np.bool_]:
