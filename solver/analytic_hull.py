@@ -128,37 +128,13 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
     # uncertified. With ``drop`` it leaves the ring: it lies under its neighbours' lines (they were
     # checked against it), so the edge that skips it is certified by them, its depth in that gap.
     # Only once the refinement has stalled: its rows are what refines the two edges.
-    # A corner (solver.analytic_corner) supports its triplet's region along every normal between
-    # its segment's and its curve's: the cone [lo, lo + width] of each near pair.
-    cn = flat["cone"][ci]  # oriented already
-    a1, a3 = np.arctan2(nrm[:, 1], nrm[:, 0]), np.arctan2(cn[:, 1], cn[:, 0])
-    width = (a3 - a1 + math.pi) % (2 * math.pi) - math.pi
-    lo, width = np.where(width >= 0, a1, a3), np.abs(width)
-    e = np.roll(vp, -1, axis=0) - vp
-    base0 = np.arctan2(-e[:, 0], e[:, 1])
-    # A line at a vertex must support every piece through it: each row's cone must hold its normal,
-    # or the row's own normal be it (a row without a normal, a single point, holds every one).
-    free = np.isnan(nrm[:, 0])
-    cone_ok = width < math.pi
-    ang0 = np.arctan2(nrm[:, 1], nrm[:, 0])
-    held = []
-    for side in (base0[vi], base0[(vi - 1) % m]):  # the vertex's two edges' own lines
-        own = np.abs((ang0 - side + math.pi) % (2 * math.pi) - math.pi) <= _SIDE
-        held.append(free | own | (cone_ok & _in_cone(side, lo, width)))
-    covered = held[0] & held[1]
-    # A segment's end with no cone of its own on the same line as a corner's segment (a pair's
-    # segment emitted by several triplets) is that segment: the corner's cone holds it.
-    seg = (flat["kind"][ci] == 1) & ~cone_ok & ~free
-    if np.any(seg) and np.any(cone_ok):
-        cv, ca = vi[cone_ok], ang0[cone_ok]
-        for p_ in np.flatnonzero(seg).tolist():
-            same = (cv == vi[p_]) & (np.abs(np.sin(ca - ang0[p_])) <= _SIDE)
-            if np.any(same):
-                k_ = np.flatnonzero(cone_ok)[same][0]
-                covered[p_] = covered[k_]
-                lo[p_], width[p_] = lo[k_], width[k_]  # the ring's picks read the same cone
-    has = (np.bincount(vi[valid], minlength=m) > 0) | (
-        (np.bincount(vi[~covered], minlength=m) == 0) & (np.bincount(vi[cone_ok], minlength=m) > 0))
+    cn = flat["cone"][ci]  # a corner's second normal, oriented already (solver.analytic_corner)
+    corners = bool(np.any(np.isfinite(cn[:, 0])))
+    if corners:
+        lo, width, cornered = _cones(cn, vi, nrm, vp, flat["kind"][ci])
+    else:  # no corners (the common case): nothing to compute
+        lo, width, cornered = np.full(len(ci), np.nan), np.full(len(ci), np.nan), np.zeros(m, bool)
+    has = (np.bincount(vi[valid], minlength=m) > 0) | cornered
     skips = np.zeros(m, bool)  # edges that skip a dropped vertex: their own line does not support the hull
     if drop and not np.all(has) and np.count_nonzero(has) >= 3:
         new_index = np.cumsum(has) - 1
@@ -207,7 +183,7 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
         else:
             sb_normal = sb
         pick[2 * a], pick[2 * a + 1] = sa, sb_normal
-        if not skips[a]:  # the edge's own line supports the hull: take it at a corner where every piece holds it
+        if corners and not skips[a]:  # the edge's own line supports the hull: take it at a corner where every piece holds it
             for slot, rows in ((2 * a, ra), (2 * a + 1, rb)):
                 if any(not math.isnan(width_l[r]) for r in rows) and all(_holds(base[a], r, ang, lo_l, width_l)
                                                                        for r in rows):
@@ -238,6 +214,45 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
     cands = ci.tolist()
     return Hull(verts, world, ring_rows, gaps[0::2], exact[0::2], outer, slack,
                  [[cands[r] for r in rows] for rows in rows_of])
+
+
+def _cones(cn: FloatArray, vi: NDArray[np.intp], nrm: FloatArray, vp: FloatArray, kind: NDArray[np.int_]
+           ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Each near pair's cone ``[lo, lo + width]`` of normals, and the vertices whose pieces all hold both edges' lines.
+
+    ``cn`` is each pair's corner normal (NaN: none), ``nrm`` its own, oriented; ``vp`` the hull's vertices.
+    """
+    m = len(vp)
+    # A corner (solver.analytic_corner) supports its triplet's region along every normal between
+    # its segment's and its curve's: the cone [lo, lo + width] of each near pair.
+    a1, a3 = np.arctan2(nrm[:, 1], nrm[:, 0]), np.arctan2(cn[:, 1], cn[:, 0])
+    width = (a3 - a1 + math.pi) % (2 * math.pi) - math.pi
+    lo, width = np.where(width >= 0, a1, a3), np.abs(width)
+    e = np.roll(vp, -1, axis=0) - vp
+    base0 = np.arctan2(-e[:, 0], e[:, 1])
+    # A line at a vertex must support every piece through it: each row's cone must hold its normal,
+    # or the row's own normal be it (a row without a normal, a single point, holds every one).
+    free = np.isnan(nrm[:, 0])
+    cone_ok = width < math.pi
+    ang0 = np.arctan2(nrm[:, 1], nrm[:, 0])
+    held = []
+    for side in (base0[vi], base0[(vi - 1) % m]):  # the vertex's two edges' own lines
+        own = np.abs((ang0 - side + math.pi) % (2 * math.pi) - math.pi) <= _SIDE
+        held.append(free | own | (cone_ok & _in_cone(side, lo, width)))
+    covered = held[0] & held[1]
+    # A segment's end with no cone of its own on the same line as a corner's segment (a pair's
+    # segment emitted by several triplets) is that segment: the corner's cone holds it.
+    seg = (kind == 1) & ~cone_ok & ~free
+    if np.any(seg) and np.any(cone_ok):
+        cv, ca = vi[cone_ok], ang0[cone_ok]
+        for p_ in np.flatnonzero(seg).tolist():
+            same = (cv == vi[p_]) & (np.abs(np.sin(ca - ang0[p_])) <= _SIDE)
+            if np.any(same):
+                k_ = np.flatnonzero(cone_ok)[same][0]
+                covered[p_] = covered[k_]
+                lo[p_], width[p_] = lo[k_], width[k_]  # the ring's picks read the same cone
+    cornered = (np.bincount(vi[~covered], minlength=m) == 0) & (np.bincount(vi[cone_ok], minlength=m) > 0)
+    return lo, width, cornered
 
 
 def _holds(t: float, r: int, ang: list[float], lo: list[float], width: list[float]) -> bool:

@@ -94,10 +94,14 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
             continue
         # ... and, at a junction or a missed branch, every curve point at interpolated values of an
         # angle both ends know.
-        # Along every such angle: one parametrisation may lose the arc (close root pairs, a branch
-        # nearly constant in it) where another finds it.
+        # Along the angle that changes most; on a retry or an uncertified edge along every such
+        # angle: one parametrisation may lose the arc (close root pairs, a branch nearly constant
+        # in it) where another finds it.
         per_axis = values.setdefault(t, [[], [], []])
-        for ax in np.flatnonzero(both & (np.abs(delta) > 1e-9)).tolist():
+        axes = np.flatnonzero(both & (np.abs(delta) > 1e-9)).tolist()
+        if attempt == 0 and math.isfinite(gap):
+            axes = [int(np.argmax(np.where(both, np.abs(delta), -1.0)))]
+        for ax in axes:
             per_axis[ax].append(a[ax] + frac[:, 0] * delta[ax])
     out: list[Piece] = []
     for t, todo_walks in walks.items():
