@@ -25,6 +25,8 @@ FloatArray = NDArray[np.float64]
 MAX_SPLIT = 24
 #: Tries at one edge (even split, then guesses crowded towards the ends).
 _ATTEMPTS = 3
+#: Offsets (rad) from a segment end's angles at which a bridge looks for its triplet's curve.
+_NEAR = np.concatenate([-0.5 ** np.arange(1, 14), 0.5 ** np.arange(1, 14)])
 
 
 def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, curves: Curves,
@@ -50,14 +52,22 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
             for start, end in ((ra, rb), (rb, ra)):
                 if flat["kind"][start] == 3:
                     chord = flat["points"][end] - flat["points"][start]
-                    dist = np.asarray(float(np.hypot(*chord)) * 0.5 ** np.arange(2, 8), dtype=np.float64)
+                    dist = np.asarray(float(np.hypot(*chord)) * 0.5 ** np.arange(2, 16), dtype=np.float64)
                     walks.setdefault(int(trip[start]), []).append((start, chord, dist))
+                elif trip[start] >= 0:
+                    # A segment's end (no tangent to walk along) where the triplet's curve may
+                    # leave the segment: curve points at angles ever closer to the end's own.
+                    per_axis = values.setdefault(int(trip[start]), [[], [], []])
+                    for ax in np.flatnonzero(np.isfinite(phi[start])).tolist():
+                        per_axis[ax].append(phi[start, ax] + _NEAR)
             continue
         both = np.isfinite(a) & np.isfinite(b)
         if not np.any(both):
             continue
         gap = float(hull.edge_gap[j])
-        pieces = 2 if not math.isfinite(gap) else int(min(MAX_SPLIT, max(2, math.ceil(1.2 * math.sqrt(gap / target)))))
+        # An edge with no certificate (an end without a supporting normal: a tight turn of the curve
+        # the samples stepped over) gets the most pieces: its arc's length in angles is unknown.
+        pieces = MAX_SPLIT if not math.isfinite(gap) else int(min(MAX_SPLIT, max(2, math.ceil(1.2 * math.sqrt(gap / target)))))
         frac = np.arange(1, pieces)[:, None] / pieces
         delta = (b - a + np.pi) % (2 * np.pi) - np.pi
         t = int(trip[ra])
@@ -84,9 +94,15 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
             continue
         # ... and, at a junction or a missed branch, every curve point at interpolated values of an
         # angle both ends know.
-        ax = int(np.argmax(np.where(both, np.abs(delta), -1.0)))
+        # Along the angle that changes most; on a retry or an uncertified edge along every such
+        # angle: one parametrisation may lose the arc (close root pairs, a branch nearly constant
+        # in it) where another finds it.
         per_axis = values.setdefault(t, [[], [], []])
-        per_axis[ax].append(a[ax] + frac[:, 0] * delta[ax])
+        axes = np.flatnonzero(both & (np.abs(delta) > 1e-9)).tolist()
+        if attempt == 0 and math.isfinite(gap):
+            axes = [int(np.argmax(np.where(both, np.abs(delta), -1.0)))]
+        for ax in axes:
+            per_axis[ax].append(a[ax] + frac[:, 0] * delta[ax])
     out: list[Piece] = []
     for t, todo_walks in walks.items():
         _walk(flat, todo_walks, guesses.setdefault(t, []))
