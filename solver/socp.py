@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from enum import StrEnum
-from typing import Any
+from typing import Any, NamedTuple
 
 import clarabel
 import numpy as np
@@ -216,17 +216,39 @@ class SupportResult:
         return f"SupportResult(direction={self.direction.tolist()}, status={self.status.value}, value={self.value!r})"
 
 
-def _dense_to_csc(dense: FloatArray) -> Any:
-    """CSC of a small dense matrix, built directly (scipy's dense path costs more than the solve)."""
+class CscArrays(NamedTuple):
+    """A CSC matrix as the attributes Clarabel's Python API reads from its inputs.
+
+    Clarabel copies ``data``, ``indices``, ``indptr``, ``nnz`` and ``shape`` into its own matrix
+    (after checking ``has_canonical_format``),
+    so a tuple of arrays serves; building a :class:`scipy.sparse.csc_matrix` validates its input
+    and costs more than a solve on a small stance (:attr:`SupportSolver.conic_data` builds one).
+    """
+
+    data: FloatArray
+    indices: NDArray[np.int64]
+    indptr: NDArray[np.int64]
+    nnz: int
+    shape: tuple[int, int]
+    has_canonical_format: bool = True  # sorted row indices, no duplicates: as built below
+
+    def to_scipy(self) -> Any:
+        """The same matrix as a :class:`scipy.sparse.csc_matrix`."""
+        return sp.csc_matrix((self.data, self.indices, self.indptr), shape=self.shape)
+
+
+def _dense_to_csc(dense: FloatArray) -> CscArrays:
+    """CSC arrays of a small dense matrix, column by column, explicit zeros dropped."""
     nz = dense.T != 0
     indptr = np.zeros(dense.shape[1] + 1, dtype=np.int64)
     np.cumsum(nz.sum(axis=1), out=indptr[1:])
-    return sp.csc_matrix((dense.T[nz], np.nonzero(nz)[1], indptr), shape=dense.shape)
+    data = dense.T[nz]
+    return CscArrays(data, np.nonzero(nz)[1].astype(np.int64), indptr, len(data), (dense.shape[0], dense.shape[1]))
 
 
-def _zero_csc(n: int) -> Any:
+def _zero_csc(n: int) -> CscArrays:
     """The empty ``n x n`` objective matrix (the support query is linear)."""
-    return sp.csc_matrix((np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(n + 1, dtype=np.int64)), shape=(n, n))
+    return CscArrays(np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(n + 1, dtype=np.int64), 0, (n, n))
 
 
 def _settings(retry: bool) -> Any:
@@ -287,7 +309,9 @@ class SupportSolver:
         self.solves = 0
 
     # ------------------------------------------------------------------ conic data
-    def _conic_data(self) -> tuple[Any, Any, FloatArray, list[Any]]:
+    def _conic_data(self) -> tuple[CscArrays, CscArrays, FloatArray, list[Any]]:
+        # One dense array filled by index, then CSC: a few dozen small numpy calls in all, since
+        # on a small stance building the data costs as much as several solves.
         st = self.stance
         k, nv = st.k, self.n_vars
         x = st.normalised()
@@ -296,70 +320,51 @@ class SupportSolver:
         frictional = st.mu > FRICTIONLESS_MU
         fl = np.flatnonzero(~frictional)
         fr = np.flatnonzero(frictional)
-
+        nfl, nfr, pin = len(fl), len(fr), 2 if self.com is not None else 0
+        n_zero = 6 + 2 * nfl + pin
+        n_nonneg = nfl + (4 if self.box is not None else 0)
+        dense = np.zeros((n_zero + n_nonneg + 3 * nfr, nv))
+        b = np.zeros(len(dense))
+        cols = np.arange(3 * k)
         # Force balance: sum f_i = (0, 0, 1) in weights.
-        force = np.hstack([np.tile(np.eye(3), (1, k)), np.zeros((3, 2))])
+        dense[cols % 3, cols] = 1.0
+        b[2] = 1.0
         # Moment balance: sum [x_i x] f_i - (Y, -X, 0) = 0.
-        cross = np.zeros((k, 3, 3))
-        cross[:, 0, 1], cross[:, 0, 2] = -x[:, 2], x[:, 1]
-        cross[:, 1, 0], cross[:, 1, 2] = x[:, 2], -x[:, 0]
-        cross[:, 2, 0], cross[:, 2, 1] = -x[:, 1], x[:, 0]
-        moment = np.hstack([cross.transpose(1, 0, 2).reshape(3, 3 * k), np.zeros((3, 2))])
-        moment[0, -1] = -1.0
-        moment[1, -2] = 1.0
-        zero_rows = [force, moment]
-        b_zero = [np.array([0.0, 0.0, 1.0]), np.zeros(3)]
-
-        def per_contact(vectors: FloatArray, idx: NDArray[np.intp]) -> FloatArray:
-            rows = np.zeros((len(idx), nv))
-            for r, i in enumerate(idx):
-                rows[r, 3 * i : 3 * i + 3] = vectors[i]
-            return rows
-
-        if len(fl):
-            zero_rows += [per_contact(s, fl), per_contact(t, fl)]
-            b_zero += [np.zeros(len(fl)), np.zeros(len(fl))]
+        moment = dense[3:6, : 3 * k].reshape(3, k, 3)
+        moment[0, :, 1], moment[0, :, 2] = -x[:, 2], x[:, 1]
+        moment[1, :, 0], moment[1, :, 2] = x[:, 2], -x[:, 0]
+        moment[2, :, 0], moment[2, :, 1] = -x[:, 1], x[:, 0]
+        dense[3, -1], dense[4, -2] = -1.0, 1.0
+        xyz = np.arange(3)
+        if nfl:  # frictionless: s.f = t.f = 0 (zero cone), then -n.f + slack = 0, slack >= 0
+            rows = np.arange(nfl)[:, None]
+            fcols = 3 * fl[:, None] + xyz
+            dense[6 + rows, fcols] = s[fl]
+            dense[6 + nfl + rows, fcols] = t[fl]
+            dense[n_zero + rows, fcols] = -n[fl]
         if self.com is not None:
-            self._pin_rows = sum(len(r) for r in zero_rows[:2]) + 2 * len(fl)
-            pin = np.zeros((2, nv))
-            pin[0, -2] = pin[1, -1] = 1.0
-            zero_rows.append(pin)
-            b_zero.append((np.asarray(self.com, dtype=np.float64) - self.origin) / self.scale)
-        blocks = [np.vstack(zero_rows)]
-        b_parts = [np.concatenate(b_zero)]
-        cones: list[Any] = [clarabel.ZeroConeT(blocks[0].shape[0])]
-
-        nonneg = []
-        b_nonneg = []
-        if len(fl):  # -n.f + s = 0, s >= 0
-            nonneg.append(-per_contact(n, fl))
-            b_nonneg.append(np.zeros(len(fl)))
+            self._pin_rows = 6 + 2 * nfl
+            dense[self._pin_rows, -2] = dense[self._pin_rows + 1, -1] = 1.0
+            b[self._pin_rows : self._pin_rows + 2] = (np.asarray(self.com, dtype=np.float64) - self.origin) / self.scale
         if self.box is not None:  # |X|, |Y| <= H
-            box = np.zeros((4, nv))
-            box[0, -2], box[1, -2], box[2, -1], box[3, -1] = 1.0, -1.0, 1.0, -1.0
-            nonneg.append(box)
-            b_nonneg.append(np.full(4, self.box / self.scale))
-        if nonneg:
-            blocks.append(np.vstack(nonneg))
-            b_parts.append(np.concatenate(b_nonneg))
-            cones.append(clarabel.NonnegativeConeT(blocks[-1].shape[0]))
-
-        if len(fr):
-            soc = np.zeros((3 * len(fr), nv))
-            for r, i in enumerate(fr):
-                soc[3 * r, 3 * i : 3 * i + 3] = -st.mu[i] * n[i]
-                soc[3 * r + 1, 3 * i : 3 * i + 3] = -s[i]
-                soc[3 * r + 2, 3 * i : 3 * i + 3] = -t[i]
-            blocks.append(soc)
-            b_parts.append(np.zeros(3 * len(fr)))
-            cones += [clarabel.SecondOrderConeT(3) for _ in fr]
-
-        return _zero_csc(nv), _dense_to_csc(np.vstack(blocks)), np.concatenate(b_parts), cones
+            r0 = n_zero + nfl
+            dense[r0 : r0 + 4, -2:] = [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]
+            b[r0 : r0 + 4] = self.box / self.scale
+        cones: list[Any] = [clarabel.ZeroConeT(n_zero)]
+        if n_nonneg:
+            cones.append(clarabel.NonnegativeConeT(n_nonneg))
+        if nfr:  # one cone (mu n.f, s.f, t.f) per frictional contact
+            rows = n_zero + n_nonneg + 3 * np.arange(nfr)[:, None, None] + xyz[:, None]
+            block = np.stack((-st.mu[fr, None] * n[fr], -s[fr], -t[fr]), axis=1)
+            dense[rows, 3 * fr[:, None, None] + xyz] = block
+            cones += [clarabel.SecondOrderConeT(3) for _ in range(nfr)]
+        return _zero_csc(nv), _dense_to_csc(dense), b, cones
 
     @property
     def conic_data(self) -> tuple[Any, FloatArray, list[Any]]:
-        """``(A, b, cones)`` of the normalised problem, for inspection and tests."""
-        return self._A, self._b, self._cones
+        """``(A, b, cones)`` of the normalised problem, for inspection and tests (``A`` as scipy CSC)."""
+        a = self._A
+        return (a if sp.issparse(a) else a.to_scipy()), self._b, self._cones
 
     def objective(self, direction: FloatArray) -> FloatArray:
         """The linear objective ``q`` of the query (minimise ``-d . (X, Y)``)."""
@@ -371,7 +376,11 @@ class SupportSolver:
         solver = self._solvers.get(retry)
         if solver is None:
             try:
-                solver = clarabel.DefaultSolver(self._P, q, self._A, self._b, self._cones, _settings(retry))
+                try:
+                    solver = clarabel.DefaultSolver(self._P, q, self._A, self._b, self._cones, _settings(retry))
+                except (AttributeError, TypeError):  # a Clarabel that wants more of scipy than CscArrays has
+                    self._P, self._A = self._P.to_scipy(), self._A.to_scipy()
+                    solver = clarabel.DefaultSolver(self._P, q, self._A, self._b, self._cones, _settings(retry))
             except BaseException as exc:  # a Rust panic surfaces as BaseException
                 raise SolverFailure(f"Clarabel rejected the conic data of this stance: {exc}") from exc
             self._solvers[retry] = solver

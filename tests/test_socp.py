@@ -103,3 +103,32 @@ def test_flat_triangle_support_is_its_vertex(mu, x, y, z):
     assert r.status is SupportStatus.OPTIMAL
     np.testing.assert_allclose(r.point, [x + 1, y], atol=1e-6 * max(1, abs(x), abs(y)))
     assert r.states == (ContactState.LIFTED, ContactState.STICKING, ContactState.LIFTED)
+
+
+def test_the_solver_gets_the_same_matrix_as_conic_data_and_scipy_still_works(monkeypatch):
+    """The light CSC arrays handed to Clarabel are the matrix `conic_data` shows; a Clarabel that
+    rejects them (a version wanting more of scipy) gets the scipy matrix and answers the same."""
+    import solver.socp as socp
+
+    st = Stance([[0, 0, 0], [1, 0, 0.1], [0, 1, 0], [0.3, 0.4, 0.2]], [[0, 0, 1], [0.2, 0, 1], [0, 0.1, 1], [0, 0, 1]],
+                [0.5, 0.0, 0.4, 0.6])
+    s = SupportSolver(st, box=3.0)
+    a, _, _ = s.conic_data
+    light = s._A
+    assert isinstance(light, socp.CscArrays)
+    assert np.array_equal(light.to_scipy().toarray(), a.toarray()) and light.nnz == a.nnz
+    assert light.has_canonical_format and a.has_sorted_indices
+    before = s.query(np.array([0.6, 0.8]))
+
+    real = clarabel.DefaultSolver
+
+    def picky(P, q, A, *rest):
+        if isinstance(A, socp.CscArrays):
+            raise AttributeError("'CscArrays' object has no attribute 'tocsc'")
+        return real(P, q, A, *rest)
+
+    monkeypatch.setattr(socp.clarabel, "DefaultSolver", picky)
+    s2 = SupportSolver(st, box=3.0)
+    after = s2.query(np.array([0.6, 0.8]))
+    assert after.status is before.status is SupportStatus.OPTIMAL
+    assert abs(after.value - before.value) <= 1e-9
