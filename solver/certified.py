@@ -56,23 +56,38 @@ SLIDE_TOL = 1e-4
 SLIDE_ABS = 1e-6
 
 
-def state_codes(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> Codes:
+def state_codes(forces: FloatArray, normals: FloatArray, mu: FloatArray, duals: FloatArray | None = None) -> Codes:
     r"""Contact-state codes of forces ``(..., k, 3)`` in weights (see :data:`LIFTED` ...).
 
     ``lifted``: :math:`\|f\| \le` :data:`LIFT_TOL`; ``sliding``: on the cone boundary within
     :data:`SLIDE_TOL` (a frictionless contact with a force always slides); ``sticking`` otherwise.
+
+    ``duals`` ``(..., k)``, when the forces are an interior-point solution: each contact's cone
+    multiplier :math:`w_i \ge 0` (the first entry of the cone's dual). A cone whose margin
+    :math:`m_i = \mu_i f_i\cdot n_i - \|f_{i,t}\|` is at most :math:`w_i` is also ``sliding``:
+    at the optimum :math:`m_i w_i \to 0`, and for a constraint that binds :math:`w_i` stays
+    away from zero while :math:`m_i` vanishes, for one that does not the other way round (the
+    ratio :math:`m_i/(m_i + w_i)` is the standard indicator of active constraints in
+    interior-point methods). Where the support problem is ill-conditioned (a nearly straight
+    stretch of a curve) the solver stops with a sliding contact's margin well above
+    :data:`SLIDE_TOL`, while its multiplier still says the cone binds.
 
     Examples
     --------
     >>> n = np.array([[0, 0, 1.0]] * 3)
     >>> state_codes(np.array([[0, 0, 1.0], [0.5, 0, 1.0], [0, 0, 0]]), n, np.full(3, 0.5)).tolist()
     [2, 1, 0]
+    >>> f = np.array([[0, 0, 1.0], [0.499, 0, 1.0], [0.499, 0, 1.0]])
+    >>> state_codes(f, n, np.full(3, 0.5), duals=np.array([1e-9, 1e-9, 0.01])).tolist()
+    [2, 2, 1]
     """
     fn = np.einsum("...ij,ij->...i", forces, normals)
     norm2 = np.einsum("...ij,...ij->...i", forces, forces)
     norm = np.sqrt(norm2)
-    ft = np.sqrt(np.maximum(norm2 - fn * fn, 0.0))
-    sliding = mu * fn - ft <= np.maximum(SLIDE_TOL * norm, SLIDE_ABS)
+    margin = mu * fn - np.sqrt(np.maximum(norm2 - fn * fn, 0.0))
+    sliding = margin <= np.maximum(SLIDE_TOL * norm, SLIDE_ABS)
+    if duals is not None:
+        sliding |= margin <= duals
     return np.where(norm <= LIFT_TOL, LIFTED, np.where(sliding, SLIDING, STICKING)).astype(np.int8)
 
 

@@ -116,19 +116,23 @@ def map_status(name: str, retried: bool = False) -> SupportStatus:
     return status
 
 
-def _states_of(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> list[tuple[ContactState, ...]]:
+def _states_of(forces: FloatArray, normals: FloatArray, mu: FloatArray,
+               duals: FloatArray | None = None) -> list[tuple[ContactState, ...]]:
     """The state rule of :func:`solver.certified.state_codes` as enums, over ``forces (m, k, 3)``."""
     names = [ContactState(n) for n in STATE_NAMES]
-    return [tuple(names[c] for c in row) for row in state_codes(forces, normals, mu).tolist()]
+    return [tuple(names[c] for c in row) for row in state_codes(forces, normals, mu, duals).tolist()]
 
 
-def contact_states(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> list[ContactState]:
+def contact_states(forces: FloatArray, normals: FloatArray, mu: FloatArray,
+                   duals: FloatArray | None = None) -> list[ContactState]:
     r"""Classify normalised contact forces (fractions of the weight).
 
     ``lifted``: :math:`\|f\| \le` :data:`LIFT_TOL`; ``sliding``: on the cone boundary,
     :math:`\mu\, f\cdot n - \|f_t\| \le \max(` :data:`SLIDE_TOL` :math:`\|f\|,`
     :data:`SLIDE_ABS` :math:`)` (a frictionless contact with a non-zero force always slides);
-    ``sticking``: strictly inside the cone.
+    ``sticking``: strictly inside the cone. With the cone multipliers ``duals`` of an
+    interior-point solution, a cone whose margin is at most its multiplier slides too (see
+    :func:`solver.certified.state_codes`).
 
     Examples
     --------
@@ -137,7 +141,8 @@ def contact_states(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> l
     >>> [s.value for s in contact_states(f, n, np.array([0.5, 0.5, 0.5]))]
     ['sticking', 'sliding', 'lifted']
     """
-    return list(_states_of(np.asarray(forces, dtype=np.float64)[None], normals, mu)[0])
+    w = None if duals is None else np.asarray(duals, dtype=np.float64)[None]
+    return list(_states_of(np.asarray(forces, dtype=np.float64)[None], normals, mu, w)[0])
 
 
 class SupportResult:
@@ -162,6 +167,9 @@ class SupportResult:
         :math:`d \\cdot r > 0`, from Clarabel's certificate of dual infeasibility.
     iterations
         Interior-point iterations of the last attempt.
+    duals
+        Each contact's cone multiplier (the first entry of its cone's dual; 0 for a frictionless
+        contact), or ``None`` unless optimal.
 
     Notes
     -----
@@ -169,7 +177,8 @@ class SupportResult:
     region keeps hundreds of results and reads the forces of a few.
     """
 
-    __slots__ = ("direction", "status", "value", "point", "ray", "iterations", "_raw", "_stance", "_forces", "_states")
+    __slots__ = ("direction", "status", "value", "point", "ray", "iterations", "_raw", "_stance", "_forces", "_states",
+                 "duals")
 
     def __init__(
         self,
@@ -181,8 +190,10 @@ class SupportResult:
         raw: FloatArray | None = None,
         ray: FloatArray | None = None,
         iterations: int = 0,
+        duals: FloatArray | None = None,
     ) -> None:
         self.direction = direction
+        self.duals = duals
         self.status = status
         self.value = value
         self.point = point
@@ -209,7 +220,7 @@ class SupportResult:
             return ()
         if self._states is None:
             st = self._stance
-            self._states = tuple(contact_states(self._raw[:-2].reshape(st.k, 3), st.normals, st.mu))
+            self._states = tuple(contact_states(self._raw[:-2].reshape(st.k, 3), st.normals, st.mu, self.duals))
         return self._states
 
     def __repr__(self) -> str:
@@ -358,6 +369,10 @@ class SupportSolver:
             block = np.stack((-st.mu[fr, None] * n[fr], -s[fr], -t[fr]), axis=1)
             dense[rows, 3 * fr[:, None, None] + xyz] = block
             cones += [clarabel.SecondOrderConeT(3) for _ in range(nfr)]
+        # Where each contact's cone starts in Clarabel's dual z (-1: frictionless, no cone).
+        self._dual_rows = [-1] * k
+        for j, i in enumerate(fr.tolist()):
+            self._dual_rows[i] = n_zero + n_nonneg + 3 * j
         return _zero_csc(nv), _dense_to_csc(dense), b, cones
 
     @property
@@ -450,8 +465,10 @@ class SupportSolver:
         Returns
         -------
         tuple
-            The status; for ``optimal`` the row ``(dx, dy, h, px, py, *z)`` (direction, support
-            value and point in metres, then the raw solution: forces in weights, normalised COM);
+            The status; for ``optimal`` the row ``(dx, dy, h, px, py, *z, *w)`` (direction, support
+            value and point in metres, then the raw solution: forces in weights, normalised COM,
+            then each contact's cone multiplier :math:`w_i`, the first entry of its dual, 0 for a
+            frictionless contact; :func:`~solver.certified.state_codes` reads it);
             for ``unbounded`` a unit recession ray with ``d . r > 0`` if the certificate gives one.
         """
         dx, dy = math.cos(theta), math.sin(theta)
@@ -471,7 +488,9 @@ class SupportSolver:
             z = sol.x
             px = self._ox + self.scale * z[-2]
             py = self._oy + self.scale * z[-1]
-            return status, [dx, dy, dx * px + dy * py, px, py, *z], None
+            dual = sol.z
+            dual.append(0.0)  # what a frictionless contact's missing cone reads (index -1)
+            return status, [dx, dy, dx * px + dy * py, px, py, *z, *[dual[r] for r in self._dual_rows]], None
         if status is SupportStatus.UNBOUNDED:
             rx, ry = sol.x[-2], sol.x[-1]
             norm = math.hypot(rx, ry)
@@ -488,7 +507,8 @@ class SupportSolver:
             px = self._ox + self.scale * z[-2]
             py = self._oy + self.scale * z[-1]
             value = dx * px + dy * py if (dx or dy) else math.nan
-            return SupportResult(d, status, float(value), np.array((px, py)), self.stance, z, None, iters)
+            dual = np.append(sol.z, 0.0)[self._dual_rows]  # index -1: a frictionless contact's 0
+            return SupportResult(d, status, float(value), np.array((px, py)), self.stance, z, None, iters, dual)
         if status is SupportStatus.UNBOUNDED:
             ray = np.array(sol.x[-2:])
             norm = math.hypot(ray[0], ray[1])

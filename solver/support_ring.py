@@ -94,17 +94,17 @@ def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
 class SupportRing:
     """The support results so far, in direction order, with what the next round needs of each edge.
 
-    Rows ``(dx, dy, h, px, py, *z)`` (direction, support value and point (m), then the raw
-    solution: forces in weights, the normalised COM) are stored in the order they arrive (``a``,
-    ``codes``); ``order`` lists them by direction angle. An edge is kept under the store index of
-    its first point: it changes only when a point lands between its ends, so a round recomputes
-    just the edges on either side of its new points, in plain floats (numpy's fixed cost per call
-    on a few edges would cost as much as the solves).
+    Rows ``(dx, dy, h, px, py, *z, *w)`` (direction, support value and point (m), then the raw
+    solution: forces in weights, the normalised COM, then the cone multipliers) are stored in
+    the order they arrive (``a``, ``codes``); ``order`` lists them by direction angle. An edge is
+    kept under the store index of its first point: it changes only when a point lands between its
+    ends, so a round recomputes just the edges on either side of its new points, in plain floats
+    (numpy's fixed cost per call on a few edges would cost as much as the solves).
     """
 
     def __init__(self, stance: Stance, noise: float, etol: float) -> None:
         self.stance, self.noise, self.etol = stance, noise, etol
-        self.a = np.zeros((0, 5 + stance.k * 3 + 2))
+        self.a = np.zeros((0, 5 + stance.k * 4 + 2))
         self.codes = np.zeros((0, stance.k), np.int8)
         self.order: list[int] = []  # store indices by angle
         self.sorted_ang: list[float] = []  # their angles, for bisection
@@ -130,7 +130,8 @@ class SupportRing:
             return
         st = self.stance
         new = np.array(rows)
-        codes = state_codes(new[:, 5 : 5 + 3 * st.k].reshape(len(new), st.k, 3), st.normals, st.mu)
+        k = st.k
+        codes = state_codes(new[:, 5 : 5 + 3 * k].reshape(len(new), k, 3), st.normals, st.mu, new[:, 7 + 3 * k :])
         base = len(self.rows)
         self.a, self.codes = np.concatenate((self.a, new)), np.concatenate((self.codes, codes))
         ang = (np.arctan2(new[:, 1], new[:, 0]) % _TWO_PI).tolist()

@@ -324,3 +324,21 @@ def test_the_crosscheck_never_raises_on_odd_bounds(bound):
                  (reg.socp, dataclasses.replace(reg.analytic, hausdorff_bound=bound))):
         c = crosscheck(s, a)
         assert c.status == "compared" and isinstance(c.agree, bool) and c.to_dict()["status"] == "compared"
+
+
+@pytest.mark.parametrize("name", ["flat_curve_a", "flat_curve_b"])
+def test_cone_multipliers_tell_sliding_on_a_nearly_straight_curve(name, monkeypatch):
+    # Random tame stances (seeds 101 and 202 of random_stance) with a nearly straight stretch of a
+    # type-3 curve: there the support query is ill-conditioned and Clarabel stops with a sliding
+    # contact's margin above SLIDE_TOL, so by its margin alone the SOCP read it as sticking (type 2)
+    # over a stretch of boundary; the cone multiplier says the cone binds.
+    import solver.support_ring as ring
+
+    data = json.loads((Path(__file__).parent / "cases" / f"{name}.json").read_text())
+    reg = compute_region(data)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    real = ring.state_codes
+    monkeypatch.setattr(ring, "state_codes", lambda f, n, mu, duals=None: real(f, n, mu))
+    blind = compute_region(data)
+    assert not blind.crosscheck.labels_agree  # the check sees the margins-only labels
+    assert {m["method"] for m in blind.crosscheck.to_dict()["label_mismatches"]} >= {"socp"}
