@@ -67,6 +67,9 @@ SETTLE_START = 4.0
 #: A sampled chord that turns less per length than this fraction of both neighbours is asked along
 #: its normal: it may hide a straight face between two points of one curve.
 FLAT = 0.5
+#: The middle fraction of a sampled chord where its ends' supporting lines cross on a smooth arc;
+#: a crossing outside it asks the chord's normal while settling (:func:`_skewed`).
+SKEW = 0.8
 #: Most directions one arc is split into in one round.
 MAX_SPLIT = 16
 
@@ -120,8 +123,10 @@ def _settle(ring: SupportRing, min_length: float) -> list[float]:
     """Normals of the long edges whose labels the sampling left open.
 
     That is a curved chord between points of different states (a transition, or a straight
-    piece hidden between a corner and a curve), or a straight edge with no face point to label
-    it. The query along its normal either lands on its face or finds a point between.
+    piece hidden between a corner and a curve), a straight edge with no face point to label
+    it, or a chord of one state that may hide a straight face (it turns far slower than its
+    neighbours, or its ends' lines cross near one end: :func:`_skewed`). The query along its
+    normal either lands on its face or finds a point between.
     """
     order, n = ring.order, len(ring.order)
     nxt, back, length, span = ring.carry_next, ring.carried_back, ring.length, ring.span
@@ -143,9 +148,31 @@ def _settle(ring: SupportRing, min_length: float) -> list[float]:
             # far less per length than its neighbours may hide such a face between two points of one curve.
             before, after = _turn(span[r], length[r]), _turn(span[t], length[t])
             ask = not (math.isnan(before) or math.isnan(after)) and span[s] / length[s] < FLAT * min(before, after)
+            ask = ask or _skewed(ring.rows[s], ring.rows[t])
         if ask:
             out.append(nrm)
     return out
+
+
+def _skewed(a: list[float], b: list[float]) -> bool:
+    """Whether the supporting lines of rows ``a``, ``b`` cross near one end of their chord.
+
+    On an arc of slowly varying curvature they cross near the middle (exactly there on a
+    circle). Near one end (outside the middle :data:`SKEW` of the chord, measured along it), the
+    boundary runs almost straight from the other end up to there: a straight face of another
+    label may lie between two points of one state, and the query along the chord's normal finds it.
+    """
+    cross = a[0] * b[1] - a[1] * b[0]
+    if cross == 0.0:
+        return False
+    qx = (a[2] * b[1] - b[2] * a[1]) / cross - a[3]
+    qy = (a[0] * b[2] - b[0] * a[2]) / cross - a[4]
+    ex, ey = b[3] - a[3], b[4] - a[4]
+    ee = ex * ex + ey * ey
+    if not ee > 0:
+        return False
+    u = (qx * ex + qy * ey) / ee
+    return not (0.5 - SKEW / 2 <= u <= 0.5 + SKEW / 2)
 
 
 def _junction(ring: SupportRing, i: int, fallback: float) -> float:

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -342,3 +343,37 @@ def test_cone_multipliers_tell_sliding_on_a_nearly_straight_curve(name, monkeypa
     blind = compute_region(data)
     assert not blind.crosscheck.labels_agree  # the check sees the margins-only labels
     assert {m["method"] for m in blind.crosscheck.to_dict()["label_mismatches"]} >= {"socp"}
+
+
+def test_a_straight_face_between_two_points_of_one_state_is_found(monkeypatch):
+    # A random tame stance (seed 202 of random_stance) where a type-2 face 0.13 m long lies between
+    # two all-sliding support points: their chord's supporting lines cross near one end of it
+    # (refine._skewed), so settling asks along the chord's normal and lands on the face.
+    import solver.refine as refine
+
+    data = json.loads((Path(__file__).parent / "cases" / "hidden_face.json").read_text())
+    reg = compute_region(data)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    assert 2 in {p.type for p in reg.socp.boundary if len(p.points) and np.ptp(p.points[:, 0]) > 0.1}
+    monkeypatch.setattr(refine, "SKEW", math.inf)  # never skewed: the face stays hidden
+    blind = compute_region(data)
+    assert not blind.crosscheck.labels_agree
+
+
+def test_supporting_lines_of_a_circle_cross_mid_chord():
+    import solver.refine as refine
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        a, w = rng.uniform(0, 2 * np.pi), rng.uniform(1e-4, 2.5)
+        c, r = rng.normal(size=2), 10 ** rng.uniform(-3, 3)
+        rows = []
+        for t in (a, a + w):
+            d = np.array([np.cos(t), np.sin(t)])
+            p = c + r * d
+            rows.append([d[0], d[1], float(d @ p), p[0], p[1]])
+        assert not refine._skewed(*rows)
+    # a straight stretch then a bend: the lines cross near the bend's end
+    d0, d1 = np.array([0.0, 1.0]), np.array([np.sin(0.2), np.cos(0.2)])
+    p0, p1 = np.array([0.0, 0.0]), np.array([1.0, -0.01])
+    assert refine._skewed([*d0, d0 @ p0, *p0], [*d1, d1 @ p1, *p1])
