@@ -1,39 +1,33 @@
 r"""Support queries of :math:`\tilde{\mathcal R}` as second-order cone programs, solved by Clarabel.
 
-For a horizontal direction *d* the support query is
+One :class:`clarabel.DefaultSolver` is created per stance on the conic data of
+:class:`solver.support_problem.SupportProblem` (the program and its sign conventions are stated
+there), and only ``q`` changes between directions. Each answer's Clarabel status goes through the
+explicit map of :mod:`solver.support_result`: an inaccurate one is solved again once with other
+settings, then reported as a failure, never as a solution.
 
-.. math::
-
-    h(d) = \max_{f_1..f_k,\ \tilde x} \; d \cdot \tilde x
-    \quad\text{s.t.}\quad \sum_i f_i = -f_g = (0, 0, w),\;
-    \sum_i x_i \times f_i = -\,x \times f_g,\; f_i \in \mathcal C_i,
-
-the equilibrium condition (1) of Or & Rimon with the exact cones (2). With
-:math:`f_g = (0, 0, -w)` the moment equation reads
-:math:`\sum_i x_i \times f_i = w\,(\tilde x_y, -\tilde x_x, 0)`, so
-:math:`\tilde x = J E^T \tau / w` with :math:`\tau = \sum_i x_i \times f_i` and
-:math:`J = \begin{pmatrix}0 & -1\\ 1 & 0\end{pmatrix}`. The paper prints :math:`J^T` (section
-IV-C); a single upward force under the contact shows that :math:`J` is the right sign.
-
-The conic data are built once per stance with numpy in a normalised frame (centroid at the
-origin, coordinates divided by the contacts' spread, forces divided by the weight); one
-:class:`clarabel.DefaultSolver` is created and only ``q`` changes between directions.
+The answers' types are defined beside their concepts and re-exported here, so that
+``solver.socp`` stays the one place to import the support queries from: the status map and
+:class:`SupportResult` (:mod:`solver.support_result`), the contact states
+(:mod:`solver.contact_state`).
 """
 
 from __future__ import annotations
 
 import math
-from enum import StrEnum
 from typing import Any
 
 import clarabel
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from solver.certified import LIFT_TOL, SLIDE_ABS, SLIDE_TOL, STATE_NAMES, state_codes
+from solver.contact_state import LIFT_TOL, SLIDE_ABS, SLIDE_TOL, ContactState, contact_states
 from solver.errors import SolverFailure
 from solver.stance import Stance
+from solver.support_problem import FRICTIONLESS_MU as FRICTIONLESS_MU
+from solver.support_problem import SupportProblem
+from solver.support_result import _STATUS_MAP as _STATUS_MAP
+from solver.support_result import SupportResult, SupportStatus, map_status
 
 __all__ = [
     "ContactState",
@@ -48,185 +42,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-# The contact-state rule and its tolerances live in solver.certified (one rule for both methods).
-#: Friction coefficients below this are treated as frictionless (the cone is the normal ray).
-FRICTIONLESS_MU = 1e-9
-
-
-class ContactState(StrEnum):
-    """What a contact does at a support point."""
-
-    LIFTED = "lifted"
-    SLIDING = "sliding"
-    STICKING = "sticking"
-
-
-class SupportStatus(StrEnum):
-    """Outcome of one support query, in this package's vocabulary (not Clarabel's)."""
-
-    OPTIMAL = "optimal"
-    INFEASIBLE = "infeasible"  # no COM balances: R~ is empty
-    UNBOUNDED = "unbounded"  # R~ is unbounded in this direction
-    RETRY = "retry"  # inaccurate or stopped: solve again with other settings
-    FAILED = "failed"
-
-
-# Clarabel's statuses, mapped by name so the table is testable without solving.
-_STATUS_MAP: dict[str, SupportStatus] = {
-    "Solved": SupportStatus.OPTIMAL,
-    "PrimalInfeasible": SupportStatus.INFEASIBLE,
-    "DualInfeasible": SupportStatus.UNBOUNDED,
-    "AlmostSolved": SupportStatus.RETRY,
-    "AlmostPrimalInfeasible": SupportStatus.RETRY,
-    "AlmostDualInfeasible": SupportStatus.RETRY,
-    "MaxIterations": SupportStatus.RETRY,
-    "MaxTime": SupportStatus.RETRY,
-    "NumericalError": SupportStatus.RETRY,
-    "InsufficientProgress": SupportStatus.RETRY,
-    "Unsolved": SupportStatus.FAILED,
-    "CallbackTerminated": SupportStatus.FAILED,
-}
-
-
-def map_status(name: str, retried: bool = False) -> SupportStatus:
-    """Map a Clarabel status name to a :class:`SupportStatus`.
-
-    Parameters
-    ----------
-    name
-        ``str(solution.status)``, e.g. ``"Solved"``.
-    retried
-        After the retry an inaccurate answer is a failure, never a solution.
-
-    Returns
-    -------
-    SupportStatus
-
-    Examples
-    --------
-    >>> map_status("Solved").value, map_status("MaxIterations").value
-    ('optimal', 'retry')
-    >>> map_status("AlmostSolved", retried=True).value
-    'failed'
-    """
-    status = _STATUS_MAP.get(name, SupportStatus.FAILED)
-    if retried and status is SupportStatus.RETRY:
-        return SupportStatus.FAILED
-    return status
-
-
-def _states_of(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> list[tuple[ContactState, ...]]:
-    """The state rule of :func:`solver.certified.state_codes` as enums, over ``forces (m, k, 3)``."""
-    names = [ContactState(n) for n in STATE_NAMES]
-    return [tuple(names[c] for c in row) for row in state_codes(forces, normals, mu).tolist()]
-
-
-def contact_states(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> list[ContactState]:
-    r"""Classify normalised contact forces (fractions of the weight).
-
-    ``lifted``: :math:`\|f\| \le` :data:`LIFT_TOL`; ``sliding``: on the cone boundary,
-    :math:`\mu\, f\cdot n - \|f_t\| \le \max(` :data:`SLIDE_TOL` :math:`\|f\|,`
-    :data:`SLIDE_ABS` :math:`)` (a frictionless contact with a non-zero force always slides);
-    ``sticking``: strictly inside the cone.
-
-    Examples
-    --------
-    >>> n = np.array([[0, 0, 1.0]] * 3)
-    >>> f = np.array([[0, 0, 1.0], [0.5, 0, 1.0], [0, 0, 0]])
-    >>> [s.value for s in contact_states(f, n, np.array([0.5, 0.5, 0.5]))]
-    ['sticking', 'sliding', 'lifted']
-    """
-    return list(_states_of(np.asarray(forces, dtype=np.float64)[None], normals, mu)[0])
-
-
-class SupportResult:
-    r"""One support query's answer, in the caller's frame and units.
-
-    Attributes
-    ----------
-    direction
-        Unit direction *d*, shape ``(2,)``.
-    status
-        :class:`SupportStatus`.
-    value
-        :math:`h(d) = d \\cdot \\tilde x` (m); ``inf`` if unbounded, ``nan`` if infeasible or failed.
-    point
-        The support point :math:`\\tilde x` (m), or ``None`` unless optimal.
-    forces
-        Contact forces in N (fractions of the weight when it is 1), shape ``(k, 3)``, or ``None``.
-    states
-        Each contact's :class:`ContactState` (empty unless optimal).
-    ray
-        For ``unbounded``: a unit recession direction of :math:`\\tilde{\\mathcal R}` with
-        :math:`d \\cdot r > 0`, from Clarabel's certificate of dual infeasibility.
-    iterations
-        Interior-point iterations of the last attempt.
-
-    Notes
-    -----
-    Forces and states are derived from the raw solution on first access: the adaptive
-    region keeps hundreds of results and reads the forces of a few.
-    """
-
-    __slots__ = ("direction", "status", "value", "point", "ray", "iterations", "_raw", "_stance", "_forces", "_states")
-
-    def __init__(
-        self,
-        direction: FloatArray,
-        status: SupportStatus,
-        value: float,
-        point: FloatArray | None,
-        stance: Stance,
-        raw: FloatArray | None = None,
-        ray: FloatArray | None = None,
-        iterations: int = 0,
-    ) -> None:
-        self.direction = direction
-        self.status = status
-        self.value = value
-        self.point = point
-        self.ray = ray
-        self.iterations = iterations
-        self._raw = raw
-        self._stance = stance
-        self._forces: FloatArray | None = None
-        self._states: tuple[ContactState, ...] | None = None
-
-    @property
-    def forces(self) -> FloatArray | None:
-        """Contact forces (N), shape ``(k, 3)``, or ``None`` unless optimal."""
-        if self._raw is None:
-            return None
-        if self._forces is None:
-            self._forces = self._raw[:-2].reshape(self._stance.k, 3) * self._stance.weight
-        return self._forces
-
-    @property
-    def states(self) -> tuple[ContactState, ...]:
-        """Each contact's state (see :func:`contact_states`); empty unless optimal."""
-        if self._raw is None:
-            return ()
-        if self._states is None:
-            st = self._stance
-            self._states = tuple(contact_states(self._raw[:-2].reshape(st.k, 3), st.normals, st.mu))
-        return self._states
-
-    def __repr__(self) -> str:
-        return f"SupportResult(direction={self.direction.tolist()}, status={self.status.value}, value={self.value!r})"
-
-
-def _dense_to_csc(dense: FloatArray) -> Any:
-    """CSC of a small dense matrix, built directly (scipy's dense path costs more than the solve)."""
-    nz = dense.T != 0
-    indptr = np.zeros(dense.shape[1] + 1, dtype=np.int64)
-    np.cumsum(nz.sum(axis=1), out=indptr[1:])
-    return sp.csc_matrix((dense.T[nz], np.nonzero(nz)[1], indptr), shape=dense.shape)
-
-
-def _zero_csc(n: int) -> Any:
-    """The empty ``n x n`` objective matrix (the support query is linear)."""
-    return sp.csc_matrix((np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(n + 1, dtype=np.int64)), shape=(n, n))
 
 
 def _settings(retry: bool) -> Any:
@@ -244,7 +59,7 @@ def _settings(retry: bool) -> Any:
     return s
 
 
-class SupportSolver:
+class SupportSolver(SupportProblem):
     r"""Support queries for one stance: conic data built once, one Clarabel solver reused.
 
     Parameters
@@ -260,10 +75,8 @@ class SupportSolver:
 
     Notes
     -----
-    Variables ``z = (f_1, ..., f_k, X, Y)`` in the normalised frame. Rows: the force balance
-    and the moment balance (zero cone), the tangential rows of frictionless contacts (zero
-    cone), their normal rows and the clip box (non-negative cone), and one second-order cone
-    :math:`(\mu\, n_i\cdot f_i,\ s_i\cdot f_i,\ t_i\cdot f_i)` per frictional contact.
+    The conic data (variables, rows and cones in the normalised frame) are those of
+    :class:`~solver.support_problem.SupportProblem`, which this class extends with the solvers.
 
     Examples
     --------
@@ -274,98 +87,10 @@ class SupportSolver:
     """
 
     def __init__(self, stance: Stance, box: float | None = None, com: FloatArray | None = None) -> None:
-        self.stance = stance
-        self.box = box
-        self.com = com
-        self.origin = stance.centroid[:2].copy()
-        self._ox, self._oy = float(self.origin[0]), float(self.origin[1])
-        self.scale = stance.scale
-        self.n_vars = 3 * stance.k + 2
-        self._P, self._A, self._b, self._cones = self._conic_data()
+        super().__init__(stance, box, com)
         self._solvers: dict[bool, Any] = {}
         self._q = np.zeros(self.n_vars)
         self.solves = 0
-
-    # ------------------------------------------------------------------ conic data
-    def _conic_data(self) -> tuple[Any, Any, FloatArray, list[Any]]:
-        st = self.stance
-        k, nv = st.k, self.n_vars
-        x = st.normalised()
-        n = st.normals
-        s, t = st.tangents
-        frictional = st.mu > FRICTIONLESS_MU
-        fl = np.flatnonzero(~frictional)
-        fr = np.flatnonzero(frictional)
-
-        # Force balance: sum f_i = (0, 0, 1) in weights.
-        force = np.hstack([np.tile(np.eye(3), (1, k)), np.zeros((3, 2))])
-        # Moment balance: sum [x_i x] f_i - (Y, -X, 0) = 0.
-        cross = np.zeros((k, 3, 3))
-        cross[:, 0, 1], cross[:, 0, 2] = -x[:, 2], x[:, 1]
-        cross[:, 1, 0], cross[:, 1, 2] = x[:, 2], -x[:, 0]
-        cross[:, 2, 0], cross[:, 2, 1] = -x[:, 1], x[:, 0]
-        moment = np.hstack([cross.transpose(1, 0, 2).reshape(3, 3 * k), np.zeros((3, 2))])
-        moment[0, -1] = -1.0
-        moment[1, -2] = 1.0
-        zero_rows = [force, moment]
-        b_zero = [np.array([0.0, 0.0, 1.0]), np.zeros(3)]
-
-        def per_contact(vectors: FloatArray, idx: NDArray[np.intp]) -> FloatArray:
-            rows = np.zeros((len(idx), nv))
-            for r, i in enumerate(idx):
-                rows[r, 3 * i : 3 * i + 3] = vectors[i]
-            return rows
-
-        if len(fl):
-            zero_rows += [per_contact(s, fl), per_contact(t, fl)]
-            b_zero += [np.zeros(len(fl)), np.zeros(len(fl))]
-        if self.com is not None:
-            self._pin_rows = sum(len(r) for r in zero_rows[:2]) + 2 * len(fl)
-            pin = np.zeros((2, nv))
-            pin[0, -2] = pin[1, -1] = 1.0
-            zero_rows.append(pin)
-            b_zero.append((np.asarray(self.com, dtype=np.float64) - self.origin) / self.scale)
-        blocks = [np.vstack(zero_rows)]
-        b_parts = [np.concatenate(b_zero)]
-        cones: list[Any] = [clarabel.ZeroConeT(blocks[0].shape[0])]
-
-        nonneg = []
-        b_nonneg = []
-        if len(fl):  # -n.f + s = 0, s >= 0
-            nonneg.append(-per_contact(n, fl))
-            b_nonneg.append(np.zeros(len(fl)))
-        if self.box is not None:  # |X|, |Y| <= H
-            box = np.zeros((4, nv))
-            box[0, -2], box[1, -2], box[2, -1], box[3, -1] = 1.0, -1.0, 1.0, -1.0
-            nonneg.append(box)
-            b_nonneg.append(np.full(4, self.box / self.scale))
-        if nonneg:
-            blocks.append(np.vstack(nonneg))
-            b_parts.append(np.concatenate(b_nonneg))
-            cones.append(clarabel.NonnegativeConeT(blocks[-1].shape[0]))
-
-        if len(fr):
-            soc = np.zeros((3 * len(fr), nv))
-            for r, i in enumerate(fr):
-                soc[3 * r, 3 * i : 3 * i + 3] = -st.mu[i] * n[i]
-                soc[3 * r + 1, 3 * i : 3 * i + 3] = -s[i]
-                soc[3 * r + 2, 3 * i : 3 * i + 3] = -t[i]
-            blocks.append(soc)
-            b_parts.append(np.zeros(3 * len(fr)))
-            cones += [clarabel.SecondOrderConeT(3) for _ in fr]
-
-        return _zero_csc(nv), _dense_to_csc(np.vstack(blocks)), np.concatenate(b_parts), cones
-
-    @property
-    def conic_data(self) -> tuple[Any, FloatArray, list[Any]]:
-        """``(A, b, cones)`` of the normalised problem, for inspection and tests."""
-        return self._A, self._b, self._cones
-
-    def objective(self, direction: FloatArray) -> FloatArray:
-        """The linear objective ``q`` of the query (minimise ``-d . (X, Y)``)."""
-        q = np.zeros(self.n_vars)
-        q[-2:] = -np.asarray(direction, dtype=np.float64)
-        return q
 
     def _solver(self, retry: bool, q: FloatArray) -> Any:
         solver = self._solvers.get(retry)
