@@ -109,13 +109,14 @@ def test_the_solver_gets_the_same_matrix_as_conic_data_and_scipy_still_works(mon
     """The light CSC arrays handed to Clarabel are the matrix `conic_data` shows; a Clarabel that
     rejects them (a version wanting more of scipy) gets the scipy matrix and answers the same."""
     import solver.socp as socp
+    from solver.support_problem import CscArrays
 
     st = Stance([[0, 0, 0], [1, 0, 0.1], [0, 1, 0], [0.3, 0.4, 0.2]], [[0, 0, 1], [0.2, 0, 1], [0, 0.1, 1], [0, 0, 1]],
                 [0.5, 0.0, 0.4, 0.6])
     s = SupportSolver(st, box=3.0)
     a, _, _ = s.conic_data
     light = s._A
-    assert isinstance(light, socp.CscArrays)
+    assert isinstance(light, CscArrays)
     assert np.array_equal(light.to_scipy().toarray(), a.toarray()) and light.nnz == a.nnz
     assert light.has_canonical_format and a.has_sorted_indices
     before = s.query(np.array([0.6, 0.8]))
@@ -123,7 +124,7 @@ def test_the_solver_gets_the_same_matrix_as_conic_data_and_scipy_still_works(mon
     real = clarabel.DefaultSolver
 
     def picky(P, q, A, *rest):
-        if isinstance(A, socp.CscArrays):
+        if isinstance(A, CscArrays):
             raise AttributeError("'CscArrays' object has no attribute 'tocsc'")
         return real(P, q, A, *rest)
 
