@@ -21,6 +21,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from solver.contact_state import LIFT_TOL as LIFT_TOL
+from solver.contact_state import (
+    LIFTED,
+    SLIDING,
+    STATE_NAMES,
+    STICKING,
+    Codes,
+    point_types,
+    state_codes,
+)
+from solver.contact_state import SLIDE_ABS as SLIDE_ABS
+from solver.contact_state import SLIDE_TOL as SLIDE_TOL
 from solver.polygon import area, ring_polygon
 from solver.util import round12, round_fixed
 
@@ -40,66 +52,9 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-Codes = NDArray[np.int8]
 
-#: Contact-state codes of :attr:`BoundaryRing.states` (the names of :class:`solver.socp.ContactState`).
-LIFTED, SLIDING, STICKING = 0, 1, 2
-STATE_NAMES = ("lifted", "sliding", "sticking")
 #: Edge label of a side of the clip box of an unbounded region (types 1-3 are the paper's; 0: none).
 CLIP = 4
-#: A contact is lifted when its force is at most this fraction of the weight.
-LIFT_TOL = 1e-5
-#: Sliding when :math:`\mu f\cdot n - \|f_t\| \le \max(` SLIDE_TOL :math:`\|f\|,` SLIDE_ABS :math:`)`
-#: (forces in weights). With Clarabel's default tolerances a force on its cone boundary comes back
-#: with a relative margin up to ~1e-5, hence 1e-4 and not the solver's 1e-8.
-SLIDE_TOL = 1e-4
-SLIDE_ABS = 1e-6
-
-
-def state_codes(forces: FloatArray, normals: FloatArray, mu: FloatArray, duals: FloatArray | None = None) -> Codes:
-    r"""Contact-state codes of forces ``(..., k, 3)`` in weights (see :data:`LIFTED` ...).
-
-    ``lifted``: :math:`\|f\| \le` :data:`LIFT_TOL`; ``sliding``: on the cone boundary within
-    :data:`SLIDE_TOL` (a frictionless contact with a force always slides); ``sticking`` otherwise.
-
-    ``duals`` ``(..., k)``, when the forces are an interior-point solution: each contact's cone
-    multiplier :math:`w_i \ge 0` (the first entry of the cone's dual). A cone whose margin
-    :math:`m_i = \mu_i f_i\cdot n_i - \|f_{i,t}\|` is at most :math:`w_i` is also ``sliding``:
-    at the optimum :math:`m_i w_i \to 0`, and for a constraint that binds :math:`w_i` stays
-    away from zero while :math:`m_i` vanishes, for one that does not the other way round (the
-    ratio :math:`m_i/(m_i + w_i)` is the standard indicator of active constraints in
-    interior-point methods). Where the support problem is ill-conditioned (a nearly straight
-    stretch of a curve) the solver stops with a sliding contact's margin well above
-    :data:`SLIDE_TOL`, while its multiplier still says the cone binds.
-
-    Examples
-    --------
-    >>> n = np.array([[0, 0, 1.0]] * 3)
-    >>> state_codes(np.array([[0, 0, 1.0], [0.5, 0, 1.0], [0, 0, 0]]), n, np.full(3, 0.5)).tolist()
-    [2, 1, 0]
-    >>> f = np.array([[0, 0, 1.0], [0.499, 0, 1.0], [0.499, 0, 1.0]])
-    >>> state_codes(f, n, np.full(3, 0.5), duals=np.array([1e-9, 1e-9, 0.01])).tolist()
-    [2, 2, 1]
-    """
-    fn = np.einsum("...ij,ij->...i", forces, normals)
-    norm2 = np.einsum("...ij,...ij->...i", forces, forces)
-    norm = np.sqrt(norm2)
-    margin = mu * fn - np.sqrt(np.maximum(norm2 - fn * fn, 0.0))
-    sliding = margin <= np.maximum(SLIDE_TOL * norm, SLIDE_ABS)
-    if duals is not None:
-        sliding |= margin <= duals
-    return np.where(norm <= LIFT_TOL, LIFTED, np.where(sliding, SLIDING, STICKING)).astype(np.int8)
-
-
-def point_types(states: Codes) -> NDArray[np.int8]:
-    """The paper's boundary type of each row of state codes (0 where none fits), see :mod:`solver.boundary`."""
-    k = states.shape[-1]
-    nonzero = k - np.count_nonzero(states == LIFTED, axis=-1)
-    sliding = np.count_nonzero(states == SLIDING, axis=-1)
-    out = np.where(nonzero == 2, 1, np.where(nonzero == 3, np.where(sliding == 2, 2, np.where(sliding == 3, 3, 0)), 0))
-    return out.astype(np.int8)
-
-
 @dataclass(frozen=True, eq=False)
 class BoundaryRing:
     r"""Boundary points of a convex region, counter-clockwise, each with its supporting line.
