@@ -15,6 +15,8 @@ r"""The classification of a stance (Or & Rimon, sections III and VI), from its a
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -53,15 +55,14 @@ def base_plane_of(positions: FloatArray, centroid: FloatArray, scale: float) -> 
     """
     if positions.shape[0] != 3:
         return None
-    x = positions
-    n = np.cross(x[1] - x[0], x[2] - x[0])
-    length = float(np.linalg.norm(n))
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = positions.tolist()  # plain floats: np.cross costs 10 us
+    ux, uy, uz, vx, vy, vz = bx - ax, by - ay, bz - az, cx - ax, cy - ay, cz - az
+    nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    length = math.sqrt(nx * nx + ny * ny + nz * nz)
     if length <= GEOMETRY_TOL * scale**2:
         return None
-    n = n / length
-    if n[2] < 0:
-        n = -n
-    return centroid, n
+    sign = -1.0 if nz < 0 else 1.0
+    return centroid, np.array((nx, ny, nz)) * (sign / length)
 
 
 def is_tame(positions: FloatArray, normals: FloatArray, mu: FloatArray, scale: float,

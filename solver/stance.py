@@ -64,9 +64,12 @@ def tangent_frames(normals: FloatArray) -> tuple[FloatArray, FloatArray]:
     """
     n = np.asarray(normals, dtype=np.float64)
     ref = np.where((np.abs(n[:, 0]) < 0.9)[:, None], [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    s = ref - np.sum(ref * n, axis=1, keepdims=True) * n
-    s /= np.linalg.norm(s, axis=1, keepdims=True)
-    t = np.cross(n, s)
+    s = ref - (ref * n).sum(axis=1, keepdims=True) * n
+    s /= np.sqrt((s * s).sum(axis=1, keepdims=True))
+    t = np.empty_like(s)  # n x s by components: np.cross costs more than the rest together
+    t[:, 0] = n[:, 1] * s[:, 2] - n[:, 2] * s[:, 1]
+    t[:, 1] = n[:, 2] * s[:, 0] - n[:, 0] * s[:, 2]
+    t[:, 2] = n[:, 0] * s[:, 1] - n[:, 1] * s[:, 0]
     return s, t
 
 
