@@ -60,7 +60,7 @@ EXACT_TOL = 1e-7
 #: against a solve at 1e-12 the default answers differ by up to 4e-8 scales (1200 random queries).
 NOISE = 1e-7
 #: Rounds of label settling, and the edge length (in tolerances) worth a query.
-SETTLE_ROUNDS = 3
+SETTLE_ROUNDS = 4
 SETTLE_LENGTH = 10.0
 #: Settling starts once the widest gap is within this many tolerances (with the last refinements).
 SETTLE_START = 4.0
@@ -282,10 +282,12 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
             raise Cancelled("the region computation was cancelled")
         todo = _plan(ring, target)
         if settle_left > 0 and max(ring.gap) <= SETTLE_START * target:
-            # Close to the bound: settle labels in the same rounds as the last refinements.
-            settle_left -= 1
+            # Close to the bound: settle labels in the same rounds as the last refinements, and
+            # once more after them; a round counts only when it asks something.
             planned = set(np.round(todo, 9).tolist())
-            todo += [t for t in _settle(ring, SETTLE_LENGTH * tol) if round(t, 9) not in planned]
+            ask = [t for t in _settle(ring, SETTLE_LENGTH * tol) if round(t, 9) not in planned]
+            settle_left -= bool(ask)
+            todo += ask
         if not todo:
             break
         left = cap - solver.solves - spent

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.certified import CLIP, SLIDING, BoundaryRing, point_types, state_codes
+from solver.junction import place_junctions
 from solver.stance import Stance
 
 __all__ = ["SupportRing", "boundary_ring", "chord_gaps"]
@@ -234,7 +235,8 @@ def boundary_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, floa
     its neighbours: the answer to a query along that face's normal); otherwise it is straight
     but unlabelled, since its ends are junctions that carry the states of the pieces beyond. A
     sampled edge takes the states of its two ends when they agree, else it is a transition
-    (unlabelled).
+    (unlabelled). Where a curve meets a type-2 face smoothly, the junction is placed from the
+    face's forces (:func:`~solver.junction.place_junctions`).
     """
     a, codes, types = ring.arrays()
     k, n = stance.k, len(a)
@@ -252,6 +254,8 @@ def boundary_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, floa
             on |= (np.abs(p[:, axis] - value) <= tol) & (np.abs(q[:, axis] - value) <= tol)
         edge_type = np.where(on, CLIP, edge_type).astype(np.int8)
         edge_states[on] = -1
-    forces = a[:, 5 : 5 + 3 * k].reshape(n, k, 3) * stance.weight
-    return BoundaryRing(a[:, 3:5].copy(), a[:, 0:2].copy(), a[:, 2].copy(), forces, codes,
-                        edge_type, edge_states, exact)
+    forces = a[:, 5 : 5 + 3 * k].reshape(n, k, 3)
+    arrays = place_junctions((a[:, 3:5].copy(), a[:, 0:2].copy(), a[:, 2].copy(), forces, codes, edge_type,
+                              edge_states, exact), stance.normals, stance.mu, ring.etol)
+    p, nrm, h, f, c, et, es, ex = arrays
+    return BoundaryRing(p, nrm, h, f * stance.weight, c, et, es, ex)

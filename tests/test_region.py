@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -425,3 +426,51 @@ def test_a_mirrored_stance_gives_the_mirrored_region_for_the_same_queries(mu):
     assert abs(a.solves - b.solves) <= 2
     d = shapely.hausdorff_distance(poly(a.polygon * flip[:2]), poly(b.polygon))
     assert d <= a.hausdorff_bound + b.hausdorff_bound
+
+
+def test_a_type2_face_ends_where_its_affine_sticking_force_reaches_the_cone():
+    # On a type-2 face every force is affine in the position along it; the sticking contact's
+    # force t(x) = (0.3 + 0.2 x, 0, 1) under mu = 0.5 reaches its cone at x = 1, between the curve
+    # point C = (1.5, 0) and the face point F = (0, 0); G = (-2, 0) is the face's far point.
+    from solver.junction import _junction
+
+    normals, mu = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]]), np.array([0.5, 0.5])
+
+    def forces(x):
+        return np.array([[0.3 + 0.2 * x, 0.0, 1.0], [0.0, 0.0, 0.0]])
+
+    states = np.array([2, 0], np.int8)  # sticking, lifted
+    x, f = _junction(np.zeros(2), np.array([-2.0, 0.0]), forces(0.0), forces(-2.0), np.array([1.5, 0.0]),
+                     normals, mu, states)
+    np.testing.assert_allclose(x, [1.0, 0.0], atol=1e-14)
+    np.testing.assert_allclose(f, forces(1.0), atol=1e-14)
+    # no root between F and C, or one beyond the reach of the two points: nothing placed
+    assert _junction(np.zeros(2), np.array([-2.0, 0.0]), forces(0.0), forces(-2.0), np.array([0.5, 0.0]),
+                     normals, mu, states) is None
+    assert _junction(np.zeros(2), np.array([-0.2, 0.0]), forces(0.0), forces(-0.2), np.array([1.5, 0.0]),
+                     normals, mu, states) is None
+
+
+def test_a_smooth_junction_on_a_straight_stretch_of_curve_is_placed_from_the_face(monkeypatch):
+    # A random tame stance (seed 101 of random_stance): the type-3 curve is straight to 1e-8 over
+    # millimetres before it meets a type-2 face, so support queries put the junction 7 mm off; the
+    # face's affine forces put it within a millimetre of the analytic one and the labels agree.
+    import solver.support_ring as ring
+
+    data = json.loads((Path(__file__).parent / "cases" / "smooth_junction.json").read_text())
+    reg = compute_region(data)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    face = [p for p in reg.socp.boundary if p.type == 2]
+    assert len(face) == 1
+    # the placed junction is a ring point whose forces balance the body there, inside the cones
+    st, r = reg.stance, reg.socp.ring
+    i = int(np.argmin(np.linalg.norm(r.points - face[0].points[0], axis=1)))
+    f, x = r.forces[i] / st.weight, r.points[i]
+    np.testing.assert_allclose(f.sum(axis=0), [0, 0, 1], atol=1e-7)
+    np.testing.assert_allclose(np.cross(st.positions, f).sum(axis=0), [x[1], -x[0], 0], atol=1e-7 * st.scale)
+    fn = (f * st.normals).sum(axis=1)
+    assert np.all(st.mu * fn - np.sqrt(np.maximum((f * f).sum(axis=1) - fn**2, 0)) >= -SLIDE_TOL)
+    assert abs(float(r.normals[i] @ x) - r.values[i]) <= 1e-7 * st.scale  # on its supporting line
+    monkeypatch.setattr(ring, "place_junctions", lambda arrays, *a: arrays)
+    blind = compute_region(data)
+    assert not blind.crosscheck.labels_agree

@@ -1,0 +1,172 @@
+r"""Where a straight type-2 face meets a curve smoothly: the junction, from the face's forces.
+
+On a type-2 face two contacts slide along fixed generators of their cones and the third sticks;
+the COM moves along a line and every force is affine in the position along it,
+:math:`f(\lambda) = f_F + \lambda (f_G - f_F)` between two points *F*, *G* of the face. The face
+ends where the sticking contact's force reaches its cone, :math:`\mu\, n\cdot f = \|f_t\|`: a
+quadratic in :math:`\lambda`, whose roots are the face's two ends.
+
+A support query cannot place that junction when the curve beyond it is straight to the solver's
+accuracy over a stretch (its normal turns by 1e-5 rad over millimetres): every direction in
+that range returns some point of the stretch, and the exact edge from a curve point *C* to the
+face point *F* would carry the face's label over the whole stretch. The root between *C* and *F*
+is the junction *J*, a point of the face with feasible forces (checked: every contact's force in
+its cone, to the state rule's tolerance) and the face's supporting line. It is inserted in the
+ring, so *C*-*J* is labelled as the curve and *J*-*F* as the face; the ring stays a ring of
+boundary points with supporting lines, and its certificate is recomputed as before.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solver.contact_state import SLIDE_ABS, SLIDE_TOL, STICKING, point_types, state_codes
+
+__all__ = ["place_junctions"]
+
+FloatArray = NDArray[np.float64]
+Codes = NDArray[np.int8]
+#: The junction is placed only within this many lengths ``|FG|`` of the face point *F*: the far
+#: point *G* may itself lie just past the face's other end, on a curve, and the error of its
+#: forces grows with the reach of the extrapolation.
+MAX_REACH = 1.0
+#: The arrays of a labelled ring: points, normals, values, forces (weights), states, edge types,
+#: edge states, edge exactness (as :class:`~solver.certified.BoundaryRing`, forces normalised).
+Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.int8], Codes, NDArray[np.bool_]]
+
+
+def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float) -> Ring:
+    """Insert the junction of every exact edge between a curve point and a type-2 face point.
+
+    ``normals`` and ``mu`` are the contacts'; ``etol`` (m) is the distance within which a point
+    lies on a supporting line. Edges where no junction can be placed (no second point on the
+    face, no root between the ends within :data:`MAX_REACH`, forces outside the cones) are left
+    as they are.
+    """
+    p, nrm, h, f, codes, etype, estates, exact = ring
+    n = len(p)
+    if n < 3:
+        return ring
+    types = point_types(codes)
+    inserts: list[tuple[int, FloatArray, FloatArray, int]] = []  # after index, point, forces, face index
+    for i in np.flatnonzero(exact & (etype == 2)).tolist():
+        j = (i + 1) % n
+        if types[i] == 3 and types[j] == 2:
+            c_at, face, step = i, j, 1
+        elif types[j] == 3 and types[i] == 2:
+            c_at, face, step = j, i, -1
+        else:
+            continue
+        if not np.array_equal(codes[face], estates[i]):
+            continue
+        g = _far_end(p, nrm, h, etype, estates, exact, face, step, estates[i], etol)
+        if g is None:
+            continue
+        hit = _junction(p[face], p[g], f[face], f[g], p[c_at], normals, mu, codes[face])
+        if hit is not None:
+            inserts.append((i, hit[0], hit[1], face))
+    if not inserts:
+        return ring
+    return _inserted(ring, inserts, normals, mu)
+
+
+def _far_end(p: FloatArray, nrm: FloatArray, h: FloatArray, etype: NDArray[np.int8], estates: Codes,
+             exact: NDArray[np.bool_], face: int, step: int, label: Codes, etol: float) -> int | None:
+    """The farthest point from ``face``, going ``step``, along its run of exact edges labelled ``label``, on its line."""
+    n = len(p)
+    best, at = None, face
+    for _ in range(n - 1):
+        e = at if step > 0 else (at - 1) % n  # the edge from ``at`` to the next point that way
+        if not (exact[e] and etype[e] == 2 and np.array_equal(estates[e], label)):
+            break
+        at = (at + step) % n
+        # on one line: the face point's line carries it, or its line the face point (as exactness)
+        if min(abs(float(nrm[face] @ p[at]) - h[face]), abs(float(nrm[at] @ p[face]) - h[at])) > etol:
+            break
+        best = at
+    return best
+
+
+def _junction(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc: FloatArray, normals: FloatArray,
+              mu: FloatArray, states: Codes) -> tuple[FloatArray, FloatArray] | None:
+    r"""The point between ``pc`` and ``pf`` where the sticking contact's affine force reaches its cone.
+
+    With :math:`a = f_c(F)`, :math:`b = f_c(G) - f_c(F)`: :math:`\mu^2 (n\cdot(a + \lambda b))^2 =
+    \|(a + \lambda b)_t\|^2`, a quadratic :math:`A\lambda^2 + B\lambda + C = 0` (:math:`C > 0` at
+    the sticking point *F*). Returns the point and all forces there, or None.
+    """
+    stick = np.flatnonzero(states == STICKING)
+    if len(stick) != 1:
+        return None
+    c = int(stick[0])
+    nc, m = normals[c], float(mu[c])
+    a, b = ff[c], fg[c] - ff[c]
+    na, nb = float(nc @ a), float(nc @ b)
+    at, bt = a - na * nc, b - nb * nc
+    qa = m * m * nb * nb - float(bt @ bt)
+    qb = 2.0 * (m * m * na * nb - float(at @ bt))
+    qc = m * m * na * na - float(at @ at)
+    if not qc > 0:
+        return None
+    if abs(qa) <= 1e-15 * (abs(qb) + qc):
+        roots = [-qc / qb] if qb != 0 else []
+    else:
+        disc = qb * qb - 4.0 * qa * qc
+        if disc < 0:
+            return None
+        r = math.sqrt(disc)
+        q = -0.5 * (qb + math.copysign(r, qb))  # the stable pair of roots
+        roots = [q / qa, qc / q] if q != 0 else []
+    d = pg - pf
+    toward = pc - pf
+    span = float(toward @ toward)
+    if not span > 0:
+        return None
+    for lam in roots:
+        if abs(lam) > MAX_REACH:
+            continue  # far beyond the two points: the affine model is only as good as G's forces
+        x = pf + lam * d
+        t = float((x - pf) @ toward) / span
+        if not 0.0 < t < 1.0:
+            continue  # the face's other end, or beyond the curve point
+        forces = ff + lam * (fg - ff)
+        fn = (forces * normals).sum(axis=1)
+        norm2 = (forces * forces).sum(axis=1)
+        margin = mu * fn - np.sqrt(np.maximum(norm2 - fn * fn, 0.0))
+        if np.all(margin >= -np.maximum(SLIDE_TOL * np.sqrt(norm2), SLIDE_ABS)):
+            return x, forces
+    return None
+
+
+def _inserted(ring: Ring, inserts: list[tuple[int, FloatArray, FloatArray, int]], normals: FloatArray,
+              mu: FloatArray) -> Ring:
+    """The ring with each junction inserted in edge ``i``: the face's side keeps the face's label, the curve's is the curve's."""
+    p, nrm, h, f, codes, etype, estates, exact = ring
+    n = len(p)
+    at = np.array([i for i, _, _, _ in inserts])
+    face = np.array([q for _, _, _, q in inserts])
+    x = np.array([x for _, x, _, _ in inserts])
+    fj = np.array([fj for _, _, fj, _ in inserts])
+    cj = state_codes(fj, normals, mu)
+    curve = np.where(face == at, (at + 1) % n, at)  # the curve point's end of each edge
+    same = np.all(codes[curve] == cj, axis=1)
+    # Each new point goes after the edge's start; the edge's label splits between its two halves.
+    face_first = face == at
+    first_t = np.where(face_first, etype[at], np.where(same, 3, 0))
+    second_t = np.where(face_first, np.where(same, 3, 0), etype[at])
+    curve_s = np.where(same[:, None], codes[curve], -1)
+    first_s = np.where(face_first[:, None], estates[at], curve_s)
+    second_s = np.where(face_first[:, None], curve_s, estates[at])
+    order = np.argsort(np.concatenate((np.arange(n), at + 0.5)), kind="stable")
+
+    def put(old: NDArray[Any], new: NDArray[Any]) -> NDArray[Any]:
+        return np.concatenate((old, new))[order]
+
+    et, es, ex = etype.copy(), estates.copy(), exact.copy()
+    et[at], es[at], ex[at] = first_t, first_s, face_first
+    return (put(p, x), put(nrm, nrm[face]), put(h, h[face]), put(f, fj), put(codes, cj).astype(np.int8),
+            put(et, second_t).astype(np.int8), put(es, second_s).astype(np.int8), put(ex, ~face_first).astype(bool))
