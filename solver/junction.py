@@ -11,7 +11,8 @@ accuracy over a stretch (its normal turns by 1e-5 rad over millimetres): every d
 that range returns some point of the stretch, and the exact edge from a curve point *C* to the
 face point *F* would carry the face's label over the whole stretch. The root between *C* and *F*
 is the junction *J*, a point of the face with feasible forces (checked: every contact's force in
-its cone, to the state rule's tolerance) and the face's supporting line. It is inserted in the
+its cone to :data:`FEASIBLE`, the solver's accuracy, and balancing the body since equilibrium is
+affine too) and the face's supporting line. It is inserted in the
 ring, so *C*-*J* is labelled as the curve and *J*-*F* as the face; the ring stays a ring of
 boundary points with supporting lines, and its certificate is recomputed as before.
 """
@@ -24,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.contact_state import SLIDE_ABS, SLIDE_TOL, STICKING, point_types, state_codes
+from solver.contact_state import STICKING, point_types, state_codes
 
 __all__ = ["place_junctions"]
 
@@ -34,6 +35,9 @@ Codes = NDArray[np.int8]
 #: point *G* may itself lie just past the face's other end, on a curve, and the error of its
 #: forces grows with the reach of the extrapolation.
 MAX_REACH = 1.0
+#: How far (in weights) a force of the placed point may lie outside its cone: the solver's
+#: accuracy, not the state rule's, so that the point is in the region as surely as a support point.
+FEASIBLE = 1e-7
 #: The arrays of a labelled ring: points, normals, values, forces (weights), states, edge types,
 #: edge states, edge exactness (as :class:`~solver.certified.BoundaryRing`, forces normalised).
 Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.int8], Codes, NDArray[np.bool_]]
@@ -137,7 +141,7 @@ def _junction(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc
         fn = (forces * normals).sum(axis=1)
         norm2 = (forces * forces).sum(axis=1)
         margin = mu * fn - np.sqrt(np.maximum(norm2 - fn * fn, 0.0))
-        if np.all(margin >= -np.maximum(SLIDE_TOL * np.sqrt(norm2), SLIDE_ABS)):
+        if np.all(margin >= -FEASIBLE) and np.all(fn >= -FEASIBLE):
             return x, forces
     return None
 
