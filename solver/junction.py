@@ -43,21 +43,25 @@ FEASIBLE = 1e-7
 Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.int8], Codes, NDArray[np.bool_]]
 
 
-def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float) -> Ring:
+def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float,
+                    types: NDArray[np.int8] | None = None) -> Ring:
     """Insert the junction of every exact edge between a curve point and a type-2 face point.
 
     ``normals`` and ``mu`` are the contacts'; ``etol`` (m) is the distance within which a point
-    lies on a supporting line. Edges where no junction can be placed (no second point on the
-    face, no root between the ends within :data:`MAX_REACH`, forces outside the cones) are left
-    as they are.
+    lies on a supporting line; ``types`` are the points' boundary types when the caller has them.
+    Edges where no junction can be placed (no second point on the face, no root between the
+    ends within :data:`MAX_REACH`, forces outside the cones) are left as they are.
     """
     p, nrm, h, f, codes, etype, estates, exact = ring
     n = len(p)
     if n < 3:
         return ring
-    types = point_types(codes)
+    candidates = np.flatnonzero(exact & (etype == 2))
+    if len(candidates) == 0:
+        return ring
+    types = point_types(codes) if types is None else types
     inserts: list[tuple[int, FloatArray, FloatArray, int]] = []  # after index, point, forces, face index
-    for i in np.flatnonzero(exact & (etype == 2)).tolist():
+    for i in candidates.tolist():
         j = (i + 1) % n
         if types[i] == 3 and types[j] == 2:
             c_at, face, step = i, j, 1

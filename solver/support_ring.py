@@ -256,6 +256,6 @@ def boundary_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, floa
         edge_states[on] = -1
     forces = a[:, 5 : 5 + 3 * k].reshape(n, k, 3)
     arrays = place_junctions((a[:, 3:5].copy(), a[:, 0:2].copy(), a[:, 2].copy(), forces, codes, edge_type,
-                              edge_states, exact), stance.normals, stance.mu, ring.etol)
+                              edge_states, exact), stance.normals, stance.mu, ring.etol, types)
     p, nrm, h, f, c, et, es, ex = arrays
     return BoundaryRing(p, nrm, h, f * stance.weight, c, et, es, ex)
