@@ -12,7 +12,9 @@ piece it lies on, form a :class:`~solver.certified.BoundaryRing`, certified exac
 region's: the ``hausdorff_bound`` bounds the distance between the analytic polygon and the
 analytic boundary (the paper's curves). Each type-3 arc is refined along its own parameter, new
 angles projected onto the curve, until that bound is at most the request's tolerance. A hull
-vertex's normal is used only where its line supports the hull; whether the curves are
+vertex's normal is used only where its line supports the hull; where the curves cannot close a
+gap (a bridge from a segment's end or a contact's own point), the edges' own normals at such
+corners are proved by Lagrangian duality (:mod:`solver.analytic_corner`). Whether the curves are
 :math:`\tilde{\mathcal R}` at all is what the cross-check tests.
 
 For *k* > 3 tame stances section VI states that :math:`\tilde{\mathcal R}` is the hull of the
@@ -32,7 +34,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.analytic_corner import corner_cones
 from solver.analytic_hull import Hull, flatten, hull_ring
 from solver.analytic_many import many_pieces
 from solver.analytic_pieces import Curves, Piece, triplet_pieces, with_tangents
@@ -153,11 +154,12 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
     hull: Hull | None = None
     flat = flatten(pieces, st.k)
     new: list[Piece] = []
-    drop = False  # whether the ring skips vertices without a supporting normal (hull_ring)
+    triplets = [idx for _, idx in curves]
+    prove = False  # whether the ring proves corners' normals and skips vertices without one (hull_ring)
     for _ in range(_MAX_ROUNDS):
         flat = _extend(flat, new, st.k)  # the rows so far stay where they are: ``tried`` keys on them
         new = []
-        hull = hull_ring(st, flat, drop)
+        hull = hull_ring(st, flat, prove, triplets)
         if hull is None:
             break
         open_ = (hull.edge_gap > target) & ~hull.edge_exact
@@ -178,15 +180,15 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
             new = []
             break  # the budget is spent
         if sum(tried.values()) == before:
-            if drop or np.all(np.isfinite(hull.edge_gap)):
+            if prove:
                 break  # every open edge has had all its tries
-            drop, new = True, []  # uncertified edges left: skip their normal-less vertices, refine the new edges
-            _corners(flat, hull, curves)
+            # Open edges the curves cannot close: where they end at a corner (a bridge between two
+            # pieces, a segment's end), prove the edges' own normals there, and refine what is left.
+            prove, new = True, []
             continue
         pieces += new
-    if hull is not None and not drop and not np.all(np.isfinite(hull.edge_gap)):
-        _corners(flat, hull, curves)
-        hull = hull_ring(st, flat, True)  # the budget ran out with uncertified edges
+    if hull is not None and not prove and np.any((hull.edge_gap > target) & ~hull.edge_exact):
+        hull = hull_ring(st, flat, True, triplets)  # the budget ran out with open edges
     flat = _extend(flat, new, st.k)
     common: dict[str, Any] = dict(
         candidate_points=st.centroid[:2] + scale * flat["points"],
@@ -207,16 +209,6 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
     finish(out, scale * (gaps + hull.slack), scale * hull.outer + st.centroid[:2], 2 * FLOOR * scale,
            1e-12 * scale, limit)
     return out
-
-
-def _corners(flat: dict[str, Any], hull: Hull, curves: Curves) -> None:
-    """The curves' normals at the hull's type-1 corners (:func:`~solver.analytic_corner.corner_cones`)."""
-    vp = flat["points"][hull.verts]
-    e = np.roll(vp, -1, axis=0) - vp
-    edge_n = np.stack([e[:, 1], -e[:, 0]], axis=1) / np.hypot(e[:, 0], e[:, 1])[:, None]
-    out = edge_n + np.roll(edge_n, 1, axis=0)  # each vertex between its two edges' outward normals
-    rows = [r for vr in hull.vertex_rows for r in vr]
-    corner_cones(flat, rows, np.repeat(out, [len(vr) for vr in hull.vertex_rows], axis=0), curves)
 
 
 def _extend(flat: dict[str, Any], new: list[Piece], k: int) -> dict[str, Any]:

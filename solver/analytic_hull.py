@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
+from solver.analytic_corner import CornerProver
 from solver.analytic_pieces import Piece
 from solver.certified import BoundaryRing, certify
 from solver.stance import Stance
@@ -63,8 +64,6 @@ def flatten(pieces: list[Piece], k: int) -> dict[str, Any]:
         if pieces else np.zeros((0, 3)),
         "dcom": np.concatenate([q.dcom if q.dcom is not None else np.full((len(q.points), 2), np.nan) for q in pieces])
         if pieces else np.zeros((0, 2)),
-        # a corner's second normal (solver.analytic_corner), filled only where the ring needs it
-        "cone": np.full((sum(counts), 2), np.nan),
     }
 
 
@@ -83,7 +82,8 @@ def near_pairs(pts: FloatArray, verts: NDArray[np.intp], eps: float) -> tuple[ND
     return vi[ok], ci[ok]
 
 
-def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | None:
+def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
+              triplets: list[tuple[int, ...]] | None = None) -> Hull | None:
     """The ring of the candidates' hull: each vertex with the supporting line of each edge's piece.
 
     Every vertex carries the normals of the candidates that coincide with it, oriented outward
@@ -91,6 +91,11 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
     bound as ``slack``). An edge that lies on one straight piece (type 1 or 2) is exact and takes
     that piece's normal at both ends; any other edge takes, at its start, the valid normal just
     before its own and, at its end, the one just after: the tightest lines that certify it.
+
+    With ``prove`` (once the refinement has stalled) a vertex at a corner (a segment's end, a
+    contact's point) also takes its edges' own normals where duality proves them
+    (:class:`~solver.analytic_corner.CornerProver`; ``triplets`` are the contacts of each
+    triplet's curve), and a vertex with no normal at all leaves the ring.
     """
     pts = flat["points"]
     if len(pts) < 3:
@@ -125,25 +130,30 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
     slack = float(np.max(viol[valid], initial=0.0))
     # A vertex none of whose normals supports the hull (a type-1 end where other triplets' curves
     # pass just outside its segment, a sample on a tight turn of a curve) leaves both its edges
-    # uncertified. With ``drop`` it leaves the ring: it lies under its neighbours' lines (they were
+    # uncertified. With ``prove`` it leaves the ring: it lies under its neighbours' lines (they were
     # checked against it), so the edge that skips it is certified by them, its depth in that gap.
     # Only once the refinement has stalled: its rows are what refines the two edges.
-    cn = flat["cone"][ci]  # a corner's second normal, oriented already (solver.analytic_corner)
-    corners = bool(np.any(np.isfinite(cn[:, 0])))
-    if corners:
-        lo, width, cornered = _cones(cn, vi, nrm, vp, flat["kind"][ci])
-    else:  # no corners (the common case): nothing to compute
-        lo, width, cornered = np.full(len(ci), np.nan), np.full(len(ci), np.nan), np.zeros(m, bool)
-    has = (np.bincount(vi[valid], minlength=m) > 0) | cornered
-    skips = np.zeros(m, bool)  # edges that skip a dropped vertex: their own line does not support the hull
-    if drop and not np.all(has) and np.count_nonzero(has) >= 3:
+    has = np.bincount(vi[valid], minlength=m) > 0
+    prover = None
+    if prove:
+        # Corners (a segment's end, a contact's point) prove the hull edges' own normals by duality
+        # (solver.analytic_corner): a vertex with no supporting normal of its own may have them.
+        at_vertex: list[list[tuple[int, FloatArray]]] = [[] for _ in range(m)]
+        for r, (a, c) in enumerate(zip(vi.tolist(), ci.tolist(), strict=True)):
+            at_vertex[a].append((c, nrm[r]))
+        prover = CornerProver(st, flat, vp, at_vertex, triplets or [], EPS)
+        e0 = np.roll(vp, -1, axis=0) - vp
+        own = np.stack([e0[:, 1], -e0[:, 0]], axis=1) / np.hypot(e0[:, 0], e0[:, 1])[:, None]
+        for a in np.flatnonzero(~has).tolist():
+            if prover.corner(a) and (math.isfinite(prover.slack(a, own[a])) or math.isfinite(prover.slack(a, own[a - 1]))):
+                has[a] = True
+    orig = np.arange(m)  # each vertex's index before the drop (the prover's)
+    if prove and not np.all(has) and np.count_nonzero(has) >= 3:
         new_index = np.cumsum(has) - 1
         kept = np.flatnonzero(has)
-        skips = (np.roll(kept, -1) - kept) % m != 1
         sel = has[vi]
-        verts, vp, m = verts[has], vp[has], int(np.count_nonzero(has))
+        verts, vp, m, orig = verts[has], vp[has], int(np.count_nonzero(has)), kept
         vi, ci, nrm, valid, viol = new_index[vi[sel]], ci[sel], nrm[sel], valid[sel], viol[sel]
-        lo, width = lo[sel], width[sel]
     kind, curve = flat["kind"][ci].tolist(), flat["curve"][ci].tolist()
     rows_of: list[list[int]] = [[] for _ in range(m)]
     for r, a in enumerate(vi.tolist()):
@@ -152,8 +162,7 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
     base = np.arctan2(-e[:, 0], e[:, 1]).tolist()  # each edge's outward normal
     ang = np.arctan2(nrm[:, 1], nrm[:, 0]).tolist()
     ok = valid.tolist()
-    lo_l, width_l = lo.tolist(), np.where(width < math.pi, width, np.nan).tolist()
-    over = [math.nan] * (2 * m)  # a ring entry's normal angle from a corner's cone (NaN: none)
+    over = [math.nan] * (2 * m)  # a ring entry's normal angle proved at a corner (NaN: none)
     pick = [-1] * (2 * m)  # the near pair whose normal each ring entry takes (-1: none)
     rep = [0] * (2 * m)  # the near pair whose forces and states it shows
     typ_of = [0] * (2 * m)
@@ -183,15 +192,12 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
         else:
             sb_normal = sb
         pick[2 * a], pick[2 * a + 1] = sa, sb_normal
-        if corners and not skips[a]:  # the edge's own line supports the hull: take it at a corner where every piece holds it
-            for slot, rows in ((2 * a, ra), (2 * a + 1, rb)):
-                if any(not math.isnan(width_l[r]) for r in rows) and all(_holds(base[a], r, ang, lo_l, width_l)
-                                                                       for r in rows):
-                    over[slot] = base[a]
         rep[2 * a], rep[2 * a + 1] = (sa if sa >= 0 else ra[0]), (sb if sb >= 0 else rb[0])
         three = [r for r in ra + rb if kind[r] == 3]
         if three:
             typ_of[2 * a], label[2 * a] = 3, three[0]
+    if prover is not None:
+        slack = _proved(prover, orig, base, pick, exact_l, over, slack)
     picked = np.array(pick)
     ring_n = np.where((picked >= 0)[:, None], nrm[np.maximum(picked, 0)], np.nan)
     over_a = np.array(over)
@@ -216,58 +222,26 @@ def hull_ring(st: Stance, flat: dict[str, Any], drop: bool = False) -> Hull | No
                  [[cands[r] for r in rows] for rows in rows_of])
 
 
-def _cones(cn: FloatArray, vi: NDArray[np.intp], nrm: FloatArray, vp: FloatArray, kind: NDArray[np.int_]
-           ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-    """Each near pair's cone ``[lo, lo + width]`` of normals, and the vertices whose pieces all hold both edges' lines.
+def _proved(prover: CornerProver, orig: NDArray[np.intp], base: list[float], pick: list[int], exact: list[bool],
+            over: list[float], slack: float) -> float:
+    """Fill ``over`` with the normals proved at the ring's corners; returns the slack with their offsets.
 
-    ``cn`` is each pair's corner normal (NaN: none), ``nrm`` its own, oriented; ``vp`` the hull's vertices.
+    Each ring entry at a corner takes its edge's own normal where it is proved; one with no normal
+    at all, else the neighbouring edge's (a supporting line at that vertex too). Exact edges that
+    have their piece's normal keep it.
     """
-    m = len(vp)
-    # A corner (solver.analytic_corner) supports its triplet's region along every normal between
-    # its segment's and its curve's: the cone [lo, lo + width] of each near pair.
-    a1, a3 = np.arctan2(nrm[:, 1], nrm[:, 0]), np.arctan2(cn[:, 1], cn[:, 0])
-    width = (a3 - a1 + math.pi) % (2 * math.pi) - math.pi
-    lo, width = np.where(width >= 0, a1, a3), np.abs(width)
-    e = np.roll(vp, -1, axis=0) - vp
-    base0 = np.arctan2(-e[:, 0], e[:, 1])
-    # A line at a vertex must support every piece through it: each row's cone must hold its normal,
-    # or the row's own normal be it (a row without a normal, a single point, holds every one).
-    free = np.isnan(nrm[:, 0])
-    cone_ok = width < math.pi
-    ang0 = np.arctan2(nrm[:, 1], nrm[:, 0])
-    held = []
-    for side in (base0[vi], base0[(vi - 1) % m]):  # the vertex's two edges' own lines
-        own = np.abs((ang0 - side + math.pi) % (2 * math.pi) - math.pi) <= _SIDE
-        held.append(free | own | (cone_ok & _in_cone(side, lo, width)))
-    covered = held[0] & held[1]
-    # A segment's end with no cone of its own on the same line as a corner's segment (a pair's
-    # segment emitted by several triplets) is that segment: the corner's cone holds it.
-    seg = (kind == 1) & ~cone_ok & ~free
-    if np.any(seg) and np.any(cone_ok):
-        cv, ca = vi[cone_ok], ang0[cone_ok]
-        for p_ in np.flatnonzero(seg).tolist():
-            same = (cv == vi[p_]) & (np.abs(np.sin(ca - ang0[p_])) <= _SIDE)
-            if np.any(same):
-                k_ = np.flatnonzero(cone_ok)[same][0]
-                covered[p_] = covered[k_]
-                lo[p_], width[p_] = lo[k_], width[k_]  # the ring's picks read the same cone
-    cornered = (np.bincount(vi[~covered], minlength=m) == 0) & (np.bincount(vi[cone_ok], minlength=m) > 0)
-    return lo, width, cornered
-
-
-def _holds(t: float, r: int, ang: list[float], lo: list[float], width: list[float]) -> bool:
-    """Whether near pair ``r``'s piece is supported along angle ``t``: NaN normal, its own normal, or in its cone."""
-    if ang[r] != ang[r]:
-        return True
-    if abs((ang[r] - t + math.pi) % (2 * math.pi) - math.pi) <= _SIDE:
-        return True
-    return (t - lo[r]) % (2 * math.pi) <= width[r]  # False for a NaN cone
-
-
-def _in_cone(t: FloatArray, lo: FloatArray, width: FloatArray) -> NDArray[np.bool_]:
-    """Whether each angle ``t`` lies in ``[lo, lo + width]`` (mod 2 pi; False where the cone is NaN)."""
-    with np.errstate(invalid="ignore"):
-        return np.asarray((t - lo) % (2 * math.pi) <= width)
+    m = len(base)
+    for a in range(m):
+        b = a + 1 if a + 1 < m else 0
+        for slot, end, other in ((2 * a, a, a - 1), (2 * a + 1, b, b)):
+            if (exact[2 * a] and pick[slot] >= 0) or not prover.corner(int(orig[end])):
+                continue
+            for theta in (base[a],) if pick[slot] >= 0 else (base[a], base[other]):
+                off = prover.slack(int(orig[end]), np.array([math.cos(theta), math.sin(theta)]))
+                if math.isfinite(off):
+                    over[slot], slack = theta, max(slack, off)
+                    break
+    return slack
 
 
 def _closest(rows: list[int], ok: list[bool], ang: list[float], base: float, side: int) -> int:

@@ -49,7 +49,17 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
         tried[(ra, rb)] = attempt + 1
         a, b = phi[ra], phi[rb]
         if trip[ra] != trip[rb]:  # a bridge between two triplets' regions: walk each curve towards it
-            for start, end in ((ra, rb), (rb, ra)):
+            # Every triplet with a row at either end: at a corner several triplets' segments end,
+            # and the one whose curve leaves it outside the bridge need not be the one the ring shows.
+            ends = []
+            for side, other in ((j, rb), ((j + 1) % len(hull.vertex_rows), ra)):
+                seen: set[tuple[int, int]] = set()
+                for start in [ra if other == rb else rb, *hull.vertex_rows[side]]:
+                    key = (int(trip[start]), int(flat["kind"][start]))
+                    if key not in seen:
+                        seen.add(key)
+                        ends.append((start, other))
+            for start, end in ends:
                 if flat["kind"][start] == 3:
                     chord = flat["points"][end] - flat["points"][start]
                     dist = np.asarray(float(np.hypot(*chord)) * 0.5 ** np.arange(2, 16), dtype=np.float64)
