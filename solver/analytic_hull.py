@@ -197,7 +197,7 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
         if three:
             typ_of[2 * a], label[2 * a] = 3, three[0]
     if prover is not None:
-        slack = _proved(prover, orig, base, pick, exact_l, over, slack)
+        slack = _proved(prover, orig, base, pick, exact_l, over, slack, ang, vp)
     picked = np.array(pick)
     ring_n = np.where((picked >= 0)[:, None], nrm[np.maximum(picked, 0)], np.nan)
     over_a = np.array(over)
@@ -223,7 +223,7 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
 
 
 def _proved(prover: CornerProver, orig: NDArray[np.intp], base: list[float], pick: list[int], exact: list[bool],
-            over: list[float], slack: float) -> float:
+            over: list[float], slack: float, ang: list[float], vp: FloatArray) -> float:
     """Fill ``over`` with the normals proved at the ring's corners; returns the slack with their offsets.
 
     Each ring entry at a corner takes its edge's own normal where it is proved; one with no normal
@@ -241,6 +241,19 @@ def _proved(prover: CornerProver, orig: NDArray[np.intp], base: list[float], pic
                 if math.isfinite(off):
                     over[slot], slack = theta, max(slack, off)
                     break
+        # A proved normal and a row's normal within _SIDE of the edge's own, in reverse order: the
+        # lines cross on the wrong side. The row's line, moved to the proved end, holds up to their
+        # offset along it (as in hull_ring).
+        s0, s1 = 2 * a, 2 * a + 1
+        t0 = over[s0] if math.isfinite(over[s0]) else (ang[pick[s0]] if pick[s0] >= 0 else math.nan)
+        t1 = over[s1] if math.isfinite(over[s1]) else (ang[pick[s1]] if pick[s1] >= 0 else math.nan)
+        one = math.isfinite(over[s0]) != math.isfinite(over[s1])
+        if one and -4 * _SIDE < (t1 - t0 + math.pi) % (2 * math.pi) - math.pi < 0:
+            keep, moved, src, dst = (s0, s1, a, b) if math.isfinite(over[s1]) else (s1, s0, b, a)
+            theta = ang[pick[keep]]  # the row's normal (the proved one is dropped)
+            nk = np.array([math.cos(theta), math.sin(theta)])
+            over[moved] = theta
+            slack = max(slack, max(0.0, float(nk @ (vp[src] - vp[dst]))))
     return slack
 
 

@@ -51,19 +51,20 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
         if trip[ra] != trip[rb]:  # a bridge between two triplets' regions: walk each curve towards it
             # Every triplet with a row at either end: at a corner several triplets' segments end,
             # and the one whose curve leaves it outside the bridge need not be the one the ring shows.
+            m = len(hull.vertex_rows)
             ends = []
-            for side, other in ((j, rb), ((j + 1) % len(hull.vertex_rows), ra)):
+            for side, other, away in ((j, rb, j - 1), ((j + 1) % m, ra, (j + 2) % m)):
                 seen: set[tuple[int, int]] = set()
                 for start in [ra if other == rb else rb, *hull.vertex_rows[side]]:
                     key = (int(trip[start]), int(flat["kind"][start]))
                     if key not in seen:
                         seen.add(key)
-                        ends.append((start, other))
-            for start, end in ends:
+                        ends.append((start, other, hull.vertex_rows[away]))
+            for start, end, behind in ends:
                 if flat["kind"][start] == 3:
                     chord = flat["points"][end] - flat["points"][start]
                     dist = np.asarray(float(np.hypot(*chord)) * 0.5 ** np.arange(2, 16), dtype=np.float64)
-                    walks.setdefault(int(trip[start]), []).append((start, chord, dist))
+                    walks.setdefault(int(trip[start]), []).append((start, chord, _aimed(flat, start, chord, behind, dist)))
                 elif trip[start] >= 0:
                     # A segment's end (no tangent to walk along) where the triplet's curve may
                     # leave the segment: curve points at angles ever closer to the end's own.
@@ -78,6 +79,9 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
         # An edge with no certificate (an end without a supporting normal: a tight turn of the curve
         # the samples stepped over) gets the most pieces: its arc's length in angles is unknown.
         pieces = MAX_SPLIT if not math.isfinite(gap) else int(min(MAX_SPLIT, max(2, math.ceil(1.2 * math.sqrt(gap / target)))))
+        # A retry means the split did not follow the arc: even steps in an angle are uneven along an
+        # arc the angle parametrises badly (the bulge past the chord may sit in a small range of it).
+        pieces = min(MAX_SPLIT, max(pieces, 4 << attempt)) if attempt else pieces
         frac = np.arange(1, pieces)[:, None] / pieces
         delta = (b - a + np.pi) % (2 * np.pi) - np.pi
         t = int(trip[ra])
@@ -128,6 +132,27 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
         if piece is not None:
             out.append(piece)
     return out
+
+
+def _aimed(flat: dict[str, Any], start: int, chord: FloatArray, behind: list[int], dist: FloatArray) -> FloatArray:
+    r"""``dist`` and the COM distances at which the curve's normal should turn to the bridge's.
+
+    The bridge touches the curve where the curve's normal is the chord's own: from ``start`` that
+    is a turn :math:`\theta` away, at a curvature :math:`\kappa` estimated from the row of the
+    same curve at the hull vertex ``behind`` it; the distance is about :math:`\theta/\kappa`.
+    Where the curve turns tightly at its end, the halving steps of ``dist`` stop short of it.
+    """
+    n0 = flat["normals"][start]
+    length = math.hypot(float(chord[0]), float(chord[1]))
+    turn = abs(math.asin(max(-1.0, min(1.0, float(n0[0] * chord[0] + n0[1] * chord[1]) / length))))
+    for r in behind:
+        if flat["kind"][r] == 3 and flat["triplet"][r] == flat["triplet"][start]:
+            n1, step = flat["normals"][r], math.hypot(*(flat["points"][r] - flat["points"][start]))
+            bend = abs(math.asin(max(-1.0, min(1.0, float(n0[0] * n1[1] - n0[1] * n1[0])))))
+            if bend > 0 and step > 0 and math.isfinite(turn):
+                aim = min(length, turn * step / bend)
+                return np.concatenate([dist, aim * np.array([0.5, 0.8, 1.0, 1.25, 2.0])])
+    return dist
 
 
 def _walk(flat: dict[str, Any], walks: list[tuple[int, FloatArray, FloatArray]], guesses: list[FloatArray]) -> None:

@@ -8,7 +8,12 @@ Each stance is regenerated from the seeded generator of ``tests/test_analytic.py
   only when some gap was infinite, so finite but large gaps stayed open;
 - seed 5 #16: the end of a two-contact segment in no tame triplet, with no normal at all;
 - seed 5 #122: a corner the curve reaches within 1e-7 of a hull vertex that is not a vertex itself;
-- seed 5 #170: the triplet whose curve leaves a corner outside the bridge was not the one refined.
+- seed 5 #170: the triplet whose curve leaves a corner outside the bridge was not the one refined;
+- seed 3 #130: an arc from a corner that its angles parametrise unevenly (a retry split it no finer),
+  and a bridge to a curve that turns tightly where the bridge touches it (halving steps stop short).
+
+Seed 11 #35 converged before, but an aimed step put a curve's normal within rounding of a proved one,
+in reverse order (an infinite gap until the proved line was dropped for the row's): kept as a guard.
 
 Corner normals are now proved by duality (``solver.analytic_corner``), checked here against the SOCP
 support function.
@@ -27,7 +32,7 @@ from solver.socp import SupportSolver
 from solver.stance import Stance
 from tests.test_analytic import random_tame
 
-FIXED = {11: (142, 156), 5: (13, 16, 122, 170)}
+FIXED = {11: (35, 142, 156), 5: (13, 16, 122, 170), 3: (130,)}
 
 
 def seeded(seed: int, wanted: tuple[int, ...]) -> dict[int, Stance]:
