@@ -101,14 +101,12 @@ def dual_support(x: FloatArray, normals: FloatArray, mu: FloatArray, forces: Flo
     cols = 4 + len(slide)
     mat = np.zeros((3 * len(loaded), cols))
     rhs = np.zeros(3 * len(loaded))
-    m_dir = {}
     for row, k in enumerate(loaded):
         block = slice(3 * row, 3 * row + 3)
         mat[block, :3] = np.eye(3)
         mat[block, 3] = a[k]
         if k in slide:
             m_k = mu[k] * normals[k] - ft[k] / ftn[k]
-            m_dir[k] = m_k
             mat[block, 4 + slide.index(k)] = -m_k
         rhs[block] = w[k]
     u, sv, vt = np.linalg.svd(mat)
@@ -125,16 +123,13 @@ def dual_support(x: FloatArray, normals: FloatArray, mu: FloatArray, forces: Flo
     size = max(1.0, float(np.abs(w).max()))
 
     def margins(t: float) -> float:
+        # Every contact's residual in its dual cone, recomputed from (lambda, nu) alone: the
+        # certificate's validity does not rest on how the equations were solved.
         z = z0 + t * z1
-        worst = math.inf
-        for j in range(len(slide)):
-            worst = min(worst, float(z[4 + j]))
-        for k in np.flatnonzero(lifted).tolist():
-            y = z[:3] + z[3] * a[k] - w[k]
-            yn = float(y @ normals[k])
-            yt = y - yn * normals[k]
-            worst = min(worst, yn - float(mu[k]) * math.sqrt(float(yt @ yt)))
-        return worst
+        y = z[:3] + z[3] * a - w
+        yn = (y * normals).sum(axis=1)
+        yt = y - yn[:, None] * normals
+        return float(np.min(yn - mu * np.sqrt((yt * yt).sum(axis=1))))
 
     if not len(null):
         return float(z0[2]) if margins(0.0) >= -_INSIDE * size else math.nan
@@ -225,8 +220,12 @@ class CornerProver:
             self._cache[key] = self._prove(a, n)
         return self._cache[key]
 
-    def _line(self, rows: list[int], contacts: list[int] | None, v: FloatArray, n: FloatArray) -> float:
-        """The smallest offset past ``v`` of a dual line from one of ``rows`` (NaN: none within eps)."""
+    def _line(self, rows: list[int], contacts: list[int] | None, v: FloatArray, n: FloatArray,
+              below: bool = False) -> float:
+        """The offset past ``v`` of a dual line from one of ``rows`` (NaN: none within eps).
+
+        ``below``: for a region that need not reach ``v``, any line at most ``eps`` past it.
+        """
         forces, seen = self.flat["forces"], set()
         sel = slice(None) if contacts is None else contacts
         x, nrm, mu = self.x[sel], self.normals[sel], self.mu[sel]
@@ -238,7 +237,7 @@ class CornerProver:
             seen.add(key)
             h = dual_support(x, nrm, mu, f, n)
             off = h - float(n @ v)
-            if abs(off) <= self.eps:  # a line below v by more than rounding cannot support a piece through v
+            if off <= self.eps and (below or off >= -self.eps):  # one below v cannot support a piece through v
                 return max(off, 0.0)
         return math.nan
 
@@ -277,4 +276,11 @@ class CornerProver:
                     return math.nan
                 worst = max(worst, abs(float(n @ (pts[r] - v))))
             # kind 0, a contact's own point: supported along every direction
+        # A triplet with a corner near v but no row at v: its region must stay below the line too,
+        # which its samples alone (the hull) do not show so close to v.
+        for t in sorted({int(trip[q]) for q in rows} - done - {-1}):
+            off = self._line([q for q in rows if int(trip[q]) == t], list(self.triplets[t]), v, n, below=True)
+            if math.isnan(off):
+                return math.nan
+            worst = max(worst, off)
         return worst
