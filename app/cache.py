@@ -1,4 +1,4 @@
-"""The region cache of the service: entries kept as bytes, bounded by count and by bytes."""
+"""The service's caches: region entries kept as bytes (bounded by count and bytes), and small LRUs."""
 
 from __future__ import annotations
 
@@ -6,11 +6,13 @@ import threading
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import orjson
 
-__all__ = ["RegionCache", "RegionEntry", "dumps", "signed_margin"]
+__all__ = ["Lru", "RegionCache", "RegionEntry", "dumps", "signed_margin"]
+
+V = TypeVar("V")
 
 _OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 
@@ -144,6 +146,44 @@ class RegionCache:
             while len(self._d) > self.size or self.nbytes > self.max_bytes:
                 _, (_, n) = self._d.popitem(last=False)
                 self.nbytes -= n
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+
+class Lru(Generic[V]):
+    """At most ``size`` values (at least one), least recently used first out; safe across threads.
+
+    Examples
+    --------
+    >>> kept: Lru[str] = Lru(2)
+    >>> kept.put("a", "A"), kept.put("b", "B"), kept.get("a"), kept.put("c", "C")
+    ('A', 'B', 'A', 'C')
+    >>> kept.get("b"), len(kept)
+    (None, 2)
+    """
+
+    def __init__(self, size: int) -> None:
+        self.size = max(size, 1)
+        self._d: OrderedDict[Any, V] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: Any) -> V | None:
+        """The value of ``key`` (now the most recently used), or None."""
+        with self._lock:
+            value = self._d.get(key)
+            if value is not None:
+                self._d.move_to_end(key)
+            return value
+
+    def put(self, key: Any, value: V) -> V:
+        """Keep ``value`` under ``key`` (evicting the least recently used beyond ``size``); returns it."""
+        with self._lock:
+            self._d[key] = value
+            self._d.move_to_end(key)
+            while len(self._d) > self.size:
+                self._d.popitem(last=False)
+        return value
 
     def __len__(self) -> int:
         return len(self._d)

@@ -1,56 +1,49 @@
-"""The compute side of the service: region cache, admission, deadlines, cancellation, metrics.
+"""The compute side of the service: regions and equilibria from the cache or computed, with their metrics.
 
-The solver is CPU-bound and synchronous, so a computation runs in a worker thread
-(``anyio.to_thread.run_sync`` behind a :class:`anyio.CapacityLimiter`); the event loop keeps
-answering ``/healthz`` meanwhile. Work that costs less than the hop to a thread and back
+Computations run in worker threads, admitted and with a deadline (:class:`app.admission.Admission`,
+which :class:`RegionService` extends). Work that costs less than the hop to a thread and back
 (~0.1-0.3 ms of CPU) is answered on the event loop instead: a cached region, and an
 equilibrium test whose region is cached (one conic solve, on stances of at most
-:data:`INLINE_CONTACTS` contacts). Such answers take no computation slot, so they are never
-shed and cannot outlast a deadline.
+:data:`~app.equilibrium.INLINE_CONTACTS` contacts). Such answers take no computation slot,
+so they are never shed and cannot outlast a deadline. The service never imports cvxpy.
 
-Admission: a request is shed with 503 only when it could not finish within its deadline,
-i.e. when the computations ahead of it in this process, at the recent compute time (an
-exponential average), would outlast the deadline; ``max_in_flight`` is a hard bound on top
-(memory). Past its deadline a request is answered with 504 and its computation is told to
-stop (a :class:`threading.Event` checked between solves). The service never imports cvxpy.
+Layout: :mod:`app.admission` (slots, shedding, deadlines), :mod:`app.cache` (the region cache,
+its entries, JSON), :mod:`app.equilibrium` (equilibrium solvers and answers), and this module,
+which keys the cache and counts the work.
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from collections import OrderedDict
-from collections.abc import Callable, Mapping, Sequence
-from typing import Any, TypeVar
+from collections.abc import Mapping, Sequence
+from typing import Any
 
-import anyio
-import anyio.to_thread
 import numpy as np
 from prometheus_client import CollectorRegistry, Counter, Gauge
 from pydantic import ValidationError
 
-from app.cache import RegionCache, RegionEntry, dumps, signed_margin
-from app.problems import ProblemError, solver_problem, stance_problem, validation_problem
+from app.admission import Admission
+from app.cache import Lru, RegionCache, RegionEntry, dumps, signed_margin
+from app.equilibrium import INLINE_CONTACTS, SolverPool, answer
+from app.problems import solver_problem, stance_problem, validation_problem
 from app.schemas import PAPER_STANCE, StanceRequest
 from app.settings import Settings
-from solver.errors import Cancelled, SolverFailure, StanceError
+from solver.errors import SolverFailure, StanceError
 from solver.region import Region, compute_region
-from solver.socp import SupportResult, SupportSolver, SupportStatus
+from solver.socp import SupportResult, SupportStatus
 from solver.stance import Stance
-from solver.util import round12 as _r
 
-__all__ = ["PlotMissing", "RegionEntry", "RegionService", "dumps", "region_dict", "signed_margin", "solver_request"]
-
-T = TypeVar("T")
-
-#: Weight of the newest computation in the recent compute time (an exponential average).
-EWMA_WEIGHT = 0.1
-#: Recent compute time assumed before anything was measured (s).
-FIRST_ESTIMATE = 0.02
-#: Most contacts of a stance whose equilibrium test runs on the event loop when its region is
-#: cached: one solve takes ~0.1 ms at 3 contacts and ~0.2 ms at 16 (0.7 ms at 64), the order of
-#: the thread hop it saves; a larger one takes a thread and keeps its deadline.
-INLINE_CONTACTS = 16
+__all__ = [
+    "INLINE_CONTACTS",
+    "PlotMissing",
+    "RegionEntry",
+    "RegionService",
+    "dumps",
+    "region_dict",
+    "signed_margin",
+    "solver_request",
+]
 
 
 def region_dict(region: Region, detail: str = "full") -> dict[str, Any]:
@@ -67,161 +60,27 @@ class PlotMissing(Exception):
     """SVG output was asked for but the plot extra (matplotlib) is not installed."""
 
 
-class RegionService:
+class RegionService(Admission):
     """Computes regions and equilibria for the routes; one per application."""
 
     def __init__(self, settings: Settings, registry: CollectorRegistry) -> None:
-        self.settings = settings
+        super().__init__(settings, registry)
         self.cache = RegionCache(settings.cache_size, settings.cache_bytes)
-        self._lock = threading.Lock()
-        self.in_flight = 0
-        self.units_in_flight = 0
-        self.recent_seconds = FIRST_ESTIMATE  # wall time of one region's computation (exponential average)
-        self.unit_interval = FIRST_ESTIMATE / settings.threads  # time between two regions done, while busy
-        self._mark: float | None = None  # when the process became busy, then the last completion
-        self._limiter: anyio.CapacityLimiter | None = None
-        self._holders: OrderedDict[Any, tuple[threading.Lock, SupportSolver]] = OrderedDict()
-        self._stances: OrderedDict[bytes, Stance] = OrderedDict()
+        self._stances: Lru[Stance] = Lru(settings.cache_size)
+        self._solvers = SolverPool(settings.cache_size)
         self.ready = False
         self.solves = Counter("stance_region_solves", "Conic solves (support queries and equilibrium tests).", registry=registry)
         self.failures = Counter("stance_region_solver_failures", "Solver failures answered as problems.", registry=registry)
         self.regions = Counter("stance_region_regions_computed", "Regions computed (cache misses).", registry=registry)
         self.cache_hits = Counter("stance_region_cache_hits", "Region cache hits.", registry=registry)
-        self.rejected = Counter(
-            "stance_region_rejected",
-            "Computations refused (saturated: 503), shed (overloaded: 503) or past their deadline (deadline: 504).",
-            ["reason"],
-            registry=registry,
-        )
-        self.cancelled = Counter(
-            "stance_region_cancelled", "Computations stopped by their cancel flag after a 504.", registry=registry
-        )
         self.cache_gauge = Gauge(
             "stance_region_cache_bytes", "Bytes held by the region caches.", registry=registry, multiprocess_mode="livesum"
         )
         self.cache_entries = Gauge(
             "stance_region_cache_entries", "Regions in the caches.", registry=registry, multiprocess_mode="livesum"
         )
-        self.inflight_gauge = Gauge(
-            "stance_region_in_flight", "Computations running or queued.", registry=registry, multiprocess_mode="livesum"
-        )
 
-    # ------------------------------------------------------------------ admission and deadline
-    @property
-    def limiter(self) -> anyio.CapacityLimiter:
-        """The per-process bound on solver threads (created inside the running event loop)."""
-        if self._limiter is None:
-            self._limiter = anyio.CapacityLimiter(self.settings.threads)
-        return self._limiter
-
-    def _admit(self, deadline: float, units: int) -> str | None:
-        """Take a slot, or say why not: ``"saturated"`` (hard bound) or ``"overloaded"`` (would miss its deadline).
-
-        ``units`` is the request's work in regions (a batch's length). Its finishing time is
-        estimated twice, and the larger counts: from the recent compute time (the work ahead
-        shared by the threads), and from the recent interval between two completions while
-        busy, which also holds everything else the process does (the event loop's parsing
-        and answers, other processes on the machine). A request that would start at once
-        (fewer requests than threads in flight) is never shed, so the estimates always get
-        new measurements.
-        """
-        s = self.settings
-        with self._lock:
-            if self.in_flight >= s.max_in_flight:
-                return "saturated"
-            ahead = self.units_in_flight
-            finish = max(
-                (ahead / s.threads + units) * self.recent_seconds, (ahead + units) * self.unit_interval
-            )
-            if self.in_flight >= s.threads and finish > deadline:
-                return "overloaded"
-            if self.in_flight == 0:
-                self._mark = time.monotonic()
-            self.in_flight += 1
-            self.units_in_flight += units
-        self.inflight_gauge.inc()
-        return None
-
-    def _leave(self, units: int, seconds: float | None) -> None:
-        """Give the slot back; ``seconds`` (None if it never ran) updates the recent compute time per unit."""
-        with self._lock:
-            self.in_flight -= 1
-            self.units_in_flight -= units
-            if seconds is not None:
-                self.recent_seconds += EWMA_WEIGHT * (seconds / units - self.recent_seconds)
-                now = time.monotonic()
-                if self._mark is not None:
-                    self.unit_interval += EWMA_WEIGHT * ((now - self._mark) / units - self.unit_interval)
-                self._mark = now
-            if self.in_flight == 0:
-                self._mark = None
-        self.inflight_gauge.dec()
-
-    def _refuse(self, reason: str, deadline: float) -> ProblemError:
-        s = self.settings
-        self.rejected.labels(reason).inc()
-        with self._lock:
-            ahead, recent = self.in_flight, max(self.recent_seconds / s.threads, self.unit_interval)
-        if reason == "saturated":
-            detail = f"{s.max_in_flight} computations are already running or queued in this process; retry later"
-        else:
-            detail = (
-                f"{ahead} computations are ahead of this one, one done every {recent * 1e3:.0f} ms: it would not "
-                f"finish within its deadline of {deadline:g} s; retry later"
-            )
-        return ProblemError(503, detail, headers={"Retry-After": str(s.retry_after_seconds)})
-
-    async def run(self, fn: Callable[..., T], *args: Any, deadline: float | None = None, units: int = 1) -> T:
-        """Run ``fn(*args, cancel)`` in a worker thread, admitted, bounded and with a deadline.
-
-        ``cancel`` is a :class:`threading.Event` set when the deadline passes; the region
-        computation checks it between solves and stops.
-
-        Raises
-        ------
-        ProblemError
-            503 when saturated or when the request could not meet its deadline, 504 past the deadline.
-        """
-        limit = self.settings.deadline_seconds if deadline is None else deadline
-        units = max(1, units)
-        refused = self._admit(limit, units)
-        if refused is not None:
-            raise self._refuse(refused, limit)
-        state = {"started": False, "abandoned": False}
-        lock = threading.Lock()
-        cancel = threading.Event()
-
-        def work() -> T:
-            with lock:
-                if state["abandoned"]:  # never started and the caller has left: do nothing
-                    return None  # type: ignore[return-value]
-                state["started"] = True
-            t0 = time.perf_counter()
-            try:
-                return fn(*args, cancel)
-            except BaseException as exc:
-                if isinstance(exc, Cancelled):
-                    self.cancelled.inc()
-                raise
-            finally:
-                self._leave(units, time.perf_counter() - t0)
-
-        try:
-            with anyio.fail_after(limit):
-                return await anyio.to_thread.run_sync(work, abandon_on_cancel=True, limiter=self.limiter)
-        except TimeoutError:
-            cancel.set()
-            self.rejected.labels("deadline").inc()
-            raise ProblemError(
-                504, f"the computation exceeded its deadline of {limit:g} s; try a coarser tolerance"
-            ) from None
-        finally:
-            with lock:
-                if not state["started"]:
-                    state["abandoned"] = True
-                    self._leave(units, None)
-
-    # ------------------------------------------------------------------ computations (threads)
+    # ------------------------------------------------------------------ regions
     def check_limits(self, request: Mapping[str, Any]) -> None:
         """The service's own limits (settings may lower the library's); :class:`StanceError` names the field."""
         s = self.settings
@@ -287,16 +146,9 @@ class RegionService:
         geometry its region and solver set-up derive from it (its ``_cache``).
         """
         fields = dumps((request.get("contacts"), request.get("mu"), request.get("weight")))
-        with self._lock:
-            stance = self._stances.get(fields)
-            if stance is not None:
-                self._stances.move_to_end(fields)
-                return stance
-        stance = Stance.from_dict(solver_request(request))
-        with self._lock:
-            self._stances[fields] = stance
-            while len(self._stances) > max(self.settings.cache_size, 1):
-                self._stances.popitem(last=False)
+        stance = self._stances.get(fields)
+        if stance is None:
+            stance = self._stances.put(fields, Stance.from_dict(solver_request(request)))
         return stance
 
     def _hit(self, key: Any) -> RegionEntry | None:
@@ -323,20 +175,6 @@ class RegionService:
             detail or request.get("detail") or "full",
         )
 
-    def _holder(self, stance: Stance, key: tuple[Any, ...], com: Any) -> tuple[threading.Lock, SupportSolver]:
-        """One equilibrium solver per cached stance: a new COM only changes ``b``."""
-        with self._lock:
-            holder = self._holders.get(key)
-            if holder is not None:
-                self._holders.move_to_end(key)
-                return holder
-        holder = (threading.Lock(), SupportSolver(stance, com=com))
-        with self._lock:
-            self._holders[key] = holder
-            while len(self._holders) > max(self.settings.cache_size, 1):
-                self._holders.popitem(last=False)
-        return holder
-
     def region(self, request: Mapping[str, Any], cancel: threading.Event | None = None) -> RegionEntry:
         """The region of a validated request (the signature :meth:`run` calls)."""
         return self.region_entry(request, cancel=cancel)
@@ -356,6 +194,7 @@ class RegionService:
             self._keep(self._key(stance, request, None, None), entry)  # re-measured with its picture
         return entry.svg
 
+    # ------------------------------------------------------------------ equilibria
     def equilibrium(self, request: Mapping[str, Any], cancel: threading.Event | None = None) -> dict[str, Any]:
         """Whether the COM holds (one solve) and its margin (from the cached SOCP region)."""
         self.check_limits(request)
@@ -363,20 +202,20 @@ class RegionService:
         key = self._key(stance, request, "socp", "summary")
         entry = self._hit(key)
         com = np.asarray(request["com"], dtype=np.float64)
-        lock, solver = self._holder(stance, key, com)
-        with lock:  # a Clarabel solver is not shared between threads at once
+        lock, solver = self._solvers.get(stance, key, com)
+        with lock:
             res = solver.hold(com)
         self._check(res)
         if entry is None:
             entry = self.region_entry(request, method="socp", stance=stance, cancel=cancel, detail="summary")
-        return self._answer(entry, com, res)
+        return answer(entry, com, res)
 
     def equilibrium_cached(self, request: Mapping[str, Any]) -> dict[str, Any] | None:
         """:meth:`equilibrium` for the event loop, or None when it should take a thread.
 
         None when the stance's region is not cached (computing it takes milliseconds), when the
-        stance has more than :data:`INLINE_CONTACTS` contacts, or when its solver is in use by
-        a thread (the event loop never waits for a lock).
+        stance has more than :data:`~app.equilibrium.INLINE_CONTACTS` contacts, or when its
+        solver is in use by a thread (the event loop never waits for a lock).
         """
         self.check_limits(request)
         stance = self.stance_of(request)
@@ -387,7 +226,7 @@ class RegionService:
         if entry is None:
             return None
         com = np.asarray(request["com"], dtype=np.float64)
-        lock, solver = self._holder(stance, key, com)
+        lock, solver = self._solvers.get(stance, key, com)
         if not lock.acquire(blocking=False):
             return None
         try:
@@ -396,7 +235,7 @@ class RegionService:
             lock.release()
         self.cache_hits.inc()  # counted here: a request handed to a thread is counted there
         self._check(res)
-        return self._answer(entry, com, res)
+        return answer(entry, com, res)
 
     def _check(self, res: SupportResult) -> None:
         """Count the solve; :class:`SolverFailure` when it failed."""
@@ -405,35 +244,7 @@ class RegionService:
             self.failures.inc()
             raise SolverFailure("Clarabel could not decide whether this centre of mass balances (after a retry)")
 
-    def _answer(self, entry: RegionEntry, com: Any, res: SupportResult) -> dict[str, Any]:
-        """The equilibrium answer from the test's result and the region's cached entry."""
-        holds = res.status is SupportStatus.OPTIMAL
-        socp, status = entry.socp, entry.status
-        out: dict[str, Any] = {
-            "holds": holds,
-            "forces": [[_r(v) for v in row] for row in res.forces] if holds and res.forces is not None else None,
-            "contact_states": [s.value for s in res.states] if holds else None,
-            "margin": None,
-            "margin_bound": socp.get("hausdorff_bound"),
-            "margin_note": None,
-            "region_status": status,
-        }
-        if status == "empty":
-            out["margin_note"] = "the region is empty: no centre of mass balances this stance"
-            return out
-        out["margin"] = _r(entry.margin(com))
-        if status == "unbounded":
-            out["margin_note"] = (
-                "the region is unbounded: the margin is relative to the region clipped to the box "
-                f"{socp['clip_box']} (m), whose sides are not true boundary"
-            )
-        elif status == "degenerate":
-            out["margin_note"] = "the region has no interior: the margin is minus the distance to it"
-        if not socp.get("converged", True):
-            note = "the region did not reach its tolerance; margin_bound is the bound it certified"
-            out["margin_note"] = note if out["margin_note"] is None else out["margin_note"] + "; " + note
-        return out
-
+    # ------------------------------------------------------------------ batches, rays, warm-up
     def batch(self, stances: Sequence[Any], cancel: threading.Event | None = None) -> bytes:
         """``{"results": [...]}`` as bytes: a region or a problem object per stance, in order."""
         parts: list[bytes] = []
