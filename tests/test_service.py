@@ -388,3 +388,49 @@ def test_index_page_and_unknown_paths(client):
         assert_problem(r, 404)
     assert_problem(client.get("/nope"), 404)
     assert_problem(client.get("/v1/regions"), 405)
+
+
+# ------------------------------------------------------------------ the JSON body route (validation from the bytes)
+_BODIES = [
+    ("/v1/regions", '{"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 1]}], "mu": 0.5, "method": "socp"}'),
+    ("/v1/regions", '{"contacts": [{"position": [NaN, 0, 0], "normal": [0, 0, 1]}]}'),
+    ("/v1/regions", '{"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 1]}], "directions": 12.0}'),
+    ("/v1/regions", '{"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 1]}], "mu": "0.5", "colour": 1}'),
+    ("/v1/regions", '{"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 0]}]}'),
+    ("/v1/regions", "[1, 2]"),
+    ("/v1/regions", '{"contacts": ['),
+    ("/v1/regions", ""),
+    ("/v1/equilibrium", '{"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 1]}], "com": [0, 0]}'),
+    ("/v1/equilibrium", '{"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 1]}], "com": [0, 0], "mu_band": 0.1}'),
+    ("/v1/equilibrium", '{"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 1]}], "com": [0, Infinity]}'),
+    ("/v1/rays", '{"stance": {"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 1]}]}, "angles": [0], "step": 10}'),
+    ("/v1/regions/batch", '{"stances": [{"contacts": []}]}'),
+]
+
+
+@pytest.mark.parametrize("content_type", ["application/json", "application/problem+json; charset=utf-8", None])
+def test_json_body_route_answers_as_fastapi_does(content_type):
+    """Validated from the bytes or by FastAPI (the path it takes under ``dependency_overrides``): the same answers."""
+    headers = {} if content_type is None else {"content-type": content_type}
+    fast_app, slow_app = create_app(Settings(warm=False)), create_app(Settings(warm=False))
+    slow_app.dependency_overrides[strip_seconds] = strip_seconds  # any entry: every request takes FastAPI's path
+    with TestClient(fast_app) as fast, TestClient(slow_app) as slow:
+        for path, text in _BODIES:
+            a, b = (c.post(path, content=text.encode(), headers=headers) for c in (fast, slow))
+            assert a.status_code == b.status_code, (path, text, a.text, b.text)
+            assert a.status_code < 500
+            assert a.headers["content-type"] == b.headers["content-type"]
+            assert strip_seconds(a.json()) == strip_seconds(b.json()), (path, text)
+
+
+def test_json_body_route_skips_fastapi_parsing(client, paper_stance, monkeypatch):
+    """A valid JSON body is validated by pydantic from the bytes: Starlette's ``Request.json`` is never called."""
+    from starlette.requests import Request
+
+    def refuse(self: Any) -> Any:
+        raise AssertionError("parsed by FastAPI")
+
+    monkeypatch.setattr(Request, "json", refuse)
+    r = client.post("/v1/equilibrium", json={**paper_stance, "com": [0.08, 0.04]})
+    assert r.status_code == 200, r.text
+    EquilibriumResponse.model_validate(r.json())

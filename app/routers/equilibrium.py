@@ -8,11 +8,11 @@ from fastapi import APIRouter, Body
 from fastapi.responses import Response
 
 from app.deps import ServiceDep
-from app.routers.common import problem_responses
+from app.routers.common import JsonBodyRoute, problem_responses
 from app.schemas import PAPER_STANCE, EquilibriumRequest, EquilibriumResponse
 from app.service import dumps
 
-router = APIRouter(prefix="/v1", tags=["equilibrium"])
+router = APIRouter(prefix="/v1", tags=["equilibrium"], route_class=JsonBodyRoute)
 
 _EXAMPLES: dict[str, Any] = {
     "paper": {

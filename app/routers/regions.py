@@ -9,11 +9,11 @@ from fastapi.responses import Response
 
 from app.deps import ServiceDep, SettingsDep
 from app.problems import ProblemError
-from app.routers.common import negotiate, problem_responses
+from app.routers.common import JsonBodyRoute, negotiate, problem_responses
 from app.schemas import PAPER_STANCE, BatchRequest, BatchResponse, RegionResponse, StanceRequest
 from app.service import PlotMissing, RegionEntry
 
-router = APIRouter(prefix="/v1", tags=["regions"])
+router = APIRouter(prefix="/v1", tags=["regions"], route_class=JsonBodyRoute)
 
 _EXAMPLES = {
     "paper": {
