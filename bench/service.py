@@ -1,4 +1,4 @@
-"""Benchmark of the HTTP service: `python bench/service.py [--seconds 10] [--rounds 4] [--clients 4] [--workers 2]`.
+"""Benchmark of the HTTP service: `python bench/service.py [--seconds 10] [--rounds 4] [--clients 4] [--workers 2] [--app-dir D]`.
 
 Starts uvicorn (``--workers`` processes) on a free loopback port, then drives it with
 ``--clients`` closed-loop client processes (one keep-alive connection each) and prints, per
@@ -9,6 +9,9 @@ in-process single-core rate of the same library work and the ratio to the trivia
 * computed ``socp`` regions over HTTP / in-process ``compute_region(method="socp")`` on one
   core (target >= 1.6x);
 * equilibrium requests / ``/healthz`` requests (target >= 0.6x).
+
+``--app-dir`` serves another checkout's ``app/`` (e.g. a worktree of main) with the same
+clients, for before/after figures taken alternately in one session.
 
 Scenarios:
 
@@ -30,8 +33,11 @@ processes, user + system, over the measured slices) and the in-process CPU time 
 CPU time per request moves much less, so it is the figure to read for where a request's cost
 goes (server CPU per request minus the in-process CPU of the same library work is the service's
 own cost: framework, validation, threads, JSON). ``client CPU`` is the client processes' CPU per
-request (``http.client`` and ``json.dumps``): they share the server's cores, so it bounds what
-any server could do here, and it weighs most on the cheapest requests (``/healthz``).
+request (``http.client``; bodies are encoded before the slice or from a template, see
+:func:`bodies`): they share the server's cores, so it bounds what any server could do here,
+and it weighs most on the cheapest requests (``/healthz``). ``own CPU`` is the server's CPU per
+request minus the in-process CPU of the same library work. ``server CPU by worker`` splits the
+server's CPU of a scenario by process: two busy workers show that they run in parallel.
 
 The machine is shared, so load changes during a run. Every measurement is therefore cut into
 ``--rounds`` slices, run round-robin (one slice of every in-process rate and every scenario per
@@ -79,35 +85,48 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def bodies(scenario: str, seed: int, base: int) -> Callable[[int], bytes | None]:
+    """The request body of index ``i`` (none for ``/healthz``); encoded up front where the bodies repeat.
+
+    A client spends its CPU on the cores the server uses, so it does no more per request than
+    a lean client would: equilibrium bodies are encoded before the slice, a region's distinct
+    mu is written into a pre-encoded template.
+    """
+    if scenario == "healthz":
+        return lambda i: None
+    if scenario == "equilibrium":
+        rng = np.random.default_rng(seed * 7919 + base)
+        pool = [json.dumps({**PAPER, "com": [float(rng.uniform(-0.01, 0.175)), float(rng.uniform(-0.01, 0.15))]}).encode()
+                for _ in range(2048)]
+        return lambda i: pool[i % len(pool)]
+    extra = {"method": "socp"} if scenario == "regions-miss-socp" else {}
+    if scenario == "regions-hit":
+        fixed = json.dumps({**PAPER, **extra}).encode()
+        return lambda i: fixed
+    head, tail = json.dumps({**PAPER, "mu": 0.5, **extra}).encode().split(b'"mu": 0.5', 1)
+    return lambda i: head + b'"mu": ' + repr(perturbed_mu(base + i)).encode() + tail
+
+
 def client(port: int, scenario: str, seconds: float, seed: int, base: int, out: mp.Queue, max_requests: int) -> None:
-    rng = np.random.default_rng(seed * 7919 + base)
+    body_of = bodies(scenario, seed, base)
     conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
     headers = {"content-type": "application/json"}
     lat: list[float] = []
     errors = 0
+    nbytes = 0
     i = 0
     cpu0 = time.process_time()
     start = time.perf_counter()
     end = start + seconds
     while time.perf_counter() < end and i < max_requests:
-        method, path, body = "POST", "/v1/regions", None
-        if scenario == "healthz":
-            method, path = "GET", "/healthz"
-        elif scenario == "regions-hit":
-            body = PAPER
-        elif scenario == "regions-miss":
-            body = {**PAPER, "mu": perturbed_mu(base + i)}
-        elif scenario == "regions-miss-socp":
-            body = {**PAPER, "mu": perturbed_mu(base + i), "method": "socp"}
-        else:
-            path = "/v1/equilibrium"
-            body = {**PAPER, "com": [float(rng.uniform(-0.01, 0.175)), float(rng.uniform(-0.01, 0.15))]}
-        data = None if body is None else json.dumps(body).encode()
+        data = body_of(i)
+        method = "GET" if data is None else "POST"
+        path = "/healthz" if data is None else "/v1/equilibrium" if scenario == "equilibrium" else "/v1/regions"
         t0 = time.perf_counter()
         try:
             conn.request(method, path, data, headers if data is not None else {})
             r = conn.getresponse()
-            r.read()
+            nbytes += len(r.read())
             ok = r.status == 200
         except (OSError, http.client.HTTPException):
             ok = False
@@ -116,13 +135,16 @@ def client(port: int, scenario: str, seconds: float, seed: int, base: int, out: 
         lat.append(time.perf_counter() - t0)
         errors += not ok
         i += 1
-    out.put((lat, errors, time.perf_counter() - start, time.process_time() - cpu0))
+    out.put((lat, errors, time.perf_counter() - start, time.process_time() - cpu0, nbytes))
 
 
 def drive(
     port: int, scenario: str, seconds: float, clients: int, max_requests: int, base: int
-) -> tuple[list[float], int, float, float]:
-    """One slice: ``clients`` processes for ``seconds``; returns latencies, errors, the slice's duration and the clients' CPU."""
+) -> tuple[list[float], int, float, float, int]:
+    """One slice: ``clients`` processes for ``seconds``.
+
+    Returns latencies, errors, the slice's duration, the clients' CPU and the response bytes read.
+    """
     q: mp.Queue = mp.Queue()
     procs = [mp.Process(target=client, args=(port, scenario, seconds, k + 1, base + k * SLICE_INDEX, q, max_requests))
              for k in range(clients)]
@@ -134,17 +156,23 @@ def drive(
     lat = [x for r in results for x in r[0]]
     # Clients run side by side; the slice lasts as long as its longest client (< seconds only if
     # --max-requests stopped them).
-    return lat, sum(r[1] for r in results), max(r[2] for r in results), sum(r[3] for r in results)
+    return lat, sum(r[1] for r in results), max(r[2] for r in results), sum(r[3] for r in results), sum(r[4] for r in results)
 
 
 def tree_cpu_seconds(pid: int) -> float:
     """User + system CPU seconds of process ``pid`` and its children (``/proc``; NaN elsewhere)."""
+    per = process_cpu_seconds(pid)
+    return sum(per.values()) if per else float("nan")
+
+
+def process_cpu_seconds(pid: int) -> dict[int, float]:
+    """User + system CPU seconds of process ``pid`` and of each of its children, by pid (empty without ``/proc``)."""
     tick = os.sysconf("SC_CLK_TCK")
     try:
         entries = os.listdir("/proc")
     except OSError:
-        return float("nan")
-    total = 0
+        return {}
+    out: dict[int, float] = {}
     for e in entries:
         if not e.isdigit():
             continue
@@ -154,8 +182,8 @@ def tree_cpu_seconds(pid: int) -> float:
         except OSError:
             continue  # the process ended meanwhile
         if int(e) == pid or int(fields[1]) == pid:
-            total += int(fields[11]) + int(fields[12])  # utime, stime
-    return total / tick
+            out[int(e)] = (int(fields[11]) + int(fields[12])) / tick  # utime, stime
+    return out
 
 
 def in_process_work() -> dict[str, Callable[[int], object]]:
@@ -204,6 +232,9 @@ def main() -> int:
     ap.add_argument("--clients", type=int, default=4)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--max-requests", type=int, default=100_000, help="per client and slice (a hard bound)")
+    ap.add_argument("--app-dir", type=Path, default=ROOT,
+                    help="the tree whose app/ the server runs (default this one): the same clients against another "
+                    "checkout, e.g. a worktree of main, for before/after figures")
     args = ap.parse_args()
     if not 1 <= args.max_requests < SLICE_INDEX or args.rounds < 1 or args.seconds <= 0:
         ap.error(f"need --seconds > 0, --rounds >= 1 and 1 <= --max-requests < {SLICE_INDEX}")
@@ -213,7 +244,7 @@ def main() -> int:
     server = subprocess.Popen(
         [sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory", "--host", "127.0.0.1",
          "--port", str(port), "--workers", str(args.workers), "--log-level", "warning", "--no-access-log"],
-        env=env, cwd=ROOT,
+        env=env, cwd=args.app_dir,
     )
     try:
         if not wait_ready(port):
@@ -221,7 +252,8 @@ def main() -> int:
             return 1
         slice_s = args.seconds / args.rounds
         inproc_s = min(3.0, args.seconds) / args.rounds
-        print(f"stance-region service benchmark: {args.workers} uvicorn workers, {args.clients} client processes, "
+        print(f"stance-region service benchmark of {args.app_dir}: {args.workers} uvicorn workers, "
+              f"{args.clients} client processes, "
               f"{args.seconds:g} s per scenario in {args.rounds} interleaved rounds, {os.cpu_count()} CPUs shared "
               f"by server and clients")
         http_impl = "httptools" if find_spec("httptools") else "h11"
@@ -235,8 +267,9 @@ def main() -> int:
             drive(port, scenario, 1.0, args.clients, args.max_requests, base=(10 + k) * args.clients * SLICE_INDEX)
         inproc = {name: [0, 0.0, 0.0] for name in work}
         http_res: dict[str, dict[str, list[float]]] = {
-            s: {"lat": [], "errors": [], "time": [], "cpu": [], "client": []} for s in SCENARIOS
+            s: {"lat": [], "errors": [], "time": [], "cpu": [], "client": [], "bytes": []} for s in SCENARIOS
         }
+        per_process: dict[str, dict[int, float]] = {s: {} for s in SCENARIOS}  # server CPU by process
         for rnd in range(args.rounds):
             for name, fn in work.items():
                 n, t, c = run_for(fn, inproc_s, first=(rnd + 1) * SLICE_INDEX + int(inproc[name][0]))
@@ -245,10 +278,14 @@ def main() -> int:
                 inproc[name][2] += c
             for scenario in SCENARIOS:
                 base = (100 + rnd) * args.clients * SLICE_INDEX  # distinct mu in every slice: misses stay misses
-                c0 = tree_cpu_seconds(server.pid)
-                lat, errors, t, client_cpu = drive(port, scenario, slice_s, args.clients, args.max_requests, base)
-                http_res[scenario]["cpu"].append(tree_cpu_seconds(server.pid) - c0)
+                c0 = process_cpu_seconds(server.pid)
+                lat, errors, t, client_cpu, nbytes = drive(port, scenario, slice_s, args.clients, args.max_requests, base)
+                c1 = process_cpu_seconds(server.pid)
+                http_res[scenario]["cpu"].append(sum(c1.values()) - sum(c0.values()) if c0 else float("nan"))
+                for p, c in c1.items():
+                    per_process[scenario][p] = per_process[scenario].get(p, 0.0) + c - c0.get(p, 0.0)
                 http_res[scenario]["client"].append(client_cpu)
+                http_res[scenario]["bytes"].append(nbytes)
                 http_res[scenario]["lat"] += lat
                 http_res[scenario]["errors"].append(errors)
                 http_res[scenario]["time"].append(t)
@@ -262,16 +299,27 @@ def main() -> int:
                                   ("equilibrium", "SupportSolver.hold (reused solver)", "solves/s ")):
             print(f"  {label:37s} {ip_rate[name]:9.1f} {unit}  CPU {ip_cpu[name]:7.3f} ms each")
         print(f"{'HTTP scenario':26s} {'req/s':>8s} {'p50 ms':>7s} {'p99 ms':>7s} {'errors':>15s} "
-              f"{'CPU ms/req':>10s} {'in-process/s':>12s} {'x in-proc':>9s} {'x healthz':>9s} {'client CPU':>10s}")
+              f"{'CPU ms/req':>10s} {'own CPU':>8s} {'in-process/s':>12s} {'x in-proc':>9s} {'x healthz':>9s} "
+              f"{'client CPU':>10s} {'KB/resp':>7s}")
         health = rate["healthz"]
         for scenario, r in http_res.items():
             lat = np.asarray(r["lat"])
             ip = ip_rate.get(scenario)
             ip_txt = f"{ip:12.1f} {rate[scenario] / ip:9.2f}" if ip else f"{'-':>12s} {'-':>9s}"
             cpu = 1e3 * sum(r["cpu"]) / len(lat)
+            own = f"{cpu - ip_cpu[scenario]:8.3f}" if scenario in ip_cpu else f"{'-':>8s}"
             print(f"{NAMES[scenario]:26s} {rate[scenario]:8.1f} {1e3 * np.percentile(lat, 50):7.2f} "
                   f"{1e3 * np.percentile(lat, 99):7.2f} {int(sum(r['errors'])):>6d} of {len(lat):<6d} "
-                  f"{cpu:10.3f} {ip_txt} {rate[scenario] / health:9.2f} {1e3 * sum(r['client']) / len(lat):10.3f}")
+                  f"{cpu:10.3f} {own} {ip_txt} {rate[scenario] / health:9.2f} "
+                  f"{1e3 * sum(r['client']) / len(lat):10.3f} {sum(r['bytes']) / len(lat) / 1e3:7.2f}")
+        print("own CPU: the server's CPU per request minus the in-process CPU of the same library work")
+        for scenario in ("regions-miss-socp", "equilibrium"):
+            shares = sorted((c for p, c in per_process[scenario].items() if p != server.pid), reverse=True)
+            total = sum(per_process[scenario].values())
+            if total > 0:
+                print(f"server CPU by worker, {NAMES[scenario]}: "
+                      + " / ".join(f"{100 * c / total:.0f}%" for c in shares)
+                      + f" (supervisor {100 * per_process[scenario].get(server.pid, 0.0) / total:.0f}%)")
         socp_ratio = rate["regions-miss-socp"] / ip_rate["regions-miss-socp"]
         eq_ratio = rate["equilibrium"] / health
         print(f"target: computed socp regions over HTTP ({args.workers} workers) / in-process socp on one core = "
