@@ -20,7 +20,6 @@ boundary points with supporting lines, and its certificate is recomputed as befo
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -154,27 +153,24 @@ def _inserted(ring: Ring, inserts: list[tuple[int, FloatArray, FloatArray, int]]
               mu: FloatArray) -> Ring:
     """The ring with each junction inserted in edge ``i``: the face's side keeps the face's label, the curve's is the curve's."""
     p, nrm, h, f, codes, etype, estates, exact = ring
+    etype, estates, exact = etype.copy(), estates.copy(), exact.copy()
     n = len(p)
-    at = np.array([i for i, _, _, _ in inserts])
-    face = np.array([q for _, _, _, q in inserts])
-    x = np.array([x for _, x, _, _ in inserts])
-    fj = np.array([fj for _, _, fj, _ in inserts])
-    cj = state_codes(fj, normals, mu)
-    curve = np.where(face == at, (at + 1) % n, at)  # the curve point's end of each edge
-    same = np.all(codes[curve] == cj, axis=1)
-    # Each new point goes after the edge's start; the edge's label splits between its two halves.
-    face_first = face == at
-    first_t = np.where(face_first, etype[at], np.where(same, 3, 0))
-    second_t = np.where(face_first, np.where(same, 3, 0), etype[at])
-    curve_s = np.where(same[:, None], codes[curve], -1)
-    first_s = np.where(face_first[:, None], estates[at], curve_s)
-    second_s = np.where(face_first[:, None], curve_s, estates[at])
-    order = np.argsort(np.concatenate((np.arange(n), at + 0.5)), kind="stable")
-
-    def put(old: NDArray[Any], new: NDArray[Any]) -> NDArray[Any]:
-        return np.concatenate((old, new))[order]
-
-    et, es, ex = etype.copy(), estates.copy(), exact.copy()
-    et[at], es[at], ex[at] = first_t, first_s, face_first
-    return (put(p, x), put(nrm, nrm[face]), put(h, h[face]), put(f, fj), put(codes, cj).astype(np.int8),
-            put(et, second_t).astype(np.int8), put(es, second_s).astype(np.int8), put(ex, ~face_first).astype(bool))
+    for i, x, fj, face in sorted(inserts, key=lambda r: -r[0]):  # from the end: earlier indices stay valid
+        cj = state_codes(fj[None], normals, mu)[0]
+        curve = (i + 1) % n if face == i else i  # the curve point's end of the edge
+        same = bool(np.array_equal(codes[curve], cj))
+        curve_t, curve_s = (3, codes[curve]) if same else (0, np.full_like(cj, -1))
+        face_t, face_s = etype[i], estates[i].copy()
+        first, second = ((face_t, face_s, True), (curve_t, curve_s, False)) if face == i else \
+            ((curve_t, curve_s, False), (face_t, face_s, True))
+        etype[i], estates[i], exact[i] = first
+        at = i + 1  # a splice of one row into each array: a few microseconds, less than any vectorised gather
+        p = np.concatenate((p[:at], x[None], p[at:]))
+        nrm = np.concatenate((nrm[:at], nrm[face][None], nrm[at:]))
+        h = np.concatenate((h[:at], h[face : face + 1], h[at:]))
+        f = np.concatenate((f[:at], fj[None], f[at:]))
+        codes = np.concatenate((codes[:at], cj[None], codes[at:]))
+        etype = np.concatenate((etype[:at], np.array([second[0]], np.int8), etype[at:]))
+        estates = np.concatenate((estates[:at], np.asarray(second[1], np.int8)[None], estates[at:]))
+        exact = np.concatenate((exact[:at], np.array([second[2]]), exact[at:]))
+    return p, nrm, h, f, codes, etype, estates, exact
