@@ -182,10 +182,13 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
             typ_of[2 * a], exact_l[2 * a] = t, True
             continue
         sa, sb = _closest(ra, ok, ang, base[a], -1), _closest(rb, ok, ang, base[a], +1)
-        if sa >= 0 and sb >= 0 and -4 * _SIDE < (ang[sb] - ang[sa] + math.pi) % (2 * math.pi) - math.pi < 0:
-            # Both normals within _SIDE of a tiny edge's own but in reverse order: the lines cross on
-            # the wrong side and certify nothing (a span of almost a turn). The start's line, moved
-            # to the end point, holds up to their offset along it: added to the slack.
+        # A valid normal supports the hull to EPS, so it lies at most about EPS / |e| past the edge's
+        # own normal (the other end is under its line): on a tiny edge the two may come in reverse order.
+        reverse = 4 * _SIDE + 2 * EPS / max(math.hypot(*(vp[b] - vp[a])), EPS)
+        if sa >= 0 and sb >= 0 and -reverse < (ang[sb] - ang[sa] + math.pi) % (2 * math.pi) - math.pi < 0:
+            # Both normals near a tiny edge's own but in reverse order: the lines cross on the wrong
+            # side and certify nothing (a span of almost a turn). The start's line, moved to the end
+            # point, holds up to their offset along it: added to the slack.
             na = nrm[sa]
             slack = max(slack, float(viol[sa]) + max(0.0, float(na @ (vp[a] - vp[b]))))
             sb_normal = sa
@@ -258,14 +261,20 @@ def _proved(prover: CornerProver, orig: NDArray[np.intp], base: list[float], pic
 
 
 def _closest(rows: list[int], ok: list[bool], ang: list[float], base: float, side: int) -> int:
-    """The valid normal at a vertex nearest the edge's own normal, from the edge's ``side`` (-1 before, +1 after)."""
-    best, pick = math.inf, -1
+    """The valid normal at a vertex nearest the edge's own normal, from the edge's ``side`` (-1 before, +1 after).
+
+    Where every valid normal lies past the edge's own (by more than :data:`_SIDE`), the one least past it.
+    """
+    best, pick, past, beyond = math.inf, -1, -math.inf, -1
     for r in rows:
         if ok[r]:
             off = side * (((ang[r] - base + math.pi) % (2 * math.pi)) - math.pi)
             if -_SIDE <= off < best:
                 best, pick = off, r
-    return pick
+            elif past < off < -_SIDE:
+                past, beyond = off, r
+    # None on the edge's side: the valid one least past it (a tiny edge, see the reverse order in hull_ring).
+    return pick if pick >= 0 else beyond
 
 
 def pair(hull: Hull, j: int, flat: dict[str, Any]) -> tuple[int, int]:

@@ -34,8 +34,8 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
     r"""New type-3 points on the arcs of the edges ``todo``, by interpolated angles projected onto the curve.
 
     An edge is refined when both ends carry angles of the same triplet's curve (type-3 points,
-    type-2 end points, type-1 end points with the lifted contact's angle taken from the other
-    end); the arc is split into :math:`\lceil 1.2\sqrt{\text{gap}/\text{tol}}\rceil` pieces.
+    type-2 end points, type-1 end points with the lifted contact's angle where the curve meets
+    the end, :func:`_lifted`); the arc is split into :math:`\lceil 1.2\sqrt{\text{gap}/\text{tol}}\rceil` pieces.
     """
     phi, trip = flat["phi"], flat["triplet"]
     guesses: dict[int, list[FloatArray]] = {}
@@ -72,6 +72,7 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
                     for ax in np.flatnonzero(np.isfinite(phi[start])).tolist():
                         per_axis[ax].append(phi[start, ax] + _NEAR)
             continue
+        a, b = _lifted(flat, curves, ra, rb, a), _lifted(flat, curves, rb, ra, b)
         both = np.isfinite(a) & np.isfinite(b)
         if not np.any(both):
             continue
@@ -131,6 +132,31 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
         piece = type3_piece(cur, np.concatenate(parts), idx, k, t)
         if piece is not None:
             out.append(piece)
+    return out
+
+
+def _lifted(flat: dict[str, Any], curves: Curves, row: int, other: int, phi: FloatArray) -> FloatArray:
+    r"""``phi`` of ``row`` with a tipping segment's lifted contact's angle where the curve meets the end.
+
+    A type-1 end carries no angle for its lifted contact *l* (no force), yet the triplet's type-3
+    curve passes through it at the roots of :math:`G(\phi_l) = 0`
+    (:meth:`Type3Curve.lifted_angles`): the one nearest ``other``'s angle of *l* (the arc's far end)
+    makes the end a point of the arc, so that it can be interpolated along and, on a retry,
+    sampled at values of :math:`\phi_l`: near such an end the sliding contacts' angles parametrise
+    the arc badly (fixing one, the other's roots come in close pairs that the root grid misses).
+    """
+    lost = np.flatnonzero(np.isnan(phi))
+    if (flat["kind"][row] != 1 or flat["triplet"][row] < 0 or len(lost) != 1
+            or not math.isfinite(float(flat["phi"][other, lost[0]]))):
+        return phi
+    ax = int(lost[0])
+    roots = curves[int(flat["triplet"][row])][0].lifted_angles(phi, ax)
+    if not len(roots):
+        return phi
+    want = float(flat["phi"][other, ax])
+    off = (roots - want + np.pi) % (2 * np.pi) - np.pi
+    out = phi.copy()
+    out[ax] = want + float(off[np.argmin(np.abs(off))])
     return out
 
 

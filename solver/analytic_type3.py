@@ -258,6 +258,26 @@ class Type3Curve:
         """
         return _evaluate(self.x, self._u_cols, self._kl_cols, phi, tangents)
 
+    def lifted_angles(self, phi: FloatArray, lifted: int) -> FloatArray:
+        r"""The angles :math:`\phi_l` at which the curve passes through a tipping segment's end ``phi`` (3,).
+
+        At the end the two other contacts' forces :math:`c_iu_i + c_ju_j = e` (on their cone
+        boundaries, :math:`\tau_z = 0`) solve the balance with :math:`c_l = 0`: the columns
+        :math:`K_iP_i`, :math:`K_jP_j` are dependent, so :math:`D = 0` for *every*
+        :math:`\phi_l`. :math:`G = \det[L_1P_1\ L_2P_2\ L_3P_3] = g\cdot P_l` is linear in
+        :math:`P_l`: the curve meets the end at the (at most two) roots of
+        :math:`g_1\cos\phi_l + g_2\sin\phi_l + g_3 = 0`, in closed form. Returns them (possibly none).
+        """
+        i, j = (lifted + 1) % 3, (lifted + 2) % 3
+        col_i = self.l_mat[i] @ np.array([np.cos(phi[i]), np.sin(phi[i]), 1.0])
+        col_j = self.l_mat[j] @ np.array([np.cos(phi[j]), np.sin(phi[j]), 1.0])
+        g = self.l_mat[lifted].T @ _cross(col_i, col_j)  # det[c_l, c_i, c_j] = c_l . (c_i x c_j), cyclic
+        r = float(np.hypot(g[0], g[1]))
+        if not r > abs(float(g[2])):
+            return np.zeros(0)
+        base, d = float(np.arctan2(g[1], g[0])), float(np.arccos(-float(g[2]) / r))
+        return np.array([base - d, base + d])
+
     def candidate(self, phi: FloatArray) -> Candidate | None:
         """The feasible curve points of ``phi`` as a type-3 :class:`Candidate` (None if none)."""
         pts, f, keep = self.forces(phi)

@@ -14,6 +14,17 @@ Each stance is regenerated from the seeded generator of ``tests/test_analytic.py
 
 Seed 11 #35 converged before, but an aimed step put a curve's normal within rounding of a proved one,
 in reverse order (an infinite gap until the proved line was dropped for the row's): kept as a guard.
+Seed 11 #4 (k = 6) likewise: a bridge's tiny edge (2e-5 stance scales) whose start had only normals
+6e-6 rad past the edge's own, valid to EPS, and none within ``_SIDE`` (an infinite gap once the
+refinement below reached it).
+
+Two stances of ``random_stance(rng, k=3, max_tilt_deg=U(0, 40), mu=(0.1, 1.0))`` (seed 606, #65 and
+#180 of its bounded tame stances; saved in ``tests/cases/tipping_end_*.json``) stopped at 15.4 and 1.76
+times the tolerance: a type-3 arc that ends at a tipping segment's end, where the lifted contact's
+angle was unknown. The sliding contacts' angles parametrise the arc badly there (fixing one, the
+other's root comes in a pair 2e-3 rad apart that the root grid misses) and the arc turns sharply in
+angle space, so tangent walks overshot; the end now carries the angle where the curve meets it
+(``Type3Curve.lifted_angles``).
 
 Corner normals are now proved by duality (``solver.analytic_corner``), checked here against the SOCP
 support function.
@@ -21,18 +32,23 @@ support function.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from solver.analytic import analytic_region
 from solver.analytic_corner import dual_support
+from solver.analytic_pieces import triplet_pieces
 from solver.crosscheck import crosscheck
 from solver.refine import support_region
 from solver.socp import SupportSolver
 from solver.stance import Stance
 from tests.test_analytic import random_tame
 
-FIXED = {11: (35, 142, 156), 5: (13, 16, 122, 170), 3: (130,)}
+FIXED = {11: (4, 35, 142, 156), 5: (13, 16, 122, 170), 3: (130,)}
+TIPPING = ("tipping_end_a", "tipping_end_b")
 
 
 def seeded(seed: int, wanted: tuple[int, ...]) -> dict[int, Stance]:
@@ -61,6 +77,44 @@ def test_converges(seed: int, i: int, st: Stance) -> None:
         # Section VI's hull of the triplets' regions is an inner bound: it may fall short of the SOCP
         # region, but must not reach past it by more than the two certificates allow.
         assert c.analytic_excess <= c.allowed, (c.analytic_excess, c.allowed)
+
+
+def tipping_stance(name: str) -> Stance:
+    return Stance.from_dict(json.loads((Path(__file__).parent / "cases" / f"{name}.json").read_text()))
+
+
+@pytest.mark.parametrize("name", TIPPING)
+def test_arc_into_a_tipping_end_converges(name: str) -> None:
+    st = tipping_stance(name)
+    r = analytic_region(st)
+    assert r.converged and r.hausdorff_bound <= r.tolerance, (r.hausdorff_bound / r.tolerance, r.warnings)
+    assert crosscheck(support_region(st), r).agree
+
+
+@pytest.mark.parametrize("name", TIPPING)
+def test_lifted_angles_are_where_the_curve_meets_a_tipping_end(name: str) -> None:
+    """At a tipping segment's end D = 0 for every angle of the lifted contact; the roots of G are curve points."""
+    st = tipping_stance(name)
+    curves: list = []
+    pieces = triplet_pieces(st, (0, 1, 2), 24, 0, curves)
+    cur = curves[0][0]
+    ends = [phi for q in pieces if q.kind == 1 and q.phi is not None for phi in q.phi
+            if np.count_nonzero(np.isnan(phi)) == 1]
+    assert ends
+    met = 0
+    for phi in ends:
+        lifted = int(np.flatnonzero(np.isnan(phi))[0])
+        circle = np.tile(phi, (16, 1))
+        circle[:, lifted] = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+        cols = [cur.k_mat[i] @ np.stack([np.cos(circle[:, i]), np.sin(circle[:, i]), np.ones(16)]) for i in range(3)]
+        assert np.abs(np.linalg.det(np.stack(cols, axis=1).transpose(2, 0, 1))).max() < 1e-12
+        roots = cur.lifted_angles(phi, lifted)
+        on = np.tile(phi, (len(roots), 1))
+        on[:, lifted] = roots
+        _, ok = cur.project(on, iterations=0)  # the residuals of (3) and (7) at the points themselves
+        assert np.all(ok)
+        met += len(roots)
+    assert met >= 2
 
 
 def test_dual_lines_are_the_support_function() -> None:
