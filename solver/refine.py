@@ -148,7 +148,8 @@ def _settle(ring: SupportRing, min_length: float) -> list[float]:
             # far less per length than its neighbours may hide such a face between two points of one curve.
             before, after = _turn(span[r], length[r]), _turn(span[t], length[t])
             ask = not (math.isnan(before) or math.isnan(after)) and span[s] / length[s] < FLAT * min(before, after)
-            ask = ask or _skewed(ring.rows[s], ring.rows[t])
+            u = ring.crossing[s]
+            ask = ask or (math.isfinite(u) and not 0.5 - SKEW / 2 <= u <= 0.5 + SKEW / 2)
         if ask:
             out.append(nrm)
     return out
@@ -156,6 +157,9 @@ def _settle(ring: SupportRing, min_length: float) -> list[float]:
 
 def _skewed(a: list[float], b: list[float]) -> bool:
     """Whether the supporting lines of rows ``a``, ``b`` cross near one end of their chord.
+
+    (:meth:`_settle` reads the crossing that :func:`~solver.support_ring.chord_gaps` kept for
+    each edge; this is the rule on its own.)
 
     On an arc of slowly varying curvature they cross near the middle (exactly there on a
     circle). Near one end (outside the middle :data:`SKEW` of the chord, measured along it), the

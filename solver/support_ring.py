@@ -24,10 +24,12 @@ _TWO_PI = 2 * math.pi
 
 
 def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
-            ) -> tuple[list[float], list[float], list[float]]:
+               ) -> tuple[list[float], list[float], list[float], list[float]]:
     """:func:`~solver.certified.gaps_of` of the edges from rows ``a[i]`` to ``b[i]`` (``(dx, dy, h, px, py)``).
 
-    Also each chord's normal angle in ``[0, 2 pi)`` and its length. The same formula step by step
+    Also each chord's normal angle in ``[0, 2 pi)``, its length, and where the two lines cross
+    along it (the crossing's projection as a fraction of the chord from ``a``; nan where the
+    lines are parallel or span half a turn). The same formula step by step
     on plain floats, since numpy's fixed cost per call would outweigh the arithmetic of the few
     edges a round changes; the transcendental functions are numpy's, one call for all edges (its
     ``arctan2``, ``tan`` and ``hypot`` differ from :mod:`math` in the last bit), so the numbers are
@@ -42,7 +44,7 @@ def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
     >>> d /= np.hypot(d[:, 0], d[:, 1])[:, None]
     >>> h = np.einsum("ij,ij->i", d, p) + rng.uniform(0, 1e-6, 40)
     >>> rows = np.column_stack((d, h, p)).tolist()
-    >>> gaps, normals, lengths = chord_gaps(rows, rows[1:] + rows[:1], 1e-7)
+    >>> gaps, normals, lengths, _ = chord_gaps(rows, rows[1:] + rows[:1], 1e-7)
     >>> e = np.roll(p, -1, axis=0) - p
     >>> gaps == gaps_of(p, d, h, 1e-7)[0].tolist(), normals == (np.arctan2(-e[:, 0], e[:, 1]) % _TWO_PI).tolist()
     (True, True)
@@ -56,6 +58,7 @@ def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
     dot = [p[0] * q[0] + p[1] * q[1] for p, q in zip(a, b, strict=True)]
     angles = (np.arctan2(np.array([-x for x in ex] + cross), np.array(ey + dot)) % _TWO_PI).tolist()
     gx, gy, half = [0.0] * m, [0.0] * m, [0.0] * m  # the point-to-crossing offsets, the half spans
+    along = [math.nan] * m
     for i, (p, q) in enumerate(zip(a, b, strict=True)):
         span = angles[m + i]
         if span > _TWO_PI - 1e-12:  # the same direction, up to rounding
@@ -71,6 +74,7 @@ def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
         qy = (p[0] * q[2] - q[0] * p[2]) / c - p[4]
         ee = ex[i] * ex[i] + ey[i] * ey[i]
         t = (qx * ex[i] + qy * ey[i]) / ee if ee > 0 else 0.0
+        along[i] = t
         t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t  # as np.clip, nan stays nan
         gx[i], gy[i] = qx - t * ex[i], qy - t * ey[i]
     norms = np.hypot(np.array(ex + gx), np.array(ey + gy)).tolist()
@@ -89,7 +93,7 @@ def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
             gap = norms[m + i]
             gap = min(gap, cap) if math.isfinite(gap) else cap
         gaps.append(gap + noise)
-    return gaps, angles[:m], norms[:m]
+    return gaps, angles[:m], norms[:m], along
 
 
 class SupportRing:
@@ -120,6 +124,7 @@ class SupportRing:
         self.normal: list[float] = []  # the chord's outward normal, nan unless strictly inside the span
         self.span: list[float] = []
         self.length: list[float] = []
+        self.crossing: list[float] = []  # where the ends' lines cross along the chord, a fraction of it
         self.carry_next: list[bool] = []  # this point's line carries the next point
         self.carried_back: list[bool] = []  # the next point's line carries this one
         self.same: list[bool] = []
@@ -142,7 +147,7 @@ class SupportRing:
         self.states += states
         self.sliding += [s.count(SLIDING) == st.k for s in states]
         pad = len(rows)
-        for col in (self.gap, self.normal, self.span, self.length):
+        for col in (self.gap, self.normal, self.span, self.length, self.crossing):
             col += [math.nan] * pad
         for flag in (self.carry_next, self.carried_back, self.same, self.curved):
             flag += [False] * pad
@@ -160,9 +165,10 @@ class SupportRing:
         """The state of the edges from store row ``s`` to ``t`` for ``(s, t)`` in ``pairs``."""
         rows, ang, states = self.rows, self.ang, self.states
         a, b = [rows[s] for s, _ in pairs], [rows[t] for _, t in pairs]
-        gaps, normals, lengths = chord_gaps(a, b, self.noise)
+        gaps, normals, lengths, along = chord_gaps(a, b, self.noise)
         etol = self.etol
-        for (s, t), p, q, gap, normal, length in zip(pairs, a, b, gaps, normals, lengths, strict=True):
+        for (s, t), p, q, gap, normal, length, u in zip(pairs, a, b, gaps, normals, lengths, along, strict=True):
+            self.crossing[s] = u
             span = (ang[t] - ang[s]) % _TWO_PI
             off = (normal - ang[s]) % _TWO_PI
             self.normal[s] = normal if length > 0 and 1e-9 < off < span - 1e-9 else math.nan
