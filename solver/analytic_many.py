@@ -6,6 +6,14 @@ that the hull grows fast; a tame triplet whose triangle lies strictly inside the
 skipped (Theorem 1: its region lies in its triangle), one that only touches it contributes its
 segments. What is cheap is done once for all: tameness of every triplet in one vectorised pass,
 each pair's segment once, and the hull's depth at every contact only when the hull has grown.
+
+The hull found so far starts from the quasi-flat contacts' own points (:math:`e \in \mathcal C_i`:
+contact *i* holds the body alone, :math:`f_i = e`), which :func:`~solver.analytic.analytic_region`
+adds as candidates in any case. A tame triplet of three quasi-flat contacts therefore never
+needs its type-2 and type-3 curves: every candidate point of its own lies in its triangle
+(Theorem 1), and the triangle is the hull of three candidates. (Its region *is* the triangle:
+:math:`f_m = \lambda_m e` holds the barycentre :math:`\sum_m \lambda_m \tilde x_m`.) Such a triplet
+contributes its type-1 segments only, for their exact normals along its edges.
 """
 
 from __future__ import annotations
@@ -75,13 +83,15 @@ def many_pieces(st: Stance, samples: int, curves: Curves) -> tuple[list[Piece], 
     a, b, c = p[trips[:, 0]], p[trips[:, 1]], p[trips[:, 2]]
     area = np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
     tame = tame_triplets(st, trips).tolist()
+    flat = st.quasi_flat_contacts
+    all_flat = np.all(flat[trips], axis=1).tolist()
     x_all = (st.positions - st.centroid) / st.scale
     pieces: list[Piece] = []
     skipped: list[tuple[int, int, int]] = []
     done_pairs: set[tuple[int, int]] = set()
     hull_pts = np.zeros((0, 2))  # the hull's vertices so far (the hull of them is the hull of all)
     ends: list[FloatArray] = []  # each curve's points at its type-2 segments' ends (curve_ends)
-    pending: list[FloatArray] = []  # points added since the depths were computed
+    pending: list[FloatArray] = [p[flat]]  # points added since the depths were computed: the quasi-flat points first
     depth: FloatArray | None = None  # each contact's depth outside the hull (negative inside)
     eq: FloatArray | None = None  # the hull's facets
     for order, t in enumerate(np.argsort(-area, kind="stable").tolist()):
@@ -96,6 +106,7 @@ def many_pieces(st: Stance, samples: int, curves: Curves) -> tuple[list[Piece], 
                 if np.all(d < -1e-9):
                     continue  # Theorem 1: a tame triplet's region lies in its triangle, already inside
                 segments_only = bool(np.all(d <= 1e-12))  # touching the hull: only its edges' segments can lie on it
+            segments_only |= all_flat[t]  # its triangle is the hull of three candidates (see the module's notes)
         if not tame[t]:
             skipped.append(idx)
         if segments_only:
