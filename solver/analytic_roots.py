@@ -38,6 +38,10 @@ _DOUBLE_ROOT_TOL = 1e-9
 #: Safeguarded Newton steps after the secant start in a grid cell: 6 bring every root of 30000
 #: random rows, half of them with a root on a grid node, to a residual below 2e-13 (4 left 2e-5).
 _NEWTON_STEPS = 6
+#: A Newton step that moves a bracket's point by at most this (radians) settles it. Zero: a step
+#: that does not move the point leaves the whole bracket's state fixed (the same *F*, the same
+#: end updates, the same step), so stopping there changes no bit of the result.
+_SETTLED = 0.0
 
 
 def _basis_rec(phi: FloatArray) -> FloatArray:
@@ -102,6 +106,16 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     (bisection when a step leaves the bracket), all at once. Returns the row of each root
     and the root.
 
+    Notes
+    -----
+    Like the brackets themselves, the double-root test assumes one critical point per cell (*F'*
+    changes sign once): *F* is then unimodal on the cell, so at a maximum
+    :math:`F(\phi^*) \ge \max(F(a), F(b))` and at a minimum :math:`F(\phi^*) \le \min(F(a), F(b))`.
+    A maximum with an end above :math:`\epsilon` (a minimum with one below :math:`-\epsilon`) has
+    :math:`|F(\phi^*)| > \epsilon` and is dropped before Newton, as it would be after. Newton
+    stops on a bracket once a step leaves its point where it was (:data:`_SETTLED`), so that the
+    last steps run on the brackets still moving; the roots are those of every step on all.
+
     Examples
     --------
     >>> coef = np.array([[0.2, 1.0, 0.3, 0, 0, 0, 0, 0, 0]])  # 0.2 + cos + 0.3 sin
@@ -111,37 +125,43 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     >>> bool(np.all(np.abs(0.2 + np.cos(phi) + 0.3 * np.sin(phi)) < 1e-9))
     True
     """
-    ct = coef.T
-    dct = _derivative(ct)
-    vals, dvals = rows_matmul(coef, _BASIS_GRID_T), rows_matmul(dct.T, _BASIS_GRID_T)
+    dcoef = _derivative(coef.T).T
+    vals, dvals = rows_matmul(coef, _BASIS_GRID_T), rows_matmul(dcoef, _BASIS_GRID_T)
     r1, c1 = _brackets(vals)
     r2, c2 = _brackets(dvals)
     h = 2 * np.pi / _GRID
-    absv = np.abs(vals)
+    nxt = c2 + 1
+    nxt[nxt == _GRID] = 0
+    fa, fb = vals[r2, c2], vals[r2, nxt]
     # A double root phi* in a cell [a, a + h] puts |F| <= tol + B d^2 / 2 at both ends, d their
     # distances to phi* (d_a + d_b = h) and B = sum k^2 |c_k| >= |F''|: cells where that cannot
-    # hold need no Newton.
+    # hold need no Newton, nor do maxima above tol and minima below -tol (see the notes).
     bound = (np.hypot(coef[:, 1::2], coef[:, 2::2]) @ (_K14 * _K14))[r2]
     tol = _DOUBLE_ROOT_TOL * np.abs(coef).max(axis=1)[r2]
     with np.errstate(invalid="ignore", divide="ignore"):
-        da = np.sqrt(2.0 * np.maximum(absv[r2, c2] - tol, 0.0) / bound)
-        db = np.sqrt(2.0 * np.maximum(absv[r2, (c2 + 1) % _GRID] - tol, 0.0) / bound)
-    near = ~(da + db > h)  # NaN (a zero polynomial) is kept
-    r2, c2 = r2[near], c2[near]
+        da = np.sqrt(2.0 * np.maximum(np.abs(fa) - tol, 0.0) / bound)
+        db = np.sqrt(2.0 * np.maximum(np.abs(fb) - tol, 0.0) / bound)
+    is_max = dvals[r2, c2] > 0
+    beyond = np.where(is_max, np.maximum(fa, fb) > tol, np.minimum(fa, fb) < -tol)
+    near = ~(da + db > h) & ~beyond  # NaN (a zero polynomial) is kept
+    r2, c2, tol2 = r2[near], c2[near], tol[near]
     n1 = len(r1)
     rows, cols = np.concatenate([r1, r2]), np.concatenate([c1, c2])
-    fun = np.concatenate([ct[:, r1], dct[:, r2]], axis=1)  # (9, R): the function whose root we want
-    fd = np.stack([fun, _derivative(fun)])  # the function and its derivative, evaluated together
-    both = np.concatenate([vals, dvals])
+    fun = np.concatenate([coef[r1], dcoef[r2]])  # (R, 9): the function whose root we want
+    fd = np.ascontiguousarray(np.stack([fun.T, _derivative(fun.T)]))  # the function and its derivative
     lo = _PHI_GRID[cols]
     hi = lo + h
-    sel = np.concatenate([r1, r2 + len(vals)])
-    flo, fhi = both[sel, cols], both[sel, (cols + 1) % _GRID]
+    nxt = cols + 1
+    nxt[nxt == _GRID] = 0
+    flo = np.concatenate([vals[r1, c1], dvals[r2, c2]])
+    fhi = np.concatenate([vals[r1, nxt[:n1]], dvals[r2, nxt[n1:]]])
     with np.errstate(invalid="ignore", divide="ignore"):
         phi = lo - flo * h / (fhi - flo)
     phi = np.where((phi >= lo) & (phi <= hi), phi, lo + 0.5 * h)
     slack = 1e-9 * h  # a root on a grid node: Newton may land an ulp outside its cell
-    for _ in range(_NEWTON_STEPS):
+    out = phi.copy()
+    act = np.arange(len(phi))  # the brackets still moving
+    for it in range(_NEWTON_STEPS):
         f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi))
         same = (f > 0) == (flo > 0)
         lo, flo, hi = np.where(same, phi, lo), np.where(same, f, flo), np.where(same, hi, phi)
@@ -149,8 +169,16 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
             step = phi - f / df
         # A closed bracket: once Newton has converged the step lands on its own end (f = 0 there, or
         # the end just moved to it), and an open one would throw the root away for a bisection.
-        phi = np.where((step >= lo - slack) & (step <= hi + slack), step, 0.5 * (lo + hi))
-    val = (ct[:, r2] * _basis_rec(phi[n1:])).sum(axis=0)
-    dbl = np.abs(val) <= _DOUBLE_ROOT_TOL * np.abs(coef).max(axis=1)[r2]
-    keep = np.concatenate([np.ones(n1, bool), dbl])
-    return rows[keep], phi[keep]
+        new = np.where((step >= lo - slack) & (step <= hi + slack), step, 0.5 * (lo + hi))
+        out[act] = new
+        if it == _NEWTON_STEPS - 1:
+            break
+        moving = ~(np.abs(new - phi) <= _SETTLED)  # NaN keeps moving, as before
+        phi = new
+        if np.count_nonzero(moving) < 0.7 * len(moving):
+            act, phi, lo, hi, flo, fd = act[moving], phi[moving], lo[moving], hi[moving], flo[moving], fd[:, :, moving]
+            if len(act) == 0:
+                break
+    val = np.einsum("ri,ir->r", coef[r2], _basis_rec(out[n1:]))
+    keep = np.concatenate([np.ones(n1, bool), np.abs(val) <= tol2])
+    return rows[keep], out[keep]
