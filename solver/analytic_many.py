@@ -72,18 +72,21 @@ def tame_triplets(st: Stance, trips: NDArray[np.intp]) -> NDArray[np.bool_]:
     return np.asarray(ok)
 
 
-def many_pieces(st: Stance, samples: int, curves: Curves) -> tuple[list[Piece], list[tuple[int, int, int]]]:
+def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_] | None = None
+                ) -> tuple[list[Piece], list[tuple[int, int, int]]]:
     """Pieces of every triplet whose triangle is not inside the hull found so far (largest first).
 
     Returns the pieces (straight ones first) and the triplets that are not tame (their type-1
-    segments, two-contact problems, are still valid candidates).
+    segments, two-contact problems, are still valid candidates). ``flat`` marks the contacts
+    whose points are candidates of their own (default: the quasi-flat contacts, which
+    :func:`~solver.analytic.analytic_region` adds); all False turns the shortcut off.
     """
     p = (st.positions[:, :2] - st.centroid[:2]) / st.scale
     trips = np.array(list(itertools.combinations(range(st.k), 3)), dtype=np.intp)
     a, b, c = p[trips[:, 0]], p[trips[:, 1]], p[trips[:, 2]]
     area = np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
     tame = tame_triplets(st, trips).tolist()
-    flat = st.quasi_flat_contacts
+    flat = st.quasi_flat_contacts if flat is None else flat
     all_flat = np.all(flat[trips], axis=1).tolist()
     x_all = (st.positions - st.centroid) / st.scale
     pieces: list[Piece] = []

@@ -1,0 +1,96 @@
+"""The k > 3 analytic region's shortcuts: what they skip could not have changed the hull."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+import solver.analytic_many as many
+from solver.analytic import analytic_region
+from solver.analytic_roots import all_roots
+from solver.polygon import support_difference
+from solver.stance import Stance
+from tests.test_analytic import random_tame
+
+
+def _flat_stance(rng: np.random.Generator, k: int, steep: int | None = None) -> Stance:
+    """A tame *k*-contact stance whose contacts are quasi-flat, but for contact ``steep``."""
+    while True:
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+        p = np.stack([np.cos(ang), np.sin(ang), rng.uniform(-0.2, 0.2, k)], 1) * rng.uniform(0.5, 1.0, (k, 1))
+        mu = rng.uniform(0.3, 1.0, k)
+        tilt = rng.uniform(0, 0.9, k) * np.arctan(mu)  # inside the cone: e in C_i
+        if steep is not None:
+            tilt[steep] = np.arctan(mu[steep]) + 0.3  # outside: not quasi-flat
+        az = rng.uniform(0, 2 * np.pi, k)
+        n = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], 1)
+        st = Stance(p, n, mu)
+        if st.tame:
+            return st
+
+
+def _triangle_gap(st: Stance, idx: list[int]) -> float:
+    """Largest support-function gap between a triplet's own analytic region and its triangle, minus its bound."""
+    sub = Stance(st.positions[idx], st.normals[idx], st.mu[idx])
+    r = analytic_region(sub)
+    assert r.status == "bounded"
+    tri = st.positions[idx, :2]
+    return max(support_difference(tri, r.polygon)[0], support_difference(r.polygon, tri)[0]) - r.hausdorff_bound
+
+
+def test_three_quasi_flat_contacts_hold_their_whole_triangle() -> None:
+    # The shortcut's premise: a tame triplet of quasi-flat contacts has its triangle as region (f_m = lambda_m e).
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        st = _flat_stance(rng, 3)
+        assert st.quasi_flat
+        assert _triangle_gap(st, [0, 1, 2]) <= 1e-9 * st.scale
+    # A planted violation: one steep contact cuts its corner off, and the same check sees it.
+    st = _flat_stance(rng, 3, steep=2)
+    assert not st.quasi_flat_contacts[2]
+    assert _triangle_gap(st, [0, 1, 2]) > 1e-3 * st.scale
+
+
+def test_flat_triplets_give_segments_only_and_the_same_region(monkeypatch) -> None:
+    # Seeded k > 3 stances, some contacts quasi-flat: the region with the shortcut (no type-2/3
+    # curves for flat triplets, the hull seeded by the flat points) is the one without it; the
+    # shortcut wrongly applied to a steep contact (a planted violation) loses part of the region.
+    import solver.analytic as analytic
+
+    rng = np.random.default_rng(7)
+    cases = [_flat_stance(rng, 5, steep=1), _flat_stance(rng, 6, steep=4), _flat_stance(rng, 4)]
+    cases += [random_tame(rng, 5) for _ in range(2)]
+
+    def region_with(st: Stance, flat: np.ndarray | None):
+        monkeypatch.setattr(analytic, "many_pieces", functools.partial(many.many_pieces, flat=flat))
+        return analytic_region(st)
+
+    def distance(a, b) -> float:
+        return max(support_difference(a.polygon, b.polygon)[0], support_difference(b.polygon, a.polygon)[0])
+
+    for st in cases:
+        fast, slow = region_with(st, None), region_with(st, np.zeros(st.k, bool))
+        assert distance(fast, slow) <= fast.hausdorff_bound + slow.hausdorff_bound + 1e-12 * st.scale
+        assert fast.converged == slow.converged
+        assert len(fast.candidate_points) <= len(slow.candidate_points)
+    assert len(region_with(cases[2], None).candidate_points) < len(region_with(cases[2], np.zeros(4, bool)).candidate_points)
+    wrong = region_with(cases[0], np.ones(5, bool))
+    right = region_with(cases[0], None)
+    assert distance(wrong, right) > 100 * (wrong.hausdorff_bound + right.hausdorff_bound)
+
+
+def test_double_roots_kept_and_spurious_extrema_dropped() -> None:
+    # F = (cos phi - c)^2 (+ a small positive bump): a double root at arccos c, then none (a
+    # minimum above zero); F = -(...) - bump: a maximum below zero. Only the true double roots come back.
+    c = np.linspace(-0.8, 0.8, 8)  # no root on a grid node (c = 0 would put them at pi/2, 3 pi/2)
+    base = np.zeros((len(c), 9))
+    base[:, 0], base[:, 1], base[:, 3] = 0.5 + c**2, -2 * c, 0.5
+    rows, phi = all_roots(base)
+    assert np.array_equal(np.bincount(rows, minlength=len(c)), np.full(len(c), 2))
+    np.testing.assert_allclose(np.cos(phi), c[rows], atol=1e-6)
+    lifted = base.copy()
+    lifted[:, 0] += 1e-3
+    assert len(all_roots(lifted)[0]) == 0
+    assert len(all_roots(-lifted)[0]) == 0
+    assert np.array_equal(all_roots(-base)[0], rows)
