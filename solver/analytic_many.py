@@ -14,6 +14,13 @@ needs its type-2 and type-3 curves: every candidate point of its own lies in its
 (Theorem 1), and the triangle is the hull of three candidates. (Its region *is* the triangle:
 :math:`f_m = \lambda_m e` holds the barycentre :math:`\sum_m \lambda_m \tilde x_m`.) Such a triplet
 contributes its type-1 segments only, for their exact normals along its edges.
+
+Most other triplets' regions touch the hull (at a shared segment's end, at a quasi-flat contact)
+without reaching beyond it, so their triangles never lie inside it. Their type-3 curves, the costly
+part, are sampled only where the triplet's outer polygon (:mod:`solver.analytic_outer`: the triangle
+cut by the half-planes of planar twists, tight at its segments' ends and along its type-2 lines)
+reaches beyond the hull of the candidates found so far, in rounds, farthest first. A curve left
+unsampled lies within :data:`_REACH` of the hull: its points could not move it by more.
 """
 
 from __future__ import annotations
@@ -25,13 +32,26 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from solver.analytic_batch import evaluate_many, sample_many
-from solver.analytic_curves import type1_candidates
-from solver.analytic_pieces import Curves, Piece, curve_ends, segment_piece, straight_pieces, type3_piece
+from solver.analytic_curves import Candidate, type1_candidates
+from solver.analytic_outer import outer_polygon, twist_lines
+from solver.analytic_pieces import (
+    Curves,
+    Piece,
+    curve_ends_of,
+    curve_of,
+    frame,
+    segment_piece,
+    straight_candidates,
+    type3_piece,
+)
+from solver.analytic_type3 import Evaluated, Type3Curve
 from solver.stance import GEOMETRY_TOL, Stance
 
 __all__ = ["many_pieces", "tame_triplets"]
 
 FloatArray = NDArray[np.float64]
+#: How far (stance scales) a triplet's outer polygon may reach beyond the hull with its curve unsampled.
+_REACH = 1e-10
 
 
 def tame_triplets(st: Stance, trips: NDArray[np.intp]) -> NDArray[np.bool_]:
@@ -90,10 +110,10 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
     all_flat = np.all(flat[trips], axis=1).tolist()
     x_all = (st.positions - st.centroid) / st.scale
     pieces: list[Piece] = []
+    full: list[tuple[int, tuple[int, int, int], list[Candidate]]] = []  # (place in pieces, triplet, its straight candidates)
     skipped: list[tuple[int, int, int]] = []
     done_pairs: set[tuple[int, int]] = set()
     hull_pts = np.zeros((0, 2))  # the hull's vertices so far (the hull of them is the hull of all)
-    ends: list[FloatArray] = []  # each curve's points at its type-2 segments' ends (curve_ends)
     pending: list[FloatArray] = [p[flat]]  # points added since the depths were computed: the quasi-flat points first
     depth: FloatArray | None = None  # each contact's depth outside the hull (negative inside)
     eq: FloatArray | None = None  # the hull's facets
@@ -119,25 +139,78 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
             done_pairs.update(keys)
             new = [segment_piece(c, idx, st.k, -1) for c in type1_candidates(
                 x_all[list(idx)], st.normals[list(idx)], st.mu[list(idx)], 1000 * order, only=todo)] if todo else []
-        else:  # its type-3 curve is sampled below, with every other triplet's
-            new = straight_pieces(st, idx, 1000 * order, curves)
-            ends.append(curve_ends(new))
-        pieces += new
-        pending += [q.points for q in new]
-    pieces += _type3_pieces(curves, samples, st.k, ends)
-    return sorted(pieces, key=lambda q: q.kind), sorted(skipped)
+            pieces += new
+            pending += [q.points for q in new]
+        else:  # its type-3 curve is sampled below if it can reach beyond the hull
+            cands = straight_candidates(st, idx, 1000 * order)
+            full.append((len(pieces), idx, cands))  # its pieces wait for its curve's index
+            pending += [c.points for c in cands]
+    if pending:
+        hull_pts = np.concatenate([hull_pts, *pending])
+    return _with_curves(st, pieces, full, hull_pts, samples, curves), sorted(skipped)
 
 
-def _type3_pieces(curves: Curves, samples: int, k: int, ends: list[FloatArray]) -> list[Piece]:
-    """The coarse type-3 pieces of all the triplets' curves, sampled and evaluated in one pass each, with their ``ends``."""
-    curs = [c for c, _ in curves]
-    phis = [np.concatenate([phi, e]) for phi, e in zip(sample_many(curs, samples), ends, strict=True)]
-    out = []
-    for m, (phi, ev) in enumerate(zip(phis, evaluate_many(curs, phis, tangents=False), strict=True)):
-        piece = type3_piece(curs[m], phi, curves[m][1], k, m, ev, tangents=False)
-        if piece is not None:
-            out.append(piece)
-    return out
+def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[int, int, int], list[Candidate]]],
+                 points: FloatArray, samples: int, curves: Curves) -> list[Piece]:
+    """The pieces, with the type-3 curves of the full triplets whose outer polygon reaches beyond the hull.
+
+    A full triplet's region lies in its :func:`~solver.analytic_outer.outer_polygon`; where that
+    polygon lies within :data:`_REACH` of the hull of the candidates found so far, the triplet's
+    type-3 points (a subset of its region) cannot move the hull by more, and its curve is not
+    sampled (it stays in ``curves``: the refinement may still walk it from its segments' ends, and
+    the corners of its segments read its normals). The others are sampled in rounds, those
+    reaching farthest first, the hull growing with each round's points.
+    """
+    x_all = (st.positions - st.centroid) / st.scale
+    s_all, t_all = st.tangents
+    outer = []
+    for _, idx, cands in full:
+        sel = list(idx)
+        x = x_all[sel]
+        tips = [(i, j, f) for c in cands if c.kind == 1
+                for i, j in [[m for m in range(3) if c.states[m] != "lifted"]] for f in c.forces]
+        lines = twist_lines(x, st.normals[sel], s_all[sel], t_all[sel], st.mu[sel], frame(x)[2], tips)
+        outer.append(outer_polygon(x[:, :2], lines))
+    sampled: dict[int, tuple[Type3Curve, FloatArray, Evaluated]] = {}  # by position in ``full``
+    todo = list(range(len(full)))
+    while todo:
+        reach = _reach(points, [outer[u] for u in todo])
+        top = float(np.max(reach))
+        if not top > _REACH:
+            break
+        batch = [u for u, r in zip(todo, reach.tolist(), strict=True) if r >= 0.5 * top]
+        todo = [u for u, r in zip(todo, reach.tolist(), strict=True) if _REACH < r < 0.5 * top]
+        curs = [curve_of(st, full[u][1]) for u in batch]
+        ends = [curve_ends_of(full[u][2]) for u in batch]
+        phis = [np.concatenate([phi, e]) for phi, e in zip(sample_many(curs, samples), ends, strict=True)]
+        for u, cur, phi, ev in zip(batch, curs, phis, evaluate_many(curs, phis, tangents=False), strict=True):
+            sampled[u] = (cur, phi, ev)
+            points = np.concatenate([points, ev[0][ev[2]]])
+    out: list[Piece] = []
+    type3: list[Piece] = []
+    start = 0
+    for u, (place, idx, cands) in enumerate(full):  # in the triplets' order, as they came
+        m = len(curves)
+        if u in sampled:
+            cur, phi, ev = sampled[u]
+            piece = type3_piece(cur, phi, idx, st.k, m, ev, tangents=False)
+            if piece is not None:
+                type3.append(piece)
+        else:
+            cur = curve_of(st, idx, lazy=True)
+        curves.append((cur, idx))
+        out += pieces[start:place] + [segment_piece(c, idx, st.k, m) for c in cands]
+        start = place
+    return sorted(out + pieces[start:] + type3, key=lambda q: q.kind)
+
+
+def _reach(points: FloatArray, polys: list[FloatArray]) -> FloatArray:
+    """How far each polygon reaches beyond the hull of ``points`` (its vertices' largest depth; -inf if empty)."""
+    try:
+        eq = ConvexHull(points).equations
+    except (QhullError, ValueError):
+        return np.full(len(polys), np.inf)
+    return np.array([float(np.max(q @ eq[:, :2].T + eq[:, 2])) if len(q) else -np.inf for q in polys])
 
 
 def _grow(hull_pts: FloatArray, pending: list[FloatArray], p: FloatArray, eq: FloatArray | None,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,8 +23,8 @@ from solver.certified import STATE_NAMES
 from solver.stance import Stance
 
 __all__ = [
-    "Piece", "Curves", "curve_ends", "frame", "segment_piece", "straight_pieces", "triplet_pieces", "type3_piece",
-    "with_tangents",
+    "LazyCurve", "Piece", "Curves", "curve_ends", "curve_ends_of", "curve_of", "frame", "segment_piece", "straight_candidates",
+    "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -79,6 +80,49 @@ def straight_pieces(st: Stance, idx: tuple[int, int, int], curve0: int, curves: 
     curves.append((Type3Curve(x, n, s, t, mu, frame(x)), idx))
     return [segment_piece(c, idx, st.k, m)
             for c in type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10)]
+
+
+def straight_candidates(st: Stance, idx: tuple[int, int, int], curve0: int) -> list[Candidate]:
+    """The type-1 and type-2 candidates of the sub-stance ``idx`` (as :func:`straight_pieces`, without the curve)."""
+    sel = list(idx)
+    x = (st.positions[sel] - st.centroid) / st.scale
+    n, mu = st.normals[sel], st.mu[sel]
+    s, t = st.tangents[0][sel], st.tangents[1][sel]
+    return type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10)
+
+
+def curve_of(st: Stance, idx: tuple[int, int, int], lazy: bool = False) -> Type3Curve:
+    """The type-3 curve of the sub-stance ``idx`` (normalised frame of the whole stance).
+
+    ``lazy``: built on first use (:class:`LazyCurve`), for a curve that may never be read.
+    """
+    sel = list(idx)
+    x = (st.positions[sel] - st.centroid) / st.scale
+    n, s, t, mu = st.normals[sel], st.tangents[0][sel], st.tangents[1][sel], st.mu[sel]
+    if lazy:
+        return LazyCurve(x, n, s, t, mu)
+    return Type3Curve(x, n, s, t, mu, frame(x))
+
+
+class LazyCurve(Type3Curve):
+    """A :class:`Type3Curve` whose matrices are computed when first read (most unsampled curves never are)."""
+
+    def __init__(self, x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray) -> None:
+        self._args = (x, n, s, t, mu)
+
+    def __getattr__(self, name: str) -> Any:
+        # Only attributes not set yet come here: build them all once, then answer.
+        if name == "_args" or "_args" not in self.__dict__:
+            raise AttributeError(name)
+        x, n, s, t, mu = self.__dict__.pop("_args")
+        Type3Curve.__init__(self, x, n, s, t, mu, frame(x))
+        return getattr(self, name)
+
+
+def curve_ends_of(cands: list[Candidate]) -> FloatArray:
+    """:func:`curve_ends` of straight candidates."""
+    rows = [c.phi[np.all(np.isfinite(c.phi), axis=1)] for c in cands if c.kind == 2 and c.phi is not None]
+    return np.concatenate(rows) if rows else np.zeros((0, 3))
 
 
 def curve_ends(pieces: list[Piece]) -> FloatArray:

@@ -1,0 +1,169 @@
+r"""A cheap outer polygon of a tame triplet's region, from planar twists (the equilibrium's horizontal part).
+
+Let three contacts :math:`x_c` with cones :math:`\mathcal C_c` hold the weight (:math:`\sum_c f_c = e`,
+:math:`\tau_z = 0`, forces in weights), :math:`n_o` the base plane's normal (:math:`n_{o,z} > 0`),
+and :math:`\lambda_c = f_c\cdot n_o / n_{o,z}`.
+
+**The COM is the barycentre** :math:`\tilde x = \sum_c \lambda_c \tilde x_c`, :math:`\sum_c \lambda_c = 1`.
+The moment balance about the edge line :math:`x_i x_j` (direction :math:`a = x_j - x_i`) involves only
+the third contact *m* and gravity: :math:`(\tilde a\times(\tilde x - \tilde x_i))_z = f_m\cdot(a\times(x_m -
+x_i))`, and :math:`a\times(x_m - x_i) = N` is normal to the base plane, :math:`N = (N_z/n_{o,z})\, n_o`
+with :math:`N_z = (\tilde a\times(\tilde x_m - \tilde x_i))_z`: the COM's signed distance from the
+edge is :math:`\lambda_m` times the vertex's. And :math:`\sum_c \lambda_c = e\cdot n_o / n_{o,z} = 1`.
+Tameness (:math:`f\cdot n_o > 0` on :math:`\mathcal C_c\setminus 0`) gives :math:`\lambda_c \ge 0`: Theorem 1.
+
+**Every planar twist cuts it.** For a horizontal translation *p* and a rotation rate :math:`\omega`
+about the vertical, the velocity of contact *c* is :math:`z_c = p + \omega\, e\times x_c` (horizontal),
+and :math:`\sum_c f_c\cdot z_c = p\cdot\sum_c f_c + \omega\, e\cdot\sum_c x_c\times f_c = p\cdot e +
+\omega\tau_z = 0`. With :math:`\psi_c(z) = \max\{f\cdot z : f\in\mathcal C_c,\ f\cdot n_o = 1\}`
+(finite: the section is an ellipse, by tameness), :math:`f_c\cdot z_c \le (f_c\cdot n_o)\,\psi_c(z_c)`,
+so every feasible COM satisfies
+
+.. math:: \sum_c \lambda_c\, \psi_c(z_c) \ge 0,
+
+a half-plane in barycentric coordinates, for every twist :math:`(p, \omega)`: the region lies in the
+triangle cut by any number of them (by separation it is exactly the intersection of all of them).
+
+**Closed form.** On the cone's boundary rays :math:`u(\phi) = \mu\cos\phi\, s + \mu\sin\phi\, t + n`,
+:math:`\psi = \max_\phi (A\cos\phi + B\sin\phi + C)/(D\cos\phi + E\sin\phi + F)` with
+:math:`A = \mu s\cdot z`, ..., :math:`F = n\cdot n_o > \sqrt{D^2 + E^2}`: :math:`\psi` is the larger root of
+:math:`(F^2 - D^2 - E^2)\psi^2 - 2(CF - AD - BE)\psi + C^2 - A^2 - B^2 = 0`, and any :math:`\psi` with
+:math:`g(\psi) = \|(A - \psi D, B - \psi E)\| + C - \psi F \le 0` bounds the ratio (numerator minus
+:math:`\psi` times denominator is at most *g*). The root is raised until :math:`g \le 0` in floating
+point (*g* falls with slope at most :math:`\sqrt{D^2+E^2} - F < 0`), plus a margin.
+
+**Which twists.** Rotations about each contact (:math:`z_c = 0` there): their lines pass through the
+vertex and carry the type-2 segments (eq. (6) is :math:`z_i` normal to the sliding force's tangent
+plane), tight along them and where a type-3 arc leaves them. And, at each end of a type-1 segment (the
+lifted contact's force zero, both others on their cones' boundaries), the twist for which each of
+those forces maximises :math:`f\cdot z_c` on its section (KKT: :math:`z_c = \kappa_c \nu_c`,
+:math:`\kappa_c \ge 0`, :math:`\nu_c` the horizontal vector :math:`g_c - (g_{c,z}/n_{o,z})\, n_o` of the
+cone's outward normal :math:`g_c = \hat f_{c,t} - \mu_c n_c`): its line passes through the end and is
+the tangent of the curve that leaves it. Between such tangent lines a convex arc lies in the triangle
+they make with its chord, so the polygon is close to the region wherever the arcs turn little.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["outer_polygon", "psi", "twist_lines"]
+
+FloatArray = NDArray[np.float64]
+#: Relative margin on each psi (of its scale |z| sqrt(1 + mu^2) / min u . n_o): rounding, outward.
+_MARGIN = 1e-12
+#: A force this close (relative) to its cone's boundary is on it.
+_ON_CONE = 1e-7
+
+
+def psi(z: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray, n_o: FloatArray) -> FloatArray:
+    r""":math:`\psi_c(z_c) = \max\{f\cdot z_c : f\in\mathcal C_c,\ f\cdot n_o = 1\}`, rounded up, for horizontal ``z (m, 3, 2)``.
+
+    ``n, s, t (3, 3)``, ``mu (3,)`` describe the three cones, ``n_o (3,)`` the base plane's normal;
+    returns ``(m, 3)``. See the module's notes.
+
+    Examples
+    --------
+    >>> n = np.array([[0.0, 0, 1]] * 3); s = np.array([[1.0, 0, 0]] * 3); t = np.array([[0.0, 1, 0]] * 3)
+    >>> v = psi(np.array([[[1.0, 0], [0, 2], [0, 0]]]), n, s, t, np.full(3, 0.5), np.array([0.0, 0, 1]))
+    >>> np.round(v, 9).tolist()  # mu |z| on a flat cone
+    [[0.5, 1.0, 0.0]]
+    """
+    zx, zy = z[..., 0], z[..., 1]
+    a = mu * (s[:, 0] * zx + s[:, 1] * zy)
+    b = mu * (t[:, 0] * zx + t[:, 1] * zy)
+    c = n[:, 0] * zx + n[:, 1] * zy
+    d, e, f = mu * (s @ n_o), mu * (t @ n_o), n @ n_o
+    alpha = f * f - d * d - e * e
+    beta = c * f - a * d - b * e
+    gamma = c * c - a * a - b * b
+    sq = np.sqrt(np.maximum(beta * beta - alpha * gamma, 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        root = np.where(beta >= 0, (beta + sq) / alpha, gamma / (beta - sq))
+    root = np.where(np.isfinite(root), root, (beta + sq) / alpha)
+    low = f - np.hypot(d, e)  # min over the boundary rays of u . n_o (> 0: tame)
+    g = np.hypot(a - root * d, b - root * e) + c - root * f
+    root = root + np.maximum(g, 0.0) / low
+    scale = np.hypot(zx, zy) * np.sqrt(1.0 + mu * mu) / low
+    return np.asarray(root + _MARGIN * scale)
+
+
+def _on_cone_normal(f: FloatArray, n: FloatArray, mu: float, n_o: FloatArray) -> FloatArray | None:
+    r"""The horizontal :math:`\nu` of the cone's outward normal at a force on its boundary (None: inside or zero)."""
+    fn = float(f @ n)
+    ft = f - fn * n
+    size = math.sqrt(float(ft @ ft))
+    if fn <= 0 or size < (1 - _ON_CONE) * mu * fn:
+        return None
+    g = ft / size - mu * n
+    return np.asarray(g[:2] - (g[2] / n_o[2]) * n_o[:2])
+
+
+def twist_lines(x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray, n_o: FloatArray,
+                ends: list[tuple[int, int, FloatArray]]) -> FloatArray:
+    r"""Half-planes :math:`\sum_c \lambda_c a_c \ge 0` of the twists of the module's notes, rows ``a (m, 3)``.
+
+    ``x (3, 3)`` are the contacts (any frame: a translation of the origin changes the twist, not its
+    line), ``ends`` the type-1 segments' ends as ``(i, j, forces (3, 3))``: the two contacts holding
+    and the forces.
+    """
+    twists = []
+    for c in range(3):  # rotations about each contact, both senses: p = -omega e x x_c
+        for w in (1.0, -1.0):
+            twists.append((w * x[c, 1], -w * x[c, 0], w))
+    for i, j, forces in ends:
+        nu_i = _on_cone_normal(forces[i], n[i], float(mu[i]), n_o)
+        nu_j = _on_cone_normal(forces[j], n[j], float(mu[j]), n_o)
+        if nu_i is None or nu_j is None:
+            continue  # an end inside a cone: a rotation about that contact, already there
+        # omega e x (x_j - x_i) + kappa_i nu_i - kappa_j nu_j = 0: the null vector of a 2 x 3 matrix
+        w_ = (-(x[j, 1] - x[i, 1]), x[j, 0] - x[i, 0])
+        r1 = (w_[0], float(nu_i[0]), -float(nu_j[0]))
+        r2 = (w_[1], float(nu_i[1]), -float(nu_j[1]))
+        om = r1[1] * r2[2] - r1[2] * r2[1]
+        ki = r1[2] * r2[0] - r1[0] * r2[2]
+        kj = r1[0] * r2[1] - r1[1] * r2[0]
+        if ki < 0 or (ki == 0 and kj < 0):
+            om, ki, kj = -om, -ki, -kj
+        if ki < 0 or kj < 0 or ki + kj == 0:
+            continue
+        twists.append((ki * float(nu_i[0]) + om * x[i, 1], ki * float(nu_i[1]) - om * x[i, 0], om))
+    zeta = np.array(twists)
+    z = np.empty((len(zeta), 3, 2))
+    z[:, :, 0] = zeta[:, None, 0] - zeta[:, None, 2] * x[None, :, 1]
+    z[:, :, 1] = zeta[:, None, 1] + zeta[:, None, 2] * x[None, :, 0]
+    return psi(z, n, s, t, mu, n_o)
+
+
+def outer_polygon(corners: FloatArray, lines: FloatArray) -> FloatArray:
+    r"""Vertices ``(v, 2)`` of the triangle ``corners (3, 2)`` cut by the half-planes :math:`\sum_c \lambda_c a_c \ge 0`.
+
+    Clipped in barycentric coordinates (a cut keeps :math:`\sum_c\lambda_c = 1`); empty ``(0, 2)``
+    when nothing is left: the triplet holds no COM.
+
+    Examples
+    --------
+    >>> tri = np.array([[0.0, 0], [1, 0], [0, 1]])
+    >>> outer_polygon(tri, np.array([[1.0, -1, 0]])).tolist()  # lambda_0 >= lambda_1
+    [[0.0, 0.0], [0.5, 0.0], [0.0, 1.0]]
+    """
+    poly = [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)]
+    for a0, a1, a2 in lines.tolist():
+        vals = [a0 * p0 + a1 * p1 + a2 * p2 for p0, p1, p2 in poly]
+        if min(vals) >= 0:
+            continue
+        out = []
+        for k, (p, vp) in enumerate(zip(poly, vals, strict=True)):
+            q, vq = poly[k - 1], vals[k - 1]
+            if (vp > 0 and vq < 0) or (vp < 0 and vq > 0):
+                w = vq / (vq - vp)
+                out.append((q[0] + w * (p[0] - q[0]), q[1] + w * (p[1] - q[1]), q[2] + w * (p[2] - q[2])))
+            if vp >= 0:
+                out.append(p)
+        poly = out
+        if not poly:
+            return np.zeros((0, 2))
+    return np.asarray(np.array(poly) @ corners)
