@@ -178,8 +178,9 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
         top = float(np.max(reach))
         if not top > _REACH:
             break
-        batch = [u for u, r in zip(todo, reach.tolist(), strict=True) if r >= 0.5 * top]
-        todo = [u for u, r in zip(todo, reach.tolist(), strict=True) if _REACH < r < 0.5 * top]
+        cut = 0.5 * top if top > 0 else -np.inf  # this round: the farthest, and all within half of it
+        batch = [u for u, r in zip(todo, reach.tolist(), strict=True) if r >= cut]
+        todo = [u for u, r in zip(todo, reach.tolist(), strict=True) if _REACH < r < cut]
         curs = [curve_of(st, full[u][1]) for u in batch]
         ends = [curve_ends_of(full[u][2]) for u in batch]
         phis = [np.concatenate([phi, e]) for phi, e in zip(sample_many(curs, samples), ends, strict=True)]

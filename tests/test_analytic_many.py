@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import itertools
 
 import numpy as np
 
@@ -94,3 +95,95 @@ def test_double_roots_kept_and_spurious_extrema_dropped() -> None:
     assert len(all_roots(lifted)[0]) == 0
     assert len(all_roots(-lifted)[0]) == 0
     assert np.array_equal(all_roots(-base)[0], rows)
+
+
+def _outer(st: Stance, idx: list[int], mu_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """A triplet's outer polygon and its analytic region, in the stance's normalised frame."""
+    from solver.analytic_curves import type1_candidates
+    from solver.analytic_outer import outer_polygon, twist_lines
+    from solver.analytic_pieces import frame
+
+    x = (st.positions[idx] - st.centroid) / st.scale
+    n, mu = st.normals[idx], st.mu[idx] * mu_factor
+    s, t = st.tangents[0][idx], st.tangents[1][idx]
+    tips = [(i, j, f) for c in type1_candidates(x, n, mu) for i, j in [[m for m in range(3) if c.states[m] != "lifted"]]
+            for f in c.forces]
+    poly = outer_polygon(x[:, :2], twist_lines(x, n, s, t, mu, frame(x)[2], tips))
+    sub = analytic_region(Stance(st.positions[idx], st.normals[idx], st.mu[idx]))
+    return poly, (sub.polygon - st.centroid[:2]) / st.scale if sub.status == "bounded" else np.zeros((0, 2))
+
+
+def test_psi_bounds_the_cone_and_is_tight() -> None:
+    from solver.analytic_outer import psi
+
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        st = random_tame(rng, 3)
+        x = (st.positions - st.centroid) / st.scale
+        from solver.analytic_pieces import frame
+
+        n_o = frame(x)[2]
+        s, t = st.tangents
+        z = rng.normal(size=(5, 3, 2))
+        got = psi(z, st.normals, s, t, st.mu, n_o)
+        phi = np.linspace(0, 2 * np.pi, 20001)
+        u = (st.mu[:, None, None] * (np.cos(phi)[None, :, None] * s[:, None] + np.sin(phi)[None, :, None] * t[:, None])
+             + st.normals[:, None])  # (3, phi, xyz) boundary rays
+        ratio = np.einsum("cpk,mck->mcp", u[..., :2], z) / (u @ n_o)[None]
+        best = ratio.max(axis=2)
+        assert np.all(got >= best)  # an upper bound on every ray (what the outer polygon needs) ...
+        assert np.all(got - best <= 1e-6 * (1 + np.abs(best)))  # ... and the maximum, to the grid's step
+
+
+def test_a_triplets_region_lies_in_its_outer_polygon() -> None:
+    from scipy.spatial import ConvexHull
+
+    rng = np.random.default_rng(4)
+    seen, tight = 0, 0
+    for _ in range(6):
+        st = random_tame(rng, 5)
+        for idx in itertools.combinations(range(5), 3):
+            sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)])
+            if sub.base_plane is None or not sub.tame:
+                continue
+            poly, region = _outer(st, list(idx))
+            if len(region) < 3:
+                continue
+            eq = ConvexHull(poly).equations
+            bound = analytic_region(sub).hausdorff_bound / st.scale
+            assert np.max(region @ eq[:, :2].T + eq[:, 2]) <= bound + 1e-12
+            seen += 1
+            tight += support_difference(poly, region)[0] < 0.05
+    assert seen >= 20 and tight >= seen // 2  # mostly close to the region, not just the triangle
+    # A planted violation: the outer polygon of cones 30% narrower no longer holds the region.
+    caught = 0
+    for idx in itertools.combinations(range(5), 3):
+        sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)])
+        if sub.base_plane is None or not sub.tame:
+            continue
+        poly, region = _outer(st, list(idx), mu_factor=0.7)
+        if len(region) >= 3 and len(poly) >= 3:
+            eq = ConvexHull(poly).equations
+            caught += np.max(region @ eq[:, :2].T + eq[:, 2]) > 1e-6
+    assert caught >= 1
+
+
+def test_unsampled_curves_leave_the_region_unchanged(monkeypatch) -> None:
+    # The region with every full triplet's curve sampled (reach -inf) is the pruned one; never
+    # sampling any (reach +inf, a planted violation) loses the type-3 arcs, and that is seen.
+    rng = np.random.default_rng(11)
+    seq = [random_tame(rng, int(rng.integers(3, 7))) for _ in range(14)]  # test_analytic's 40 stances, the first 14
+    stances = [seq[i] for i in (3, 4, 8, 13)]  # k = 6, 6, 4, 5
+
+    def regions(reach: float) -> list:
+        monkeypatch.setattr(many, "_REACH", reach)
+        return [analytic_region(st) for st in stances]
+
+    pruned, every, never = regions(1e-10), regions(-np.inf), regions(np.inf)
+    lost = 0
+    for st, a, b, c in zip(stances, pruned, every, never, strict=True):
+        d = max(support_difference(a.polygon, b.polygon)[0], support_difference(b.polygon, a.polygon)[0])
+        assert d <= a.hausdorff_bound + b.hausdorff_bound + 1e-12 * st.scale
+        assert a.converged == b.converged
+        lost += support_difference(b.polygon, c.polygon)[0] > 10 * (b.hausdorff_bound + c.hausdorff_bound)
+    assert lost >= 1
