@@ -33,7 +33,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from solver.analytic_batch import evaluate_many, sample_many
 from solver.analytic_curves import Candidate, type1_candidates
-from solver.analytic_outer import outer_polygon, twist_lines
+from solver.analytic_outer import many_twist_lines, outer_polygon
 from solver.analytic_pieces import (
     Curves,
     Piece,
@@ -163,14 +163,13 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
     """
     x_all = (st.positions - st.centroid) / st.scale
     s_all, t_all = st.tangents
-    outer = []
-    for _, idx, cands in full:
-        sel = list(idx)
-        x = x_all[sel]
-        tips = [(i, j, f) for c in cands if c.kind == 1
-                for i, j in [[m for m in range(3) if c.states[m] != "lifted"]] for f in c.forces]
-        lines = twist_lines(x, st.normals[sel], s_all[sel], t_all[sel], st.mu[sel], frame(x)[2], tips)
-        outer.append(outer_polygon(x[:, :2], lines))
+    sel = np.array([idx for _, idx, _ in full], dtype=np.intp).reshape(-1, 3)
+    x = x_all[sel]
+    tips = [[(i, j, f) for c in cands if c.kind == 1 for i, j in [[m for m in range(3) if c.states[m] != "lifted"]]
+             for f in c.forces] for _, _, cands in full]
+    n_o = np.array([frame(xt)[2] for xt in x]).reshape(-1, 3)
+    lines = many_twist_lines(x, st.normals[sel], s_all[sel], t_all[sel], st.mu[sel], n_o, tips) if full else []
+    outer = [outer_polygon(xt[:, :2], ln) for xt, ln in zip(x, lines, strict=True)]
     sampled: dict[int, tuple[Type3Curve, FloatArray, Evaluated]] = {}  # by position in ``full``
     todo = list(range(len(full)))
     while todo:

@@ -45,12 +45,10 @@ they make with its chord, so the polygon is close to the region wherever the arc
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["outer_polygon", "psi", "twist_lines"]
+__all__ = ["many_twist_lines", "outer_polygon", "psi", "twist_lines"]
 
 FloatArray = NDArray[np.float64]
 #: Relative margin on each psi (of its scale |z| sqrt(1 + mu^2) / min u . n_o): rounding, outward.
@@ -62,8 +60,9 @@ _ON_CONE = 1e-7
 def psi(z: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray, n_o: FloatArray) -> FloatArray:
     r""":math:`\psi_c(z_c) = \max\{f\cdot z_c : f\in\mathcal C_c,\ f\cdot n_o = 1\}`, rounded up, for horizontal ``z (m, 3, 2)``.
 
-    ``n, s, t (3, 3)``, ``mu (3,)`` describe the three cones, ``n_o (3,)`` the base plane's normal;
-    returns ``(m, 3)``. See the module's notes.
+    ``n, s, t (3, 3)``, ``mu (3,)`` describe the three cones and ``n_o (3,)`` the base plane's
+    normal, or each row's own (``(m, 3, 3)``, ``(m, 3)``, ``(m, 3)``); returns ``(m, 3)``. See the
+    module's notes.
 
     Examples
     --------
@@ -73,10 +72,11 @@ def psi(z: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArr
     [[0.5, 1.0, 0.0]]
     """
     zx, zy = z[..., 0], z[..., 1]
-    a = mu * (s[:, 0] * zx + s[:, 1] * zy)
-    b = mu * (t[:, 0] * zx + t[:, 1] * zy)
-    c = n[:, 0] * zx + n[:, 1] * zy
-    d, e, f = mu * (s @ n_o), mu * (t @ n_o), n @ n_o
+    a = mu * (s[..., 0] * zx + s[..., 1] * zy)
+    b = mu * (t[..., 0] * zx + t[..., 1] * zy)
+    c = n[..., 0] * zx + n[..., 1] * zy
+    no = n_o[..., None, :]
+    d, e, f = mu * (s * no).sum(axis=-1), mu * (t * no).sum(axis=-1), (n * no).sum(axis=-1)
     alpha = f * f - d * d - e * e
     beta = c * f - a * d - b * e
     gamma = c * c - a * a - b * b
@@ -91,15 +91,16 @@ def psi(z: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArr
     return np.asarray(root + _MARGIN * scale)
 
 
-def _on_cone_normal(f: FloatArray, n: FloatArray, mu: float, n_o: FloatArray) -> FloatArray | None:
-    r"""The horizontal :math:`\nu` of the cone's outward normal at a force on its boundary (None: inside or zero)."""
-    fn = float(f @ n)
-    ft = f - fn * n
-    size = math.sqrt(float(ft @ ft))
-    if fn <= 0 or size < (1 - _ON_CONE) * mu * fn:
-        return None
-    g = ft / size - mu * n
-    return np.asarray(g[:2] - (g[2] / n_o[2]) * n_o[:2])
+def _on_cone_normals(f: FloatArray, n: FloatArray, mu: FloatArray, n_o: FloatArray) -> FloatArray:
+    r"""The horizontal :math:`\nu` ``(E, 2)`` of the cones' outward normals at forces ``f (E, 3)`` (NaN: inside or zero)."""
+    fn = (f * n).sum(axis=1)
+    ft = f - fn[:, None] * n
+    size = np.sqrt((ft * ft).sum(axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = ft / size[:, None] - mu[:, None] * n
+        nu = g[:, :2] - (g[:, 2] / n_o[:, 2])[:, None] * n_o[:, :2]
+    on = (fn > 0) & (size >= (1 - _ON_CONE) * mu * fn)
+    return np.where(on[:, None], nu, np.nan)
 
 
 def twist_lines(x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray, n_o: FloatArray,
@@ -110,32 +111,47 @@ def twist_lines(x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: 
     line), ``ends`` the type-1 segments' ends as ``(i, j, forces (3, 3))``: the two contacts holding
     and the forces.
     """
-    twists = []
-    for c in range(3):  # rotations about each contact, both senses: p = -omega e x x_c
-        for w in (1.0, -1.0):
-            twists.append((w * x[c, 1], -w * x[c, 0], w))
-    for i, j, forces in ends:
-        nu_i = _on_cone_normal(forces[i], n[i], float(mu[i]), n_o)
-        nu_j = _on_cone_normal(forces[j], n[j], float(mu[j]), n_o)
-        if nu_i is None or nu_j is None:
-            continue  # an end inside a cone: a rotation about that contact, already there
+    return many_twist_lines(x[None], n[None], s[None], t[None], mu[None], n_o[None], [ends])[0]
+
+
+def many_twist_lines(x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray, n_o: FloatArray,
+                     ends: list[list[tuple[int, int, FloatArray]]]) -> list[FloatArray]:
+    """:func:`twist_lines` of many triplets at once: ``x, n, s, t (T, 3, 3)``, ``mu, n_o (T, 3)``, each one's ends."""
+    nt = len(x)
+    # rotations about each contact, both senses: p = -omega e x x_c
+    w = np.tile([1.0, -1.0], 3)
+    c = np.repeat(np.arange(3), 2)
+    piv = np.stack([w * x[:, c, 1], -w * x[:, c, 0], np.broadcast_to(w, (nt, 6))], axis=2).reshape(-1, 3)
+    tri_piv = np.repeat(np.arange(nt), 6)
+    flat = [(u, i, j, f) for u, e in enumerate(ends) for i, j, f in e]
+    zeta, tri = piv, tri_piv
+    if flat:
+        tu = np.array([u for u, _, _, _ in flat])
+        ti = np.array([i for _, i, _, _ in flat])
+        tj = np.array([j for _, _, j, _ in flat])
+        forces = np.stack([f for _, _, _, f in flat])
+        at = np.arange(len(flat))
+        nu_i = _on_cone_normals(forces[at, ti], n[tu, ti], mu[tu, ti], n_o[tu])
+        nu_j = _on_cone_normals(forces[at, tj], n[tu, tj], mu[tu, tj], n_o[tu])
+        xi, xj = x[tu, ti], x[tu, tj]
         # omega e x (x_j - x_i) + kappa_i nu_i - kappa_j nu_j = 0: the null vector of a 2 x 3 matrix
-        w_ = (-(x[j, 1] - x[i, 1]), x[j, 0] - x[i, 0])
-        r1 = (w_[0], float(nu_i[0]), -float(nu_j[0]))
-        r2 = (w_[1], float(nu_i[1]), -float(nu_j[1]))
-        om = r1[1] * r2[2] - r1[2] * r2[1]
-        ki = r1[2] * r2[0] - r1[0] * r2[2]
-        kj = r1[0] * r2[1] - r1[1] * r2[0]
-        if ki < 0 or (ki == 0 and kj < 0):
-            om, ki, kj = -om, -ki, -kj
-        if ki < 0 or kj < 0 or ki + kj == 0:
-            continue
-        twists.append((ki * float(nu_i[0]) + om * x[i, 1], ki * float(nu_i[1]) - om * x[i, 0], om))
-    zeta = np.array(twists)
+        r1 = np.stack([-(xj[:, 1] - xi[:, 1]), nu_i[:, 0], -nu_j[:, 0]], axis=1)
+        r2 = np.stack([xj[:, 0] - xi[:, 0], nu_i[:, 1], -nu_j[:, 1]], axis=1)
+        om = r1[:, 1] * r2[:, 2] - r1[:, 2] * r2[:, 1]
+        ki = r1[:, 2] * r2[:, 0] - r1[:, 0] * r2[:, 2]
+        kj = r1[:, 0] * r2[:, 1] - r1[:, 1] * r2[:, 0]
+        flip = np.where((ki < 0) | ((ki == 0) & (kj < 0)), -1.0, 1.0)
+        om, ki, kj = om * flip, ki * flip, kj * flip
+        ok = (ki >= 0) & (kj >= 0) & (ki + kj > 0)  # NaN (an end inside a cone: a rotation, already there) fails
+        end_z = np.stack([ki * nu_i[:, 0] + om * xi[:, 1], ki * nu_i[:, 1] - om * xi[:, 0], om], axis=1)[ok]
+        zeta, tri = np.concatenate([piv, end_z]), np.concatenate([tri_piv, tu[ok]])
+    xr = x[tri]
     z = np.empty((len(zeta), 3, 2))
-    z[:, :, 0] = zeta[:, None, 0] - zeta[:, None, 2] * x[None, :, 1]
-    z[:, :, 1] = zeta[:, None, 1] + zeta[:, None, 2] * x[None, :, 0]
-    return psi(z, n, s, t, mu, n_o)
+    z[:, :, 0] = zeta[:, None, 0] - zeta[:, None, 2] * xr[:, :, 1]
+    z[:, :, 1] = zeta[:, None, 1] + zeta[:, None, 2] * xr[:, :, 0]
+    lines = psi(z, n[tri], s[tri], t[tri], mu[tri], n_o[tri])
+    order = np.argsort(tri, kind="stable")
+    return np.split(lines[order], np.searchsorted(tri[order], np.arange(1, nt)))
 
 
 def outer_polygon(corners: FloatArray, lines: FloatArray) -> FloatArray:

@@ -141,13 +141,14 @@ def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
     """A straight (type-1 or type-2) candidate as a piece: both end points carry the segment's normal."""
     n = len(c.points)
     forces = np.zeros((n, k, 3))
-    forces[:, list(idx)] = c.forces
     states = np.zeros(k, np.int8)
-    states[list(idx)] = [_CODE[name] for name in c.states]
+    for local, g in enumerate(idx):  # plain indexing: a fancy assignment costs more than the three copies
+        forces[:, g] = c.forces[:, local]
+        states[g] = _CODE[c.states[local]]
     (x0, y0), (x1, y1) = c.points[0].tolist(), c.points[-1].tolist()
     length = math.hypot(x1 - x0, y1 - y0)  # the normal (dy, -dx) / length, NaN for a point
-    nrm = np.full((n, 2), math.nan) if length == 0 else np.tile([(y1 - y0) / length, -(x1 - x0) / length], (n, 1))
-    return Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, nrm)
+    row = [math.nan, math.nan] if length == 0 else [(y1 - y0) / length, -(x1 - x0) / length]
+    return Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, np.array([row] * n))
 
 
 def type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, m: int,
