@@ -41,9 +41,9 @@ from solver.analytic_pieces import (
     curve_of,
     frame,
     segment_piece,
-    straight_candidates,
     type3_piece,
 )
+from solver.analytic_straight import type2_many
 from solver.analytic_type3 import Evaluated, Type3Curve
 from solver.stance import GEOMETRY_TOL, Stance
 
@@ -117,7 +117,15 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
     pending: list[FloatArray] = [p[flat]]  # points added since the depths were computed: the quasi-flat points first
     depth: FloatArray | None = None  # each contact's depth outside the hull (negative inside)
     eq: FloatArray | None = None  # the hull's facets
-    for order, t in enumerate(np.argsort(-area, kind="stable").tolist()):
+    order_of = np.argsort(-area, kind="stable").tolist()
+    # Every tame triplet's type-2 segments in one pass (the few later found inside the hull cost little there).
+    maybe = [t for t in order_of if tame[t] and not all_flat[t]]
+    sel = trips[maybe].reshape(-1, 3)
+    s_all, t_all = st.tangents
+    rank = {t: o for o, t in enumerate(order_of)}
+    type2 = dict(zip(maybe, type2_many(x_all[sel], st.normals[sel], s_all[sel], t_all[sel], st.mu[sel],
+                                       [1000 * rank[t] + 10 for t in maybe]), strict=True)) if maybe else {}
+    for order, t in enumerate(order_of):
         idx = (int(trips[t, 0]), int(trips[t, 1]), int(trips[t, 2]))
         segments_only = not tame[t]
         if tame[t]:
@@ -142,7 +150,9 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
             pieces += new
             pending += [q.points for q in new]
         else:  # its type-3 curve is sampled below if it can reach beyond the hull
-            cands = straight_candidates(st, idx, 1000 * order)
+            sel_ = list(idx)
+            cands = type1_candidates(x_all[sel_], st.normals[sel_], st.mu[sel_], 1000 * order, s_all[sel_],
+                                     t_all[sel_]) + type2[t]
             full.append((len(pieces), idx, cands))  # its pieces wait for its curve's index
             pending += [c.points for c in cands]
     if pending:

@@ -23,7 +23,7 @@ from solver.certified import STATE_NAMES
 from solver.stance import Stance
 
 __all__ = [
-    "LazyCurve", "Piece", "Curves", "curve_ends", "curve_ends_of", "curve_of", "frame", "segment_piece", "straight_candidates",
+    "LazyCurve", "Piece", "Curves", "curve_ends", "curve_ends_of", "curve_of", "frame", "segment_piece",
     "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents",
 ]
 
@@ -80,15 +80,6 @@ def straight_pieces(st: Stance, idx: tuple[int, int, int], curve0: int, curves: 
     curves.append((Type3Curve(x, n, s, t, mu, frame(x)), idx))
     return [segment_piece(c, idx, st.k, m)
             for c in type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10)]
-
-
-def straight_candidates(st: Stance, idx: tuple[int, int, int], curve0: int) -> list[Candidate]:
-    """The type-1 and type-2 candidates of the sub-stance ``idx`` (as :func:`straight_pieces`, without the curve)."""
-    sel = list(idx)
-    x = (st.positions[sel] - st.centroid) / st.scale
-    n, mu = st.normals[sel], st.mu[sel]
-    s, t = st.tangents[0][sel], st.tangents[1][sel]
-    return type1_candidates(x, n, mu, curve0, s, t) + type2_candidates(x, n, s, t, mu, curve0 + 10)
 
 
 def curve_of(st: Stance, idx: tuple[int, int, int], lazy: bool = False) -> Type3Curve:

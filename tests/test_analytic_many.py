@@ -187,3 +187,26 @@ def test_unsampled_curves_leave_the_region_unchanged(monkeypatch) -> None:
         assert a.converged == b.converged
         lost += support_difference(b.polygon, c.polygon)[0] > 10 * (b.hausdorff_bound + c.hausdorff_bound)
     assert lost >= 1
+
+
+def test_type2_many_is_type2_candidates_triplet_by_triplet() -> None:
+    from solver.analytic_curves import type2_candidates
+    from solver.analytic_straight import type2_many
+
+    rng = np.random.default_rng(1)
+    seen = 0
+    for _ in range(6):
+        st = random_tame(rng, 6)
+        idx = np.array(list(itertools.combinations(range(6), 3)))
+        x = (st.positions[idx] - st.centroid) / st.scale
+        n, mu, s, t = st.normals[idx], st.mu[idx], st.tangents[0][idx], st.tangents[1][idx]
+        many_ = type2_many(x, n, s, t, mu, [100 * u for u in range(len(idx))])
+        for u in range(len(idx)):
+            one = type2_candidates(x[u], n[u], s[u], t[u], mu[u], 100 * u)
+            assert [(c.curve, c.states) for c in one] == [(c.curve, c.states) for c in many_[u]]
+            for a, b in zip(one, many_[u], strict=True):
+                np.testing.assert_allclose(b.points, a.points, rtol=0, atol=1e-13)
+                np.testing.assert_allclose(b.forces, a.forces, rtol=0, atol=1e-13)
+                np.testing.assert_allclose(b.phi, a.phi, rtol=0, atol=1e-12)  # NaN where NaN
+                seen += 1
+    assert seen > 100
