@@ -42,6 +42,8 @@ _NEWTON_STEPS = 6
 #: that does not move the point leaves the whole bracket's state fixed (the same *F*, the same
 #: end updates, the same step), so stopping there changes no bit of the result.
 _SETTLED = 0.0
+#: Up to this many rows the plain loop is cheaper than the bookkeeping that trims it (same roots).
+_FEW = 120
 
 
 def _basis_rec(phi: FloatArray) -> FloatArray:
@@ -114,7 +116,8 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     A maximum with an end above :math:`\epsilon` (a minimum with one below :math:`-\epsilon`) has
     :math:`|F(\phi^*)| > \epsilon` and is dropped before Newton, as it would be after. Newton
     stops on a bracket once a step leaves its point where it was (:data:`_SETTLED`), so that the
-    last steps run on the brackets still moving; the roots are those of every step on all.
+    last steps run on the brackets still moving; the roots are those of every step on all. Both
+    trims only pay past :data:`_FEW` rows.
 
     Examples
     --------
@@ -141,9 +144,11 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     with np.errstate(invalid="ignore", divide="ignore"):
         da = np.sqrt(2.0 * np.maximum(np.abs(fa) - tol, 0.0) / bound)
         db = np.sqrt(2.0 * np.maximum(np.abs(fb) - tol, 0.0) / bound)
-    is_max = dvals[r2, c2] > 0
-    beyond = np.where(is_max, np.maximum(fa, fb) > tol, np.minimum(fa, fb) < -tol)
-    near = ~(da + db > h) & ~beyond  # NaN (a zero polynomial) is kept
+    near = ~(da + db > h)  # NaN (a zero polynomial) is kept
+    big = len(coef) > _FEW
+    if big:
+        is_max = dvals[r2, c2] > 0
+        near &= ~np.where(is_max, np.maximum(fa, fb) > tol, np.minimum(fa, fb) < -tol)
     r2, c2, tol2 = r2[near], c2[near], tol[near]
     n1 = len(r1)
     rows, cols = np.concatenate([r1, r2]), np.concatenate([c1, c2])
@@ -171,8 +176,9 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
         # the end just moved to it), and an open one would throw the root away for a bisection.
         new = np.where((step >= lo - slack) & (step <= hi + slack), step, 0.5 * (lo + hi))
         out[act] = new
-        if it == _NEWTON_STEPS - 1:
-            break
+        if it == _NEWTON_STEPS - 1 or not big:
+            phi = new
+            continue
         moving = ~(np.abs(new - phi) <= _SETTLED)  # NaN keeps moving, as before
         phi = new
         if np.count_nonzero(moving) < 0.7 * len(moving):
