@@ -1,0 +1,212 @@
+"""The k > 3 analytic region's shortcuts: what they skip could not have changed the hull."""
+
+from __future__ import annotations
+
+import functools
+import itertools
+
+import numpy as np
+
+import solver.analytic_many as many
+from solver.analytic import analytic_region
+from solver.analytic_roots import all_roots
+from solver.polygon import support_difference
+from solver.stance import Stance
+from tests.test_analytic import random_tame
+
+
+def _flat_stance(rng: np.random.Generator, k: int, steep: int | None = None) -> Stance:
+    """A tame *k*-contact stance whose contacts are quasi-flat, but for contact ``steep``."""
+    while True:
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+        p = np.stack([np.cos(ang), np.sin(ang), rng.uniform(-0.2, 0.2, k)], 1) * rng.uniform(0.5, 1.0, (k, 1))
+        mu = rng.uniform(0.3, 1.0, k)
+        tilt = rng.uniform(0, 0.9, k) * np.arctan(mu)  # inside the cone: e in C_i
+        if steep is not None:
+            tilt[steep] = np.arctan(mu[steep]) + 0.3  # outside: not quasi-flat
+        az = rng.uniform(0, 2 * np.pi, k)
+        n = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], 1)
+        st = Stance(p, n, mu)
+        if st.tame:
+            return st
+
+
+def _triangle_gap(st: Stance, idx: list[int]) -> float:
+    """Largest support-function gap between a triplet's own analytic region and its triangle, minus its bound."""
+    sub = Stance(st.positions[idx], st.normals[idx], st.mu[idx])
+    r = analytic_region(sub)
+    assert r.status == "bounded"
+    tri = st.positions[idx, :2]
+    return max(support_difference(tri, r.polygon)[0], support_difference(r.polygon, tri)[0]) - r.hausdorff_bound
+
+
+def test_three_quasi_flat_contacts_hold_their_whole_triangle() -> None:
+    # The shortcut's premise: a tame triplet of quasi-flat contacts has its triangle as region (f_m = lambda_m e).
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        st = _flat_stance(rng, 3)
+        assert st.quasi_flat
+        assert _triangle_gap(st, [0, 1, 2]) <= 1e-9 * st.scale
+    # A planted violation: one steep contact cuts its corner off, and the same check sees it.
+    st = _flat_stance(rng, 3, steep=2)
+    assert not st.quasi_flat_contacts[2]
+    assert _triangle_gap(st, [0, 1, 2]) > 1e-3 * st.scale
+
+
+def test_flat_triplets_give_segments_only_and_the_same_region(monkeypatch) -> None:
+    # Seeded k > 3 stances, some contacts quasi-flat: the region with the shortcut (no type-2/3
+    # curves for flat triplets, the hull seeded by the flat points) is the one without it; the
+    # shortcut wrongly applied to a steep contact (a planted violation) loses part of the region.
+    import solver.analytic as analytic
+
+    rng = np.random.default_rng(7)
+    cases = [_flat_stance(rng, 5, steep=1), _flat_stance(rng, 6, steep=4), _flat_stance(rng, 4)]
+    cases += [random_tame(rng, 5) for _ in range(2)]
+
+    def region_with(st: Stance, flat: np.ndarray | None):
+        monkeypatch.setattr(analytic, "many_pieces", functools.partial(many.many_pieces, flat=flat))
+        return analytic_region(st)
+
+    def distance(a, b) -> float:
+        return max(support_difference(a.polygon, b.polygon)[0], support_difference(b.polygon, a.polygon)[0])
+
+    for st in cases:
+        fast, slow = region_with(st, None), region_with(st, np.zeros(st.k, bool))
+        assert distance(fast, slow) <= fast.hausdorff_bound + slow.hausdorff_bound + 1e-12 * st.scale
+        assert fast.converged == slow.converged
+        assert len(fast.candidate_points) <= len(slow.candidate_points)
+    assert len(region_with(cases[2], None).candidate_points) < len(region_with(cases[2], np.zeros(4, bool)).candidate_points)
+    wrong = region_with(cases[0], np.ones(5, bool))
+    right = region_with(cases[0], None)
+    assert distance(wrong, right) > 100 * (wrong.hausdorff_bound + right.hausdorff_bound)
+
+
+def test_double_roots_kept_and_spurious_extrema_dropped() -> None:
+    # F = (cos phi - c)^2 (+ a small positive bump): a double root at arccos c, then none (a
+    # minimum above zero); F = -(...) - bump: a maximum below zero. Only the true double roots come back.
+    c = np.linspace(-0.8, 0.8, 8)  # no root on a grid node (c = 0 would put them at pi/2, 3 pi/2)
+    base = np.zeros((len(c), 9))
+    base[:, 0], base[:, 1], base[:, 3] = 0.5 + c**2, -2 * c, 0.5
+    rows, phi = all_roots(base)
+    assert np.array_equal(np.bincount(rows, minlength=len(c)), np.full(len(c), 2))
+    np.testing.assert_allclose(np.cos(phi), c[rows], atol=1e-6)
+    lifted = base.copy()
+    lifted[:, 0] += 1e-3
+    assert len(all_roots(lifted)[0]) == 0
+    assert len(all_roots(-lifted)[0]) == 0
+    assert np.array_equal(all_roots(-base)[0], rows)
+
+
+def _outer(st: Stance, idx: list[int], mu_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """A triplet's outer polygon and its analytic region, in the stance's normalised frame."""
+    from solver.analytic_curves import type1_candidates
+    from solver.analytic_outer import outer_polygon, twist_lines
+    from solver.analytic_pieces import frame
+
+    x = (st.positions[idx] - st.centroid) / st.scale
+    n, mu = st.normals[idx], st.mu[idx] * mu_factor
+    s, t = st.tangents[0][idx], st.tangents[1][idx]
+    tips = [(i, j, f) for c in type1_candidates(x, n, mu) for i, j in [[m for m in range(3) if c.states[m] != "lifted"]]
+            for f in c.forces]
+    poly = outer_polygon(x[:, :2], twist_lines(x, n, s, t, mu, frame(x)[2], tips))
+    sub = analytic_region(Stance(st.positions[idx], st.normals[idx], st.mu[idx]))
+    return poly, (sub.polygon - st.centroid[:2]) / st.scale if sub.status == "bounded" else np.zeros((0, 2))
+
+
+def test_psi_bounds_the_cone_and_is_tight() -> None:
+    from solver.analytic_outer import psi
+
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        st = random_tame(rng, 3)
+        x = (st.positions - st.centroid) / st.scale
+        from solver.analytic_pieces import frame
+
+        n_o = frame(x)[2]
+        s, t = st.tangents
+        z = rng.normal(size=(5, 3, 2))
+        got = psi(z, st.normals, s, t, st.mu, n_o)
+        phi = np.linspace(0, 2 * np.pi, 20001)
+        u = (st.mu[:, None, None] * (np.cos(phi)[None, :, None] * s[:, None] + np.sin(phi)[None, :, None] * t[:, None])
+             + st.normals[:, None])  # (3, phi, xyz) boundary rays
+        ratio = np.einsum("cpk,mck->mcp", u[..., :2], z) / (u @ n_o)[None]
+        best = ratio.max(axis=2)
+        assert np.all(got >= best)  # an upper bound on every ray (what the outer polygon needs) ...
+        assert np.all(got - best <= 1e-6 * (1 + np.abs(best)))  # ... and the maximum, to the grid's step
+
+
+def test_a_triplets_region_lies_in_its_outer_polygon() -> None:
+    from scipy.spatial import ConvexHull
+
+    rng = np.random.default_rng(4)
+    seen, tight = 0, 0
+    for _ in range(6):
+        st = random_tame(rng, 5)
+        for idx in itertools.combinations(range(5), 3):
+            sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)])
+            if sub.base_plane is None or not sub.tame:
+                continue
+            poly, region = _outer(st, list(idx))
+            if len(region) < 3:
+                continue
+            eq = ConvexHull(poly).equations
+            bound = analytic_region(sub).hausdorff_bound / st.scale
+            assert np.max(region @ eq[:, :2].T + eq[:, 2]) <= bound + 1e-12
+            seen += 1
+            tight += support_difference(poly, region)[0] < 0.05
+    assert seen >= 20 and tight >= seen // 2  # mostly close to the region, not just the triangle
+    # A planted violation: the outer polygon of cones 30% narrower no longer holds the region.
+    caught = 0
+    for idx in itertools.combinations(range(5), 3):
+        sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)])
+        if sub.base_plane is None or not sub.tame:
+            continue
+        poly, region = _outer(st, list(idx), mu_factor=0.7)
+        if len(region) >= 3 and len(poly) >= 3:
+            eq = ConvexHull(poly).equations
+            caught += np.max(region @ eq[:, :2].T + eq[:, 2]) > 1e-6
+    assert caught >= 1
+
+
+def test_unsampled_curves_leave_the_region_unchanged(monkeypatch) -> None:
+    # The region with every full triplet's curve sampled (reach -inf) is the pruned one; never
+    # sampling any (reach +inf, a planted violation) loses the type-3 arcs, and that is seen.
+    rng = np.random.default_rng(11)
+    seq = [random_tame(rng, int(rng.integers(3, 7))) for _ in range(14)]  # test_analytic's 40 stances, the first 14
+    stances = [seq[i] for i in (3, 4, 8, 13)]  # k = 6, 6, 4, 5
+
+    def regions(reach: float) -> list:
+        monkeypatch.setattr(many, "_REACH", reach)
+        return [analytic_region(st) for st in stances]
+
+    pruned, every, never = regions(1e-10), regions(-np.inf), regions(np.inf)
+    lost = 0
+    for st, a, b, c in zip(stances, pruned, every, never, strict=True):
+        d = max(support_difference(a.polygon, b.polygon)[0], support_difference(b.polygon, a.polygon)[0])
+        assert d <= a.hausdorff_bound + b.hausdorff_bound + 1e-12 * st.scale
+        assert a.converged == b.converged
+        lost += support_difference(b.polygon, c.polygon)[0] > 10 * (b.hausdorff_bound + c.hausdorff_bound)
+    assert lost >= 1
+
+
+def test_type2_many_is_type2_candidates_triplet_by_triplet() -> None:
+    from solver.analytic_curves import type2_candidates
+    from solver.analytic_straight import type2_many
+
+    rng = np.random.default_rng(1)
+    seen = 0
+    for _ in range(6):
+        st = random_tame(rng, 6)
+        idx = np.array(list(itertools.combinations(range(6), 3)))
+        x = (st.positions[idx] - st.centroid) / st.scale
+        n, mu, s, t = st.normals[idx], st.mu[idx], st.tangents[0][idx], st.tangents[1][idx]
+        many_ = type2_many(x, n, s, t, mu, [100 * u for u in range(len(idx))])
+        for u in range(len(idx)):
+            one = type2_candidates(x[u], n[u], s[u], t[u], mu[u], 100 * u)
+            assert [(c.curve, c.states) for c in one] == [(c.curve, c.states) for c in many_[u]]
+            for a, b in zip(one, many_[u], strict=True):
+                np.testing.assert_allclose(b.points, a.points, rtol=0, atol=1e-13)
+                np.testing.assert_allclose(b.forces, a.forces, rtol=0, atol=1e-13)
+                np.testing.assert_allclose(b.phi, a.phi, rtol=0, atol=1e-12)  # NaN where NaN
+                seen += 1
+    assert seen > 100
