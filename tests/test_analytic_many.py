@@ -169,24 +169,33 @@ def test_a_triplets_region_lies_in_its_outer_polygon() -> None:
 
 
 def test_unsampled_curves_leave_the_region_unchanged(monkeypatch) -> None:
-    # The region with every full triplet's curve sampled (reach -inf) is the pruned one; never
-    # sampling any (reach +inf, a planted violation) loses the type-3 arcs, and that is seen.
+    # The region with every full triplet's curve sampled (reach -inf) is the pruned one, and the
+    # pruning is at work: it samples fewer curves. (Sampling none at all is no longer a planted
+    # error the region shows: the refinement walks an unsampled curve from its segments' ends.
+    # The outer polygons the rule rests on are checked, with a planted violation, above.)
     rng = np.random.default_rng(11)
     seq = [random_tame(rng, int(rng.integers(3, 7))) for _ in range(14)]  # test_analytic's 40 stances, the first 14
     stances = [seq[i] for i in (3, 4, 8, 13)]  # k = 6, 6, 4, 5
+    real = many.sample_many
+    sampled = [0]
 
-    def regions(reach: float) -> list:
+    def counting(curs, samples):
+        sampled[0] += len(curs)
+        return real(curs, samples)
+
+    monkeypatch.setattr(many, "sample_many", counting)
+
+    def regions(reach: float) -> tuple[list, int]:
         monkeypatch.setattr(many, "_REACH", reach)
-        return [analytic_region(st) for st in stances]
+        sampled[0] = 0
+        return [analytic_region(st) for st in stances], sampled[0]
 
-    pruned, every, never = regions(1e-10), regions(-np.inf), regions(np.inf)
-    lost = 0
-    for st, a, b, c in zip(stances, pruned, every, never, strict=True):
+    (pruned, n_pruned), (every, n_every) = regions(1e-10), regions(-np.inf)
+    for st, a, b in zip(stances, pruned, every, strict=True):
         d = max(support_difference(a.polygon, b.polygon)[0], support_difference(b.polygon, a.polygon)[0])
         assert d <= a.hausdorff_bound + b.hausdorff_bound + 1e-12 * st.scale
         assert a.converged == b.converged
-        lost += support_difference(b.polygon, c.polygon)[0] > 10 * (b.hausdorff_bound + c.hausdorff_bound)
-    assert lost >= 1
+    assert n_pruned < n_every
 
 
 def test_type2_many_is_type2_candidates_triplet_by_triplet() -> None:
