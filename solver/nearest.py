@@ -81,7 +81,10 @@ def nearest_on_boundaries(points: ComplexArray, which: NDArray[np.intp], starts:
     winds once round the centre, each segment turning counter-clockwise by less than half a turn
     and ending before the next one starts, meets that angle in one run of consecutive segments,
     found by a sorted search on the angles of the segment starts; only that run is measured (the
-    widest angle any point needs, widened by 1e-9 for rounding). When a boundary does not wind
+    widest angle any point needs, widened by 1e-9 for rounding). A segment may turn back by up to
+    :data:`_BACK` (solver noise where several support points sit at one corner): the search then
+    runs on the starts' running maximum, every window widened by the most a segment's angles lie
+    behind it, which keeps every segment the angle meets in the run. When a boundary does not wind
     so, a point lies within ``2 reach`` of the centre or a run would cover a whole boundary, every
     point is compared with every segment of its boundary.
 
@@ -114,18 +117,25 @@ def nearest_on_boundaries(points: ComplexArray, which: NDArray[np.intp], starts:
     turn = np.arctan2(turn.imag, turn.real)
     nxt = np.concatenate((a0[1:], a0[:1]))
     nxt[first[1:] - 1] = two_pi
-    winds = (turn >= 0.0) & (turn < math.pi - 1e-9) & (a0 + turn <= nxt + 1e-12) & (za != 0)
+    winds = (turn > -_BACK) & (turn < math.pi - 1e-9) & (a0 + turn <= nxt + 1e-12) & (za != 0)
     star = np.bincount(owner, weights=~winds, minlength=len(count)) == 0
     m = count[which]
     base = first[which][:, None]
     rho = float(np.abs(zp).min(initial=math.inf))
     if rho > 2 * reach and star.all():  # (false for a nan reach)
-        half = math.asin(reach / rho) + 1e-9  # the widest angle any point needs, and a margin for rounding
+        # A segment that turns back a little (solver noise at a corner) leaves the starts out of
+        # order there: search their running maximum instead, with every window widened by the
+        # most any segment lies behind it.
+        env = a0.copy()
+        for r in range(len(count)):
+            np.maximum.accumulate(env[first[r] : first[r + 1]], out=env[first[r] : first[r + 1]])
+        behind = float(np.max(env - np.minimum(a0, a0 + turn), initial=0.0))
+        half = math.asin(reach / rho) + behind + 1e-9  # the widest angle any point needs, and a margin for rounding
         phi = ang[n_seg:] - ref[which]
         q = np.concatenate((phi - half, phi + half))
         q %= two_pi
         shift = (4 * two_pi) * which  # boundary r's angles shifted by 8 pi r: one sorted array for all
-        k = (a0 + (4 * two_pi) * owner).searchsorted(q + np.concatenate((shift, shift)), side="right")
+        k = (env + (4 * two_pi) * owner).searchsorted(q + np.concatenate((shift, shift)), side="right")
         lo = k[:n] - base[:, 0] - 1  # the segment where each point's angle starts, in [0, m)
         width = k[n:] - k[:n]
         w = int(np.where(width < 0, width + m, width).max(initial=0)) + 1  # segments in the widest window
@@ -154,6 +164,8 @@ def _nearest_each(zp: ComplexArray, which: NDArray[np.intp], za: ComplexArray, z
 
 #: Above this many point-segment pairs the nearest segments are found through a k-d tree.
 _DENSE_LIMIT = 200_000
+#: How far a segment may turn back round the centre (radians) and the sector search still apply.
+_BACK = 1e-3
 
 
 def _nearest_sparse(p: FloatArray, a: FloatArray, e: FloatArray) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:

@@ -258,6 +258,40 @@ def test_windowed_projection_matches_all_segments_within_reach():
     assert near > 1500
 
 
+def test_windowed_projection_with_corners_that_turn_back_a_little(monkeypatch):
+    # Several support points at one corner come back up to a few 1e-7 apart, in slightly the wrong
+    # order: a segment turns back round the centre by ~1e-5 rad. The sector search still applies
+    # (on the starts' running maximum) and stays exact within reach.
+    import solver.nearest as nearest
+
+    widths = []
+    real = nearest._nearest_complex
+    monkeypatch.setattr(nearest, "_nearest_complex", lambda zp, cand, za, ze: widths.append(cand.shape[1]) or
+                        real(zp, cand, za, ze))
+    rng = np.random.default_rng(21)
+    near = 0
+    for _ in range(200):
+        ang = np.sort(rng.uniform(0, 2 * np.pi, int(rng.integers(8, 60))))
+        ring = np.c_[np.cos(ang), rng.uniform(0.3, 1.5) * np.sin(ang)]
+        at = int(rng.integers(1, len(ring) - 1))
+        corner = ring[at] + rng.normal(size=(3, 2)) * 1e-6  # a cluster of noisy points at one vertex
+        ring = np.concatenate([ring[: at + 1], corner, ring[at + 1 :]])
+        starts, ends = ring, np.roll(ring, -1, axis=0)
+        first = np.array([0, len(ring)])
+        reach = float(rng.choice([1e-4, 1e-3, 0.05]))
+        i, t = rng.integers(0, len(ring), 60), rng.random((60, 1))
+        p = starts[i] + t * (ends[i] - starts[i]) + rng.normal(size=(60, 2)) * reach * rng.uniform(0, 1.5)
+        z = lambda a: a[:, 0] + 1j * a[:, 1]  # noqa: E731
+        seg, dist, _ = nearest_on_boundaries(z(p), np.zeros(60, np.intp), z(starts), z(ends), first, 0j, reach)
+        _, d2, _ = nearest_on_segments(p, starts, ends)
+        inside = d2 <= reach
+        near += int(inside.sum())
+        np.testing.assert_allclose(dist[inside], d2[inside], rtol=0, atol=1e-12)
+        assert np.all(dist[~inside] > reach)
+    assert near > 3000
+    assert sum(w < 8 for w in widths) > 100  # the sector search ran, not only the dense fallback
+
+
 def _unit(e):
     return e / np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-300)[:, None]
 
