@@ -195,7 +195,7 @@ class SupportSolver(SupportProblem):
             py = self._oy + self.scale * z[-1]
             dual = sol.z
             dual.append(0.0)  # what a frictionless contact's missing cone reads (index -1)
-            return status, [dx, dy, dx * px + dy * py, px, py, *z, *[dual[r] for r in self._dual_rows]], None
+            return status, [dx, dy, dx * px + dy * py, px, py, *z, *map(dual.__getitem__, self._dual_rows)], None
         if status is SupportStatus.UNBOUNDED:
             rx, ry = sol.x[-2], sol.x[-1]
             norm = math.hypot(rx, ry)
