@@ -27,6 +27,7 @@ and only the rest get their type-3 tangents. No conic solver is used here.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -129,7 +130,8 @@ def analytic_region(stance: Stance, tolerance: float | None = None, samples: int
     if k == 3:
         pieces = triplet_pieces(stance, (0, 1, 2), samples, 0, curves)
     else:
-        pieces, skipped = many_pieces(stance, samples, curves)
+        outers: list[tuple[tuple[int, int, int], FloatArray]] = []
+        pieces, skipped = many_pieces(stance, samples, curves, outers=outers)
     for i in np.flatnonzero(stance.quasi_flat_contacts):  # a quasi-flat contact holds the body alone
         f = np.zeros((1, k, 3))
         f[0, i, 2] = 1.0
@@ -138,12 +140,57 @@ def analytic_region(stance: Stance, tolerance: float | None = None, samples: int
         x0 = (stance.positions[i, :2] - stance.centroid[:2]) / stance.scale
         pieces.append(Piece(0, -10 - int(i), -1, x0[None, :], f, states, None, np.full((1, 2), np.nan)))
     region = _certified(stance, with_tangents(pieces, curves, k), curves, tol)
+    if k > 3 and region.status == "bounded":
+        _triplet_reach(stance, region, outers, tol)
     region.inner_bound_only = k > 3
     region.skipped_triplets = skipped
     if k > 3:
         region.extras.update(inner_bound_only=True, skipped_triplets=[list(t) for t in skipped])
     region.seconds = time.perf_counter() - t0
     return region
+
+
+def _triplet_reach(st: Stance, region: AnalyticRegion, outers: list[tuple[tuple[int, int, int], FloatArray]],
+                   tol: float) -> None:
+    r"""Raise a k > 3 region's bound to cover every full triplet's region, not only its sampled arcs.
+
+    The ring's lines support the regions of the triplets whose pieces they carry; another
+    triplet's arc may pass between their samples. The bound holds for the hull of all the
+    triplets' regions once each region :math:`R_T` lies within it of the polygon *P*, i.e.
+    :math:`\max_d h_{R_T}(d) - h_P(d) \le b`. That is checked first on the triplet's outer
+    polygon (:func:`~solver.analytic_outer.outer_polygon`, which holds :math:`R_T`), and where that
+    reaches farther, on the outer polygon of the triplet's own certified region (its supporting
+    lines' crossings, which hold :math:`R_T` too). The bound becomes the largest reach found.
+    """
+    from solver.polygon import canonical_polygon, support_difference
+
+    b, poly = region.hausdorff_bound, region.polygon
+    worst, who = b, None
+    for idx, outer in outers:
+        if len(outer) == 0:
+            continue
+        reach = support_difference(st.centroid[:2] + st.scale * outer, poly)[0]
+        if reach <= worst:
+            continue
+        sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)], weight=st.weight)
+        own = analytic_region(sub, tolerance=tol)
+        if own.status in ("empty", "not_applicable"):
+            continue
+        if own.status != "bounded" or not math.isfinite(own.hausdorff_bound) or len(own.outer_polygon) < 3:
+            reach = math.inf
+        else:
+            reach = min(reach, support_difference(canonical_polygon(own.outer_polygon), poly)[0])
+        if reach > worst:
+            worst, who = reach, idx
+    if who is None:
+        return
+    region.hausdorff_bound = worst
+    was = region.converged
+    region.converged = worst <= region.tolerance
+    if was and not region.converged:
+        region.warnings.append(
+            f"triplet {list(who)}'s region reaches {worst:.3g} m beyond the polygon, past the tolerance "
+            f"{region.tolerance:.3g} m: an arc between the samples of another triplet's curve")
 
 
 def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> AnalyticRegion:

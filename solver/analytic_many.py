@@ -92,14 +92,16 @@ def tame_triplets(st: Stance, trips: NDArray[np.intp]) -> NDArray[np.bool_]:
     return np.asarray(ok)
 
 
-def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_] | None = None
+def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_] | None = None,
+                outers: list[tuple[tuple[int, int, int], FloatArray]] | None = None
                 ) -> tuple[list[Piece], list[tuple[int, int, int]]]:
     """Pieces of every triplet whose triangle is not inside the hull found so far (largest first).
 
     Returns the pieces (straight ones first) and the triplets that are not tame (their type-1
     segments, two-contact problems, are still valid candidates). ``flat`` marks the contacts
     whose points are candidates of their own (default: the quasi-flat contacts, which
-    :func:`~solver.analytic.analytic_region` adds); all False turns the shortcut off.
+    :func:`~solver.analytic.analytic_region` adds); all False turns the shortcut off. Each full
+    triplet's outer polygon (normalised frame) is appended to ``outers`` when it is given.
     """
     p = (st.positions[:, :2] - st.centroid[:2]) / st.scale
     trips = np.array(list(itertools.combinations(range(st.k), 3)), dtype=np.intp)
@@ -157,11 +159,12 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
             pending += [c.points for c in cands]
     if pending:
         hull_pts = np.concatenate([hull_pts, *pending])
-    return _with_curves(st, pieces, full, hull_pts, samples, curves), sorted(skipped)
+    return _with_curves(st, pieces, full, hull_pts, samples, curves, outers), sorted(skipped)
 
 
 def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[int, int, int], list[Candidate]]],
-                 points: FloatArray, samples: int, curves: Curves) -> list[Piece]:
+                 points: FloatArray, samples: int, curves: Curves,
+                 outers: list[tuple[tuple[int, int, int], FloatArray]] | None = None) -> list[Piece]:
     """The pieces, with the type-3 curves of the full triplets whose outer polygon reaches beyond the hull.
 
     A full triplet's region lies in its :func:`~solver.analytic_outer.outer_polygon`; where that
@@ -180,6 +183,8 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
     n_o = np.array([frame(xt)[2] for xt in x]).reshape(-1, 3)
     lines = many_twist_lines(x, st.normals[sel], s_all[sel], t_all[sel], st.mu[sel], n_o, tips) if full else []
     outer = [outer_polygon(xt[:, :2], ln) for xt, ln in zip(x, lines, strict=True)]
+    if outers is not None:
+        outers += [(idx, q) for (_, idx, _), q in zip(full, outer, strict=True)]
     sampled: dict[int, tuple[Type3Curve, FloatArray, Evaluated]] = {}  # by position in ``full``
     todo = list(range(len(full)))
     while todo:

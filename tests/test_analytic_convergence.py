@@ -138,3 +138,41 @@ def test_dual_lines_are_the_support_function() -> None:
                 point = (r.candidate_points[j] - st.centroid[:2]) / st.scale
                 assert abs(h - want) <= 1e-6 and abs(h - d @ point) <= 1e-9
     assert proved >= 10
+
+
+def _triplet_hull_excess(st, region, dirs):
+    """max_d (h of the hull of every tame triplet's region, by SOCP) - h_analytic(d), over ``dirs``."""
+    import itertools
+
+    from solver.analytic_many import tame_triplets
+    from solver.socp import SupportSolver
+
+    trips = np.array(list(itertools.combinations(range(st.k), 3)))
+    hull = (region.candidate_points[region.candidate_types <= 1] @ dirs.T).max(axis=0)  # segments, own points
+    for t, ok in zip(trips, tame_triplets(st, trips), strict=True):
+        if ok:
+            sol = SupportSolver(Stance(st.positions[t], st.normals[t], st.mu[t], weight=st.weight))
+            hull = np.fmax(hull, [sol.query(d).value for d in dirs])
+    return float(np.max(hull - (region.polygon @ dirs.T).max(axis=0)))
+
+
+@pytest.mark.parametrize("index", [43, 93])
+def test_k_gt_3_bound_covers_every_triplets_region(index, monkeypatch):
+    # Seed 11 of random_tame, 6 contacts: an arc of one triplet passes between the samples of
+    # another's curve, outside the ring's lines. The bound covers it (each triplet whose outer
+    # polygon reaches farther is certified on its own); without that check it claimed 4-5x less
+    # than the distance to the hull of the triplets' regions (SOCP, 96 directions).
+    import solver.analytic as analytic
+
+    rng = np.random.default_rng(11)
+    for _ in range(index + 1):
+        k = int(rng.integers(3, 7))
+        st = random_tame(rng, k)
+    assert st.k == 6
+    dirs = np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 96, endpoint=False)), np.sin(a)], axis=1)
+    r = analytic_region(st)
+    excess = _triplet_hull_excess(st, r, dirs)
+    assert excess <= r.hausdorff_bound + 1e-7 * st.scale, (excess, r.hausdorff_bound)
+    monkeypatch.setattr(analytic, "_triplet_reach", lambda *a: None)
+    blind = analytic_region(st)
+    assert _triplet_hull_excess(st, blind, dirs) > 2 * blind.hausdorff_bound
