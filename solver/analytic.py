@@ -22,7 +22,10 @@ triplets' regions; that hull is computed (an inner bound, flagged ``inner_bound_
 every tame triplet whose support triangle lies inside the hull already found (its region lies in
 its triangle, Theorem 1), the remaining triplets' curves sampled in one vectorised pass
 (:mod:`solver.analytic_many`). Before refining, candidates strictly inside the hull are dropped
-and only the rest get their type-3 tangents. No conic solver is used here.
+and only the rest get their type-3 tangents. The ring's lines support the regions of the triplets
+whose pieces they carry, not necessarily the others': the bound is then raised to cover every
+full triplet's region (:func:`_triplet_reach`, which certifies a triplet on its own where its
+outer polygon reaches beyond the polygon). No conic solver is used here.
 """
 
 from __future__ import annotations
