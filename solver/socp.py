@@ -64,14 +64,8 @@ class SupportSolver(SupportProblem):
 
     Parameters
     ----------
-    stance
-        The stance.
-    box
-        Optional half-width (m) of a square clip box centred at the contacts' centroid; the
-        queries then answer for :math:`\tilde{\mathcal R} \cap \text{box}` (always bounded).
-    com
-        Optional fixed COM :math:`\tilde x` (m): the problem becomes the feasibility of that
-        point (used by :meth:`hold`).
+    stance, box, com
+        As :class:`~solver.support_problem.SupportProblem` (``com`` is what :meth:`hold` tests).
 
     Notes
     -----
