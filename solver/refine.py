@@ -148,35 +148,22 @@ def _settle(ring: SupportRing, min_length: float) -> list[float]:
             # far less per length than its neighbours may hide such a face between two points of one curve.
             before, after = _turn(span[r], length[r]), _turn(span[t], length[t])
             ask = not (math.isnan(before) or math.isnan(after)) and span[s] / length[s] < FLAT * min(before, after)
-            u = ring.crossing[s]
-            ask = ask or (math.isfinite(u) and not 0.5 - SKEW / 2 <= u <= 0.5 + SKEW / 2)
+            ask = ask or _skewed(ring.crossing[s])
         if ask:
             out.append(nrm)
     return out
 
 
-def _skewed(a: list[float], b: list[float]) -> bool:
-    """Whether the supporting lines of rows ``a``, ``b`` cross near one end of their chord.
-
-    (:meth:`_settle` reads the crossing that :func:`~solver.support_ring.chord_gaps` kept for
-    each edge; this is the rule on its own.)
+def _skewed(u: float) -> bool:
+    """Whether a chord's end lines cross near one of its ends: at ``u``, a fraction of the chord.
 
     On an arc of slowly varying curvature they cross near the middle (exactly there on a
-    circle). Near one end (outside the middle :data:`SKEW` of the chord, measured along it), the
-    boundary runs almost straight from the other end up to there: a straight face of another
-    label may lie between two points of one state, and the query along the chord's normal finds it.
+    circle). Near one end (outside the middle :data:`SKEW` of the chord), the boundary runs
+    almost straight from the other end up to there: a straight face of another label may lie
+    between two points of one state, and the query along the chord's normal finds it. ``u`` is
+    what :func:`~solver.support_ring.chord_gaps` returns for the chord (nan: the lines do not cross).
     """
-    cross = a[0] * b[1] - a[1] * b[0]
-    if cross == 0.0:
-        return False
-    qx = (a[2] * b[1] - b[2] * a[1]) / cross - a[3]
-    qy = (a[0] * b[2] - b[0] * a[2]) / cross - a[4]
-    ex, ey = b[3] - a[3], b[4] - a[4]
-    ee = ex * ex + ey * ey
-    if not ee > 0:
-        return False
-    u = (qx * ex + qy * ey) / ee
-    return not (0.5 - SKEW / 2 <= u <= 0.5 + SKEW / 2)
+    return math.isfinite(u) and not 0.5 - SKEW / 2 <= u <= 0.5 + SKEW / 2
 
 
 def _junction(ring: SupportRing, i: int, fallback: float) -> float:

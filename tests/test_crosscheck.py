@@ -396,6 +396,10 @@ def test_a_straight_face_between_two_points_of_one_state_is_found(monkeypatch):
 
 def test_supporting_lines_of_a_circle_cross_mid_chord():
     import solver.refine as refine
+    from solver.support_ring import chord_gaps
+
+    def crossing(rows):
+        return chord_gaps([rows[0]], [rows[1]], 0.0)[3][0]
 
     rng = np.random.default_rng(5)
     for _ in range(200):
@@ -406,8 +410,8 @@ def test_supporting_lines_of_a_circle_cross_mid_chord():
             d = np.array([np.cos(t), np.sin(t)])
             p = c + r * d
             rows.append([d[0], d[1], float(d @ p), p[0], p[1]])
-        assert not refine._skewed(*rows)
-    # a straight stretch then a bend: the lines cross near the bend's end
-    d0, d1 = np.array([0.0, 1.0]), np.array([np.sin(0.2), np.cos(0.2)])
-    p0, p1 = np.array([0.0, 0.0]), np.array([1.0, -0.01])
-    assert refine._skewed([*d0, d0 @ p0, *p0], [*d1, d1 @ p1, *p1])
+        assert not refine._skewed(crossing(rows))
+    # counter-clockwise, a straight stretch then a bend: the lines cross near the bend's end (u = 0.95)
+    d0, d1 = np.array([0.0, -1.0]), np.array([np.sin(0.2), -np.cos(0.2)])
+    p0, p1 = np.array([0.0, 0.0]), np.array([1.0, 0.01])
+    assert refine._skewed(crossing([[*d0, d0 @ p0, *p0], [*d1, d1 @ p1, *p1]]))
