@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["ContactState", "LIFTED", "LIFT_TOL", "SLIDE_ABS", "SLIDE_TOL", "SLIDING", "STATE_NAMES", "STICKING",
-           "contact_states", "point_types", "state_codes"]
+           "cone_margins", "contact_states", "point_types", "state_codes"]
 
 FloatArray = NDArray[np.float64]
 Codes = NDArray[np.int8]
@@ -29,6 +29,22 @@ LIFT_TOL = 1e-5
 #: queries, the cone multipliers: :func:`state_codes`).
 SLIDE_TOL = 1e-4
 SLIDE_ABS = 1e-6
+
+
+def cone_margins(forces: FloatArray, normals: FloatArray, mu: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    r"""Each force's margin in its cone :math:`\mu f\cdot n - \|f_t\|`, its normal part :math:`f\cdot n` and :math:`\|f\|`.
+
+    ``forces`` ``(..., k, 3)``, ``normals`` ``(k, 3)`` unit, ``mu`` ``(k,)``; each result ``(..., k)``.
+
+    Examples
+    --------
+    >>> m, fn, norm = cone_margins(np.array([[0.3, 0, 1.0]]), np.array([[0, 0, 1.0]]), np.array([0.5]))
+    >>> [round(float(v[0]), 12) for v in (m, fn, norm)]
+    [0.2, 1.0, 1.044030650891]
+    """
+    fn = np.einsum("...ij,ij->...i", forces, normals)
+    norm2 = np.einsum("...ij,...ij->...i", forces, forces)
+    return mu * fn - np.sqrt(np.maximum(norm2 - fn * fn, 0.0)), fn, np.sqrt(norm2)
 
 
 def state_codes(forces: FloatArray, normals: FloatArray, mu: FloatArray, duals: FloatArray | None = None) -> Codes:
@@ -56,10 +72,7 @@ def state_codes(forces: FloatArray, normals: FloatArray, mu: FloatArray, duals: 
     >>> state_codes(f, n, np.full(3, 0.5), duals=np.array([1e-9, 1e-9, 0.01])).tolist()
     [2, 2, 1]
     """
-    fn = np.einsum("...ij,ij->...i", forces, normals)
-    norm2 = np.einsum("...ij,...ij->...i", forces, forces)
-    norm = np.sqrt(norm2)
-    margin = mu * fn - np.sqrt(np.maximum(norm2 - fn * fn, 0.0))
+    margin, _, norm = cone_margins(forces, normals, mu)
     sliding = margin <= np.maximum(SLIDE_TOL * norm, SLIDE_ABS)
     if duals is not None:
         sliding |= margin <= duals
@@ -75,8 +88,6 @@ def point_types(states: Codes) -> NDArray[np.int8]:
     return out.astype(np.int8)
 
 
-
-
 class ContactState(StrEnum):
     """What a contact does at a support point."""
 
@@ -87,7 +98,7 @@ class ContactState(StrEnum):
 
 def _states_of(forces: FloatArray, normals: FloatArray, mu: FloatArray,
                duals: FloatArray | None = None) -> list[tuple[ContactState, ...]]:
-    """The state rule of :func:`solver.certified.state_codes` as enums, over ``forces (m, k, 3)``."""
+    """The state rule of :func:`state_codes` as enums, over ``forces (m, k, 3)``."""
     names = [ContactState(n) for n in STATE_NAMES]
     return [tuple(names[c] for c in row) for row in state_codes(forces, normals, mu, duals).tolist()]
 
@@ -101,7 +112,7 @@ def contact_states(forces: FloatArray, normals: FloatArray, mu: FloatArray,
     :data:`SLIDE_ABS` :math:`)` (a frictionless contact with a non-zero force always slides);
     ``sticking``: strictly inside the cone. With the cone multipliers ``duals`` of an
     interior-point solution, a cone whose margin is at most its multiplier slides too (see
-    :func:`solver.certified.state_codes`).
+    :func:`state_codes`).
 
     Examples
     --------

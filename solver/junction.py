@@ -12,9 +12,9 @@ that range returns some point of the stretch, and the exact edge from a curve po
 face point *F* would carry the face's label over the whole stretch. The root between *C* and *F*
 is the junction *J*, a point of the face with feasible forces (checked: every contact's force in
 its cone to :data:`FEASIBLE`, the solver's accuracy, and balancing the body since equilibrium is
-affine too) and the face's supporting line. It is inserted in the
-ring, so *C*-*J* is labelled as the curve and *J*-*F* as the face; the ring stays a ring of
-boundary points with supporting lines, and its certificate is recomputed as before.
+affine too) and the face's supporting line. It is inserted in the ring, so *C*-*J* is labelled
+as the curve and *J*-*F* as the face; the ring stays a ring of boundary points with supporting
+lines, and its certificate is recomputed as before.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.contact_state import STICKING, point_types, state_codes
+from solver.contact_state import STICKING, cone_margins, point_types, state_codes
 
 __all__ = ["place_junctions"]
 
@@ -141,9 +141,7 @@ def _junction(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc
         if not 0.0 < t < 1.0:
             continue  # the face's other end, or beyond the curve point
         forces = ff + lam * (fg - ff)
-        fn = (forces * normals).sum(axis=1)
-        norm2 = (forces * forces).sum(axis=1)
-        margin = mu * fn - np.sqrt(np.maximum(norm2 - fn * fn, 0.0))
+        margin, fn, _ = cone_margins(forces, normals, mu)
         if np.all(margin >= -FEASIBLE) and np.all(fn >= -FEASIBLE):
             return x, forces
     return None
