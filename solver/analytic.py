@@ -40,7 +40,9 @@ from numpy.typing import NDArray
 
 from solver.analytic_hull import Hull, flatten, hull_ring
 from solver.analytic_many import many_pieces
+from solver.analytic_outer import TripletOuter
 from solver.analytic_pieces import Curves, Piece, triplet_pieces, with_tangents
+from solver.analytic_reach import triplet_reach
 from solver.analytic_refine import MAX_SPLIT as _MAX_SPLIT
 from solver.analytic_refine import refine
 from solver.certified import STATE_NAMES, CertifiedRegion, finish
@@ -56,6 +58,8 @@ FLOOR = 1e-9
 #: Refinement limits: rounds and candidate points.
 _MAX_ROUNDS = 40
 _MAX_POINTS = 3000
+#: Times the polygon is rebuilt with the curve points the triplets' bound found beyond it.
+_REPASSES = 2
 _FRICTIONLESS = 1e-6
 _CODE = {name: i for i, name in enumerate(STATE_NAMES)}
 
@@ -133,7 +137,7 @@ def analytic_region(stance: Stance, tolerance: float | None = None, samples: int
     if k == 3:
         pieces = triplet_pieces(stance, (0, 1, 2), samples, 0, curves)
     else:
-        outers: list[tuple[tuple[int, int, int], FloatArray]] = []
+        outers: list[TripletOuter] = []
         pieces, skipped = many_pieces(stance, samples, curves, outers=outers)
     for i in np.flatnonzero(stance.quasi_flat_contacts):  # a quasi-flat contact holds the body alone
         f = np.zeros((1, k, 3))
@@ -142,9 +146,17 @@ def analytic_region(stance: Stance, tolerance: float | None = None, samples: int
         states[i] = _CODE["sticking"]
         x0 = (stance.positions[i, :2] - stance.centroid[:2]) / stance.scale
         pieces.append(Piece(0, -10 - int(i), -1, x0[None, :], f, states, None, np.full((1, 2), np.nan)))
-    region = _certified(stance, with_tangents(pieces, curves, k), curves, tol)
+    region, flat = _certified(stance, with_tangents(pieces, curves, k), curves, tol)
     if k > 3 and region.status == "bounded":
-        _triplet_reach(stance, region, outers, tol)
+        for again in range(_REPASSES, -1, -1):
+            found = _triplet_reach(stance, region, outers, curves, flat, tol, samples, again == 0)
+            if found is None:
+                break
+            # Curve points of a triplet beyond the polygon, past the level: the polygon takes them in.
+            pieces += found
+            region, flat = _certified(stance, with_tangents(pieces, curves, k), curves, tol)
+            if region.status != "bounded":
+                break
     region.inner_bound_only = k > 3
     region.skipped_triplets = skipped
     if k > 3:
@@ -153,40 +165,32 @@ def analytic_region(stance: Stance, tolerance: float | None = None, samples: int
     return region
 
 
-def _triplet_reach(st: Stance, region: AnalyticRegion, outers: list[tuple[tuple[int, int, int], FloatArray]],
-                   tol: float) -> None:
+def _triplet_reach(st: Stance, region: AnalyticRegion, outers: list[TripletOuter], curves: Curves,
+                   flat: dict[str, Any], tol: float, samples: int, last: bool = False) -> list[Piece] | None:
     r"""Raise a k > 3 region's bound to cover every full triplet's region, not only its sampled arcs.
 
     The ring's lines support the regions of the triplets whose pieces they carry; another
     triplet's arc may pass between their samples. The bound holds for the hull of all the
     triplets' regions once each region :math:`R_T` lies within it of the polygon *P*, i.e.
-    :math:`\max_d h_{R_T}(d) - h_P(d) \le b`. That is checked first on the triplet's outer
-    polygon (:func:`~solver.analytic_outer.outer_polygon`, which holds :math:`R_T`), and where that
-    reaches farther, on the outer polygon of the triplet's own certified region (its supporting
-    lines' crossings, which hold :math:`R_T` too). The bound becomes the largest reach found.
+    :math:`\max_d h_{R_T}(d) - h_P(d) \le b`: checked on each triplet's outer polygon from
+    planar twists, refined along its curve where it reaches farther
+    (:func:`~solver.analytic_reach.triplet_reach`). A triplet whose polygon cannot be built is
+    certified as its own 3-contact region (whose supporting lines' crossings hold :math:`R_T` too).
+    Returns the curve points found beyond the polygon when they keep it from the tolerance (the
+    caller adds them and calls again), else None once the bound is set.
     """
-    from solver.polygon import canonical_polygon, support_difference
-
-    b, poly = region.hausdorff_bound, region.polygon
-    worst, who = b, None
-    for idx, outer in outers:
-        if len(outer) == 0:
-            continue
-        reach = support_difference(st.centroid[:2] + st.scale * outer, poly)[0]
-        if reach <= worst:
-            continue
-        sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)], weight=st.weight)
-        own = analytic_region(sub, tolerance=tol)
-        if own.status in ("empty", "not_applicable"):
-            continue
-        if own.status != "bounded" or not math.isfinite(own.hausdorff_bound) or len(own.outer_polygon) < 3:
-            reach = math.inf
-        else:
-            reach = min(reach, support_difference(canonical_polygon(own.outer_polygon), poly)[0])
-        if reach > worst:
-            worst, who = reach, idx
-    if who is None:
-        return
+    scale = st.scale
+    poly = (region.polygon - st.centroid[:2]) / scale
+    target = max(tol, 2 * FLOOR * scale) / scale
+    got = triplet_reach(st, poly, region.hausdorff_bound / scale, outers, curves, flat, target, samples)
+    reach = {idx: r * scale for idx, r in got.reach.items()}
+    for idx in got.failed:
+        reach[idx] = _own_reach(st, idx, tol, region.polygon)
+    worst, who = max(((r, idx) for idx, r in reach.items()), default=(-math.inf, None))
+    if got.escapes and worst > region.tolerance and not last:
+        return got.escapes
+    if who is None or worst <= region.hausdorff_bound:
+        return None
     region.hausdorff_bound = worst
     was = region.converged
     region.converged = worst <= region.tolerance
@@ -194,10 +198,24 @@ def _triplet_reach(st: Stance, region: AnalyticRegion, outers: list[tuple[tuple[
         region.warnings.append(
             f"triplet {list(who)}'s region reaches {worst:.3g} m beyond the polygon, past the tolerance "
             f"{region.tolerance:.3g} m: an arc between the samples of another triplet's curve")
+    return None
 
 
-def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> AnalyticRegion:
-    """Hull, ring and certificate of the candidates, refining type-3 arcs until the bound is met."""
+def _own_reach(st: Stance, idx: tuple[int, int, int], tol: float, poly: FloatArray) -> float:
+    """How far a triplet's own certified region's outer polygon reaches beyond ``poly`` (m; inf: no certificate)."""
+    from solver.polygon import canonical_polygon, support_difference
+
+    sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)], weight=st.weight)
+    own = analytic_region(sub, tolerance=tol)
+    if own.status in ("empty", "not_applicable"):
+        return -math.inf
+    if own.status != "bounded" or not math.isfinite(own.hausdorff_bound) or len(own.outer_polygon) < 3:
+        return math.inf
+    return support_difference(canonical_polygon(own.outer_polygon), poly)[0]
+
+
+def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> tuple[AnalyticRegion, dict[str, Any]]:
+    """Hull, ring and certificate of the candidates, refining type-3 arcs until the bound is met; the final rows."""
     scale = st.scale
     target = max(tol, 2 * FLOOR * scale) / scale
     tried: dict[tuple[int, int], int] = {}
@@ -247,18 +265,18 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> A
         tolerance=tol,
     )
     if len(flat["points"]) == 0:
-        return AnalyticRegion("empty", scale, st.weight, **common)
+        return AnalyticRegion("empty", scale, st.weight, **common), flat
     if hull is None:
         from solver.polygon import canonical_polygon
 
         poly = canonical_polygon(common["candidate_points"])
-        return AnalyticRegion("degenerate", scale, st.weight, polygon=poly, hausdorff_bound=0.0, **common)
+        return AnalyticRegion("degenerate", scale, st.weight, polygon=poly, hausdorff_bound=0.0, **common), flat
     out = AnalyticRegion("bounded", scale, st.weight, ring=hull.ring, **common)
     gaps = np.concatenate([hull.edge_gap[:, None], np.zeros((len(hull.edge_gap), 1))], axis=1).ravel()
     limit = f"the budget of {_MAX_POINTS} candidate points" if len(flat["points"]) > _MAX_POINTS else ""
     finish(out, scale * (gaps + hull.slack), scale * hull.outer + st.centroid[:2], 2 * FLOOR * scale,
            1e-12 * scale, limit)
-    return out
+    return out, flat
 
 
 def _extend(flat: dict[str, Any], new: list[Piece], k: int) -> dict[str, Any]:

@@ -33,7 +33,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from solver.analytic_batch import evaluate_many, sample_many
 from solver.analytic_curves import Candidate, type1_candidates
-from solver.analytic_outer import many_twist_lines, outer_polygon
+from solver.analytic_outer import TripletOuter, many_twist_lines, outer_polygon
 from solver.analytic_pieces import (
     Curves,
     Piece,
@@ -93,15 +93,15 @@ def tame_triplets(st: Stance, trips: NDArray[np.intp]) -> NDArray[np.bool_]:
 
 
 def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_] | None = None,
-                outers: list[tuple[tuple[int, int, int], FloatArray]] | None = None
-                ) -> tuple[list[Piece], list[tuple[int, int, int]]]:
+                outers: list[TripletOuter] | None = None) -> tuple[list[Piece], list[tuple[int, int, int]]]:
     """Pieces of every triplet whose triangle is not inside the hull found so far (largest first).
 
     Returns the pieces (straight ones first) and the triplets that are not tame (their type-1
     segments, two-contact problems, are still valid candidates). ``flat`` marks the contacts
     whose points are candidates of their own (default: the quasi-flat contacts, which
     :func:`~solver.analytic.analytic_region` adds); all False turns the shortcut off. Each full
-    triplet's outer polygon (normalised frame) is appended to ``outers`` when it is given.
+    triplet's outer polygon, twist lines and curve points so far are appended to ``outers`` when it is
+    given (:class:`~solver.analytic_outer.TripletOuter`).
     """
     p = (st.positions[:, :2] - st.centroid[:2]) / st.scale
     trips = np.array(list(itertools.combinations(range(st.k), 3)), dtype=np.intp)
@@ -164,7 +164,7 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
 
 def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[int, int, int], list[Candidate]]],
                  points: FloatArray, samples: int, curves: Curves,
-                 outers: list[tuple[tuple[int, int, int], FloatArray]] | None = None) -> list[Piece]:
+                 outers: list[TripletOuter] | None = None) -> list[Piece]:
     """The pieces, with the type-3 curves of the full triplets whose outer polygon reaches beyond the hull.
 
     A full triplet's region lies in its :func:`~solver.analytic_outer.outer_polygon`; where that
@@ -183,8 +183,6 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
     n_o = np.array([frame(xt)[2] for xt in x]).reshape(-1, 3)
     lines = many_twist_lines(x, st.normals[sel], s_all[sel], t_all[sel], st.mu[sel], n_o, tips) if full else []
     outer = [outer_polygon(xt[:, :2], ln) for xt, ln in zip(x, lines, strict=True)]
-    if outers is not None:
-        outers += [(idx, q) for (_, idx, _), q in zip(full, outer, strict=True)]
     sampled: dict[int, tuple[Type3Curve, FloatArray, Evaluated]] = {}  # by position in ``full``
     todo = list(range(len(full)))
     while todo:
@@ -211,9 +209,16 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
             piece = type3_piece(cur, phi, idx, st.k, m, ev, tangents=False)
             if piece is not None:
                 type3.append(piece)
+            known, at = phi[ev[2]], ev[0][ev[2]]
         else:
             cur = curve_of(st, idx, lazy=True)
+            known, at = curve_ends_of(cands), np.zeros((0, 2))
         curves.append((cur, idx))
+        if outers is not None:
+            tip_phi = [c.phi for c in cands if c.kind == 1 and c.phi is not None]
+            outers.append(TripletOuter(idx, m, lines[u], outer[u], known, at, u not in sampled,
+                                       np.concatenate(tip_phi) if tip_phi else np.zeros((0, 3)),
+                                       np.concatenate([c.points for c in cands]) if cands else np.zeros((0, 2))))
         out += pieces[start:place] + [segment_piece(c, idx, st.k, m) for c in cands]
         start = place
     return sorted(out + pieces[start:] + type3, key=lambda q: q.kind)

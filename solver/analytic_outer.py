@@ -45,16 +45,48 @@ they make with its chord, so the polygon is close to the region wherever the arc
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["many_twist_lines", "outer_polygon", "psi", "twist_lines"]
+__all__ = ["TripletOuter", "clip_lines", "curve_lines", "many_twist_lines", "outer_polygon", "psi", "twist_lines"]
 
 FloatArray = NDArray[np.float64]
 #: Relative margin on each psi (of its scale |z| sqrt(1 + mu^2) / min u . n_o): rounding, outward.
 _MARGIN = 1e-12
 #: A force this close (relative) to its cone's boundary is on it.
 _ON_CONE = 1e-7
+
+
+@dataclass
+class TripletOuter:
+    """A full triplet of a *k* > 3 stance, for the bound over its region (:mod:`solver.analytic_reach`).
+
+    Attributes
+    ----------
+    idx, curve
+        The triplet's contacts and the index of its type-3 curve among the stance's curves.
+    lines, polygon
+        Its twists' half-planes (:func:`twist_lines`, barycentric rows) and its outer polygon
+        (:func:`outer_polygon`), in the stance's normalised frame.
+    phi, points
+        Feasible points of its type-3 curve known so far (angles and COM), and whether the curve
+        is still ``unsampled``.
+    tips, segments
+        The angles at its tipping segments' ends (NaN for the lifted contact) and every point of
+        its straight pieces (normalised frame): points of its region too.
+    """
+
+    idx: tuple[int, int, int]
+    curve: int
+    lines: FloatArray
+    polygon: FloatArray
+    phi: FloatArray
+    points: FloatArray
+    unsampled: bool
+    tips: FloatArray
+    segments: FloatArray
 
 
 def psi(z: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray, n_o: FloatArray) -> FloatArray:
@@ -183,3 +215,93 @@ def outer_polygon(corners: FloatArray, lines: FloatArray) -> FloatArray:
         if not poly:
             return np.zeros((0, 2))
     return np.asarray(np.array(poly) @ corners)
+
+
+def curve_lines(x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray, n_o: FloatArray,
+                phi: FloatArray) -> FloatArray:
+    r"""Half-planes of the twists tight at type-3 curve points ``phi (N, 3)``: rows ``a (N, 3)``, each row its own triplet.
+
+    ``x, n, s, t (N, 3, 3)``, ``mu, n_o (N, 3)`` are each row's triplet (any frame). At a point of
+    the curve all three forces lie on their cones' boundaries, at the angles :math:`\phi_c` of (5),
+    where the cones' outward normals are :math:`g_c = \cos\phi_c s_c + \sin\phi_c t_c - \mu_c n_c`.
+    The twist that makes each force maximise :math:`f\cdot z_c` on its section is
+    :math:`z_c = p + \omega\, e\times x_c = \kappa_c \nu_c` (the KKT condition of the module's
+    notes, :math:`\kappa_c \ge 0`). Eliminating :math:`p` and then :math:`\kappa_1, \kappa_2` (a 2-D
+    cross product with :math:`\nu_c`) leaves, for :math:`c = 1, 2`,
+
+    .. math:: \omega\, (J d_c \times \nu_c) + \kappa_0\, (\nu_0 \times \nu_c) = 0,
+              \qquad d_c = x_c - x_0,\ J d = e \times d,
+
+    two homogeneous equations in :math:`(\omega, \kappa_0)` that are dependent on the curve: their
+    least-squares null vector (unit rows: perpendicular to their aligned sum) gives the twist, with
+    :math:`p = \kappa_0 \nu_0 - \omega J x_0`, oriented so that :math:`\sum_c \kappa_c \ge 0`.
+
+    Every twist gives a valid half-plane (the module's notes), so rounding in the twist only
+    loosens the line; where the point is a boundary point of the region with this twist's
+    :math:`\kappa \ge 0`, the line is the region's supporting line there (its tangent on a smooth arc).
+    """
+    cs, sn = np.cos(phi)[..., None], np.sin(phi)[..., None]
+    g = cs * s + sn * t - mu[..., None] * n  # (N, 3, 3) outward normals of the cones at the rays
+    nu = g[..., :2] - (g[..., 2] / n_o[:, None, 2])[..., None] * n_o[:, None, :2]  # (N, 3, 2)
+    d = x[:, 1:, :2] - x[:, :1, :2]  # (N, 2, 2): d_1, d_2
+    jd = np.stack([-d[..., 1], d[..., 0]], axis=-1)
+    nu0, nuc = nu[:, :1], nu[:, 1:]
+    ra = jd[..., 0] * nuc[..., 1] - jd[..., 1] * nuc[..., 0]  # (N, 2): J d_c x nu_c
+    rb = nu0[..., 0] * nuc[..., 1] - nu0[..., 1] * nuc[..., 0]  # nu_0 x nu_c
+    size = np.hypot(ra, rb)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ra, rb = ra / size, rb / size
+    sign = np.where(ra[:, 0] * ra[:, 1] + rb[:, 0] * rb[:, 1] >= 0, 1.0, -1.0)
+    sa, sb = np.nan_to_num(ra[:, 0] + sign * ra[:, 1]), np.nan_to_num(rb[:, 0] + sign * rb[:, 1])
+    omega, k0 = -sb, sa  # perpendicular to the rows' aligned sum: (omega, kappa_0) . (sa, sb) = 0
+    # kappa_c nu_c = omega J d_c + kappa_0 nu_0, projected on nu_c: only the orientation needs them.
+    zc = omega[:, None, None] * jd + k0[:, None, None] * nu0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        kc = (zc * nuc).sum(axis=2) / (nuc * nuc).sum(axis=2)
+    flip = np.where(k0 + np.nan_to_num(kc).sum(axis=1) < 0, -1.0, 1.0)
+    omega, k0 = omega * flip, k0 * flip
+    p = k0[:, None] * nu0[:, 0] - omega[:, None] * np.stack([-x[:, 0, 1], x[:, 0, 0]], axis=1)
+    z = np.empty((len(phi), 3, 2))
+    z[:, :, 0] = p[:, None, 0] - omega[:, None] * x[:, :, 1]
+    z[:, :, 1] = p[:, None, 1] + omega[:, None] * x[:, :, 0]
+    return psi(z, n, s, t, mu, n_o)
+
+
+def clip_lines(corners: FloatArray, lines: FloatArray, inside: FloatArray
+               ) -> tuple[FloatArray, NDArray[np.intp]] | None:
+    r"""The triangle ``corners (3, 2)`` cut by half-planes ``lines (L, 3)``, with the two lines at each vertex.
+
+    Lines ``0, 1, 2`` are the triangle's own (:math:`\lambda_c \ge 0`), line ``3 + i`` is
+    ``lines[i]``. In the plane, :math:`\sum_c a_c\lambda_c \ge 0` is :math:`q\cdot(y - c) \le \delta`
+    about the point ``inside`` *c*; with :math:`\delta > 0` (*c* strictly inside every half-plane)
+    the intersection is the polar of the hull of the points :math:`q/\delta`: each hull edge
+    :math:`(i, j)` is the vertex where lines *i* and *j* cross. Returns ``(vertices (V, 2), pairs (V, 2))``,
+    or None when *c* is not strictly inside every half-plane or the hull is degenerate.
+
+    Examples
+    --------
+    >>> tri = np.array([[0.0, 0], [1, 0], [0, 1]])
+    >>> v, ids = clip_lines(tri, np.array([[1.0, -1, 0]]), np.array([0.2, 0.2]))
+    >>> sorted(map(tuple, (np.round(v, 12) + 0.0).tolist()))
+    [(0.0, 0.0), (0.0, 1.0), (0.5, 0.0)]
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    m = np.vstack([corners.T, np.ones(3)])
+    try:
+        rows = np.vstack([np.eye(3), lines]) @ np.linalg.inv(m)  # alpha x + beta y + gamma >= 0
+    except np.linalg.LinAlgError:
+        return None
+    delta = rows[:, :2] @ inside + rows[:, 2]
+    size = np.hypot(rows[:, 0], rows[:, 1])
+    if not np.all(delta > 1e-13 * np.maximum(size, 1e-300)):
+        return None
+    q = -rows[:, :2] / delta[:, None]
+    try:
+        h = ConvexHull(q)
+    except (QhullError, ValueError):
+        return None
+    eq = h.equations  # (n, q) + e <= 0 inside; the polar vertex is y = -n / e
+    if not np.all(eq[:, 2] < 0):
+        return None
+    return inside - eq[:, :2] / eq[:, 2:], np.asarray(h.simplices, dtype=np.intp)

@@ -316,7 +316,7 @@ def test_trigonometric_roots_are_roots_even_on_the_grid() -> None:
 
 
 def test_random_stances_converge_with_finite_bounds() -> None:
-    """40 seeded random tame stances (k = 3..6) reach the tolerance but one, and every bound is finite.
+    """40 seeded random tame stances (k = 3..6) reach the tolerance, and every bound is finite.
 
     11 of them once stopped short: a k = 3 stance at 25x the tolerance (a short feasible type-3
     arc between a type-2 end and a type-1 end that no parametrisation's coarse sampling met) and
@@ -336,6 +336,7 @@ def test_random_stances_converge_with_finite_bounds() -> None:
         if not r.converged:
             short.append(i)
             assert k > 3 and any("reaches" in w for w in r.warnings), (i, r.warnings)
-    # #21 (k = 4): one triplet's region reaches 2.4 tolerances past the polygon, between the samples
-    # of another triplet's curve; the bound says so since it covers every triplet's region.
-    assert short == [21], short
+    # #21 (k = 4) once stopped at 2.4 tolerances: one triplet's region reaches past the polygon,
+    # between the samples of another triplet's curve. The bound covers every triplet's region, and
+    # the curve points found out there join the polygon (solver.analytic_reach).
+    assert short == [], short
