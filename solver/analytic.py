@@ -24,8 +24,9 @@ its triangle, Theorem 1), the remaining triplets' curves sampled in one vectoris
 (:mod:`solver.analytic_many`). Before refining, candidates strictly inside the hull are dropped
 and only the rest get their type-3 tangents. The ring's lines support the regions of the triplets
 whose pieces they carry, not necessarily the others': the bound is then raised to cover every
-full triplet's region (:func:`_triplet_reach`, which certifies a triplet on its own where its
-outer polygon reaches beyond the polygon). No conic solver is used here.
+full triplet's region (:func:`_triplet_reach`: each triplet's outer polygon from planar twists,
+refined along its curve where it reaches beyond the polygon, :mod:`solver.analytic_reach`), and
+curve points found beyond the polygon join it. No conic solver is used here.
 """
 
 from __future__ import annotations

@@ -44,6 +44,8 @@ _ROUNDS = 14
 _ATTEMPTS = 3
 #: Most pieces one arc is split into per try.
 _MAX_SPLIT = 16
+#: A line within this of its own point (relative to its size) is tight there.
+_TIGHT = 1e-9
 #: Most curve points of one triplet.
 _MAX_ROWS = 3000
 
@@ -223,7 +225,13 @@ def _start(st: Stance, rec: TripletOuter, curves: Curves, flat: dict[str, FloatA
 
 
 def _add_lines(trips: list[_Triplet], counts: list[int]) -> None:
-    """The twist lines of each triplet's last ``counts`` curve points, all triplets in one pass."""
+    r"""The twist lines of each triplet's last ``counts`` curve points, all triplets in one pass.
+
+    Only lines tight at their own point are kept (to :data:`_TIGHT` of their size): there the
+    point is a boundary point of the region and the line its supporting line. The others (most
+    of a curve's points are not on the region's boundary: :math:`\kappa` of mixed signs) are
+    valid too, but far from the region's boundary: leaving them out only widens the polygon.
+    """
     if not sum(counts):
         return
     tri = np.repeat(np.arange(len(trips)), counts)
@@ -232,10 +240,21 @@ def _add_lines(trips: list[_Triplet], counts: list[int]) -> None:
         return np.stack([getattr(tr, name) for tr in trips])[tri]
 
     phi = np.concatenate([tr.phi[len(tr.phi) - c:] for tr, c in zip(trips, counts, strict=True)])
-    lines = curve_lines(stack("x"), stack("n"), stack("s"), stack("t"), stack("mu"), stack("n_o"), phi)
+    pts = np.concatenate([tr.points[len(tr.points) - c:] for tr, c in zip(trips, counts, strict=True)])
+    x = stack("x")
+    lines = curve_lines(x, stack("n"), stack("s"), stack("t"), stack("mu"), stack("n_o"), phi)
+    # The barycentric coordinates of each point in its triangle, then the line's value there.
+    a, b = x[:, 1, :2] - x[:, 0, :2], x[:, 2, :2] - x[:, 0, :2]
+    d = pts - x[:, 0, :2]
+    det = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    l1 = (d[:, 0] * b[:, 1] - d[:, 1] * b[:, 0]) / det
+    l2 = (a[:, 0] * d[:, 1] - a[:, 1] * d[:, 0]) / det
+    value = lines[:, 0] * (1 - l1 - l2) + lines[:, 1] * l1 + lines[:, 2] * l2
+    tight = value <= _TIGHT * np.max(np.abs(lines), axis=1)
     start = 0
     for tr, c in zip(trips, counts, strict=True):
-        tr.lines = np.concatenate([tr.lines, lines[start:start + c]])
+        keep = tight[start:start + c]
+        tr.lines = np.concatenate([tr.lines, lines[start:start + c][keep]])
         start += c
 
 

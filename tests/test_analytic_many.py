@@ -219,3 +219,117 @@ def test_type2_many_is_type2_candidates_triplet_by_triplet() -> None:
                 np.testing.assert_allclose(b.phi, a.phi, rtol=0, atol=1e-12)  # NaN where NaN
                 seen += 1
     assert seen > 100
+
+
+def _curve_outer(st: Stance, mu_factor: float = 1.0, samples: int = 96) -> tuple[np.ndarray, np.ndarray] | None:
+    """A 3-contact stance's outer polygon from its twist lines and the twists tight at its curve points (normalised)."""
+    from solver.analytic_curves import type1_candidates
+    from solver.analytic_outer import clip_lines, curve_lines, twist_lines
+    from solver.analytic_pieces import curve_of, frame
+
+    x = (st.positions - st.centroid) / st.scale
+    n, mu, (s, t) = st.normals, st.mu * mu_factor, st.tangents
+    n_o = frame(x)[2]
+    cur = curve_of(Stance(st.positions, st.normals, mu), (0, 1, 2))
+    phi = cur.sample(samples)
+    pts, _, keep, _, _ = cur.evaluate(phi, tangents=False)
+    phi, pts = phi[keep], pts[keep]
+    if len(pts) < 3:
+        return None
+    tips = [(i, j, f) for c in type1_candidates(x, n, mu) for i, j in [[m for m in range(3) if c.states[m] != "lifted"]]
+            for f in c.forces]
+    m = len(phi)
+    lines = np.concatenate([twist_lines(x, n, s, t, mu, n_o, tips),
+                            curve_lines(*(np.broadcast_to(a, (m, *a.shape)) for a in (x, n, s, t, mu, n_o)), phi)])
+    got = clip_lines(x[:, :2], lines, pts.mean(axis=0))
+    return None if got is None else (got[0], pts)
+
+
+def test_twists_at_curve_points_hold_the_region_and_hug_it() -> None:
+    # Every twist's half-plane holds the triplet's region (any twist: the module's proof), so the
+    # triangle cut by the twists tight at its curve points holds it: checked against the SOCP
+    # support function of the sub-stance, an independent computation. And they are its supporting
+    # lines where the points are boundary points: the polygon is close. A planted violation: the
+    # lines of cones 30% narrower cut into the true region.
+    from solver.socp import SupportSolver
+
+    rng = np.random.default_rng(8)
+    dirs = np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 48, endpoint=False)), np.sin(a)], axis=1)
+    seen = caught = 0
+    for _ in range(8):
+        st = random_tame(rng, 3)
+        got = _curve_outer(st)
+        if got is None:
+            continue
+        poly, _ = got
+        sol = SupportSolver(st)
+        h = np.array([(sol.query(d).value - d @ st.centroid[:2]) / st.scale for d in dirs])
+        outer = (poly @ dirs.T).max(axis=0)
+        assert np.all(h <= outer + 1e-7), np.max(h - outer)
+        assert np.max(outer - h) < 0.02  # close to the region, not just its triangle
+        seen += 1
+        narrow = _curve_outer(st, mu_factor=0.7)
+        caught += narrow is not None and bool(np.any(h > (narrow[0] @ dirs.T).max(axis=0) + 1e-6))
+    assert seen >= 6 and caught >= seen // 2
+
+
+def test_clip_lines_is_the_outer_polygon() -> None:
+    from solver.analytic_outer import clip_lines, outer_polygon
+
+    rng = np.random.default_rng(3)
+    tri = np.array([[0.0, 0.0], [1.0, 0.0], [0.2, 0.9]])
+    inside = tri.mean(axis=0)
+    for _ in range(30):
+        lines = rng.normal(size=(6, 3))
+        lines = lines[lines.sum(axis=1) > 0.5]  # the centroid (lambda = 1/3 each) strictly inside every cut
+        got = clip_lines(tri, lines, inside)
+        assert got is not None
+        want = outer_polygon(tri, lines)
+        assert support_difference(got[0], want)[0] < 1e-12 and support_difference(want, got[0])[0] < 1e-12
+        # each vertex lies on both of its lines (triangle edges first, then ``lines``)
+        rows = np.vstack([np.eye(3), lines]) @ np.linalg.inv(np.vstack([tri.T, np.ones(3)]))
+        values = np.einsum("vjk,vk->vj", rows[got[1]][..., :2], got[0]) + rows[got[1]][..., 2]
+        assert np.all(np.abs(values) < 1e-9)
+    assert clip_lines(tri, np.array([[-1.0, -1.0, -1.0]]), inside) is None  # nothing strictly inside
+
+
+def test_distance_to_a_convex_polygon_is_euclidean() -> None:
+    import shapely
+
+    from solver.analytic_reach import _distance, _edges
+    from solver.polygon import canonical_polygon
+
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        poly = canonical_polygon(rng.normal(size=(int(rng.integers(3, 30)), 2)))
+        q = rng.normal(scale=2.0, size=(200, 2))
+        got = _distance(q, _edges(poly))
+        shape = shapely.Polygon(poly)
+        want = shapely.distance(shape.exterior, shapely.points(q))
+        inside = shapely.contains_xy(shape, q[:, 0], q[:, 1])
+        np.testing.assert_allclose(got[~inside], want[~inside], rtol=0, atol=1e-12)
+        assert np.all(got[inside] <= 1e-12) and np.all(got[inside] >= -want[inside] - 1e-12)
+
+
+def test_points_beyond_the_polygon_join_it(monkeypatch) -> None:
+    # Seed 11 #21 of random_tame (k = 4): an arc of triplet (0, 1, 3) passes outside the ring,
+    # between the samples of another triplet's curve. The triplet's outer polygon is refined
+    # along that arc and the points found beyond the polygon join it: the region converges, and
+    # its bound covers the hull of every tame triplet's region (by SOCP, 96 directions). Without
+    # the second pass (the points not taken in), the bound says it stops short.
+    import solver.analytic as analytic
+    from tests.test_analytic_convergence import _triplet_hull_excess
+
+    rng = np.random.default_rng(11)
+    for _ in range(22):
+        k = int(rng.integers(3, 7))
+        st = random_tame(rng, k)
+    assert st.k == 4
+    dirs = np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 96, endpoint=False)), np.sin(a)], axis=1)
+    r = analytic_region(st)
+    assert r.converged and r.hausdorff_bound <= r.tolerance
+    assert _triplet_hull_excess(st, r, dirs) <= r.hausdorff_bound + 1e-7 * st.scale
+    monkeypatch.setattr(analytic, "_REPASSES", 0)
+    short = analytic_region(st)
+    assert not short.converged and any("reaches" in w for w in short.warnings)
+    assert _triplet_hull_excess(st, short, dirs) <= short.hausdorff_bound + 1e-7 * st.scale
