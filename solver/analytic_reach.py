@@ -44,8 +44,11 @@ _ROUNDS = 14
 _ATTEMPTS = 3
 #: Most pieces one arc is split into per try.
 _MAX_SPLIT = 16
-#: A line within this of its own point (relative to its size) is tight there.
-_TIGHT = 1e-9
+#: A line within this of its own point (relative to its size) is kept. Lines tight at boundary points
+#: pass through them to ~1e-12, but a point projected onto the curve to 1e-9 rad near a corner can be
+#: off by more (a threshold of 1e-9 left seed 11 #54 at 78 tolerances); the lines of points inside the
+#: region pass at 0.1-0.5 of their size.
+_TIGHT = 1e-3
 #: Most curve points of one triplet.
 _MAX_ROWS = 3000
 
