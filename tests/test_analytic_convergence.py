@@ -159,8 +159,8 @@ def _triplet_hull_excess(st, region, dirs):
 @pytest.mark.parametrize("index", [43, 93])
 def test_k_gt_3_bound_covers_every_triplets_region(index, monkeypatch):
     # Seed 11 of random_tame, 6 contacts: an arc of one triplet passes between the samples of
-    # another's curve, outside the ring's lines. The bound covers it (each triplet whose outer
-    # polygon reaches farther is certified on its own); without that check it claimed 4-5x less
+    # another's curve, outside the ring's lines. The bound covers it (each triplet's outer polygon,
+    # tight at its curve points, is held within it: solver.analytic_reach); without that check it claimed 4-5x less
     # than the distance to the hull of the triplets' regions (SOCP, 96 directions).
     import solver.analytic as analytic
 
