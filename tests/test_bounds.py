@@ -1,0 +1,88 @@
+"""The certified bounds hold against R~'s support function, on seeded random stances of 3 to 8 contacts.
+
+For a convex region the Hausdorff distance to a polygon is the largest difference of the two support
+functions. R~'s support function at a direction is one support query (one conic solve, with no
+adaptive loop behind it), so at 720 fixed directions every polygon a region reports is checked:
+
+* the SOCP polygon (inner) and the 3-contact analytic polygon within their bounds of R~, both ways;
+* the SOCP outer polygon contains R~;
+* the k > 3 triplet hull inside R~ (section VI makes it an inner bound only), and wherever it falls
+  short by more than both bounds, the cross-check says ``agree: false``.
+
+The same check on a polygon with one vertex moved outward by three tolerances must fail.
+"""
+
+import numpy as np
+import pytest
+
+from solver import Stance, compute_region
+from solver.polygon import support
+from solver.socp import SupportSolver
+from tests.stances import random_stance
+
+_M = 720
+_DIRECTIONS = np.stack([np.cos(np.arange(_M) * 2 * np.pi / _M), np.sin(np.arange(_M) * 2 * np.pi / _M)], axis=1)
+#: The reference queries' own accuracy (interior point: a few 1e-8 of the stance scale, measured <= 5e-8).
+_REFERENCE = 1e-7
+
+
+def _support_of_region(st: Stance) -> np.ndarray:
+    solver = SupportSolver(st)
+    return np.array([solver.query(d).value for d in _DIRECTIONS])
+
+
+def _stances() -> list[dict]:
+    """Seeded random tame stances whose boundary has a curved (type-3) piece: the bounds have work to do."""
+    rng = np.random.default_rng(31)
+    out = []
+    for k in (3, 3, 3, 3, 4, 4, 5, 6, 8):
+        while True:
+            data = random_stance(rng, k=k, max_tilt_deg=float(rng.uniform(10, 40)), mu=(0.1, 0.6))
+            if not Stance.from_dict(data).tame:
+                continue
+            reg = compute_region(data, method="socp")
+            if reg.status == "bounded" and any(p.type == 3 for p in reg.socp.boundary):
+                out.append(data)
+                break
+    return out
+
+
+_CASES = _stances()
+
+
+@pytest.mark.parametrize("index", range(len(_CASES)))
+def test_every_reported_polygon_is_within_its_bound_of_the_region(index: int) -> None:
+    data = _CASES[index]
+    st = Stance.from_dict(data)
+    reg = compute_region(data)
+    if reg.status != "bounded":
+        pytest.skip(f"status {reg.status}: no polygon to check (random stance {index})")
+    h = _support_of_region(st)
+    eps = _REFERENCE * st.scale
+    s = reg.socp
+    hp = support(s.polygon, _DIRECTIONS)
+    assert s.converged and s.hausdorff_bound <= s.tolerance
+    assert np.max(hp - h) <= eps  # inner: its points are feasible
+    assert np.max(h - hp) <= s.hausdorff_bound + eps
+    assert np.min(support(s.outer_polygon, _DIRECTIONS) - h) >= -eps
+    a = reg.analytic
+    ha = support(a.polygon, _DIRECTIONS)
+    if st.k == 3:
+        assert a.converged and np.max(np.abs(ha - h)) <= a.hausdorff_bound + eps
+        assert reg.crosscheck.agree
+    else:
+        assert np.max(ha - h) <= a.hausdorff_bound + eps  # the triplet hull lies in R~
+        if np.max(h - ha) > a.hausdorff_bound + s.hausdorff_bound + 2 * eps:
+            assert not reg.crosscheck.agree  # section VI's claim fails here, and the answer says so
+
+
+def test_the_check_sees_a_vertex_moved_by_three_tolerances() -> None:
+    data = _CASES[0]
+    st = Stance.from_dict(data)
+    reg = compute_region(data, method="socp")
+    h = _support_of_region(st)
+    poly = np.array(reg.socp.polygon)
+    centre = poly.mean(axis=0)
+    out = (poly[0] - centre) / np.linalg.norm(poly[0] - centre)
+    poly[0] += 3 * reg.socp.tolerance * out
+    assert np.max(support(poly, _DIRECTIONS) - h) > reg.socp.hausdorff_bound + _REFERENCE * st.scale
