@@ -190,7 +190,9 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     vertex, so :math:`h_A - h_B = w_k \cdot u(\phi) = |w_k| \cos(\phi - \psi_k)` with
     :math:`w_k = v_a - v_b`. Its extremes over the interval are at the interval's start (the
     difference is continuous, so the end is the next start) or at :math:`\phi = \psi_k`
-    (:math:`+|w_k|`) or :math:`\psi_k + \pi` (:math:`-|w_k|`) when those lie inside.
+    (:math:`+|w_k|`) or :math:`\psi_k + \pi` (:math:`-|w_k|`) when those lie inside. The
+    supporting vertices at each interval's middle direction come from one product with every
+    vertex (up to :data:`_DENSE_VERTICES` in all), or from a sorted search on larger polygons.
 
     Parameters
     ----------
@@ -220,7 +222,7 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     lo.sort()
     width = np.concatenate((lo[1:], lo[:1] + two_pi)) - lo
     mid = np.exp(1j * (lo + 0.5 * width))
-    if len(pa) > 64 or len(pb) > 64:
+    if len(pa) + len(pb) > _DENSE_VERTICES:
         u = np.stack((mid.real, mid.imag), axis=1)
         ia, ib = _support_vertex(pa, u, np.angle(mid)), _support_vertex(pb, u, np.angle(mid))
     else:
@@ -241,6 +243,12 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
                       else (float(at_lo[k]), float(lo[k])))
     return (hi_val, np.array([math.cos(hi_phi), math.sin(hi_phi)]),
             lo_val, np.array([math.cos(lo_phi), math.sin(lo_phi)]))
+
+
+#: Up to this many vertices in all, the supporting vertices come from one product with every vertex
+#: (a few array operations); above it from a sorted search on each polygon's edge normals, whose
+#: fixed cost (``np.unwrap``, a dozen array operations a polygon) a product of this size does not reach.
+_DENSE_VERTICES = 256
 
 
 def _support_vertex(poly: FloatArray, u: FloatArray, angles: FloatArray) -> NDArray[np.intp]:
