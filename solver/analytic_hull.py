@@ -154,62 +154,64 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
         sel = has[vi]
         verts, vp, m, orig = verts[has], vp[has], int(np.count_nonzero(has)), kept
         vi, ci, nrm, valid, viol = new_index[vi[sel]], ci[sel], nrm[sel], valid[sel], viol[sel]
-    kind, curve = flat["kind"][ci].tolist(), flat["curve"][ci].tolist()
-    rows_of: list[list[int]] = [[] for _ in range(m)]
-    for r, a in enumerate(vi.tolist()):
-        rows_of[a].append(r)
+    kind, curve = flat["kind"][ci], flat["curve"][ci]
+    start = np.searchsorted(vi, np.arange(m))  # each vertex's rows are contiguous (vi ascending), never empty
+    nxt = np.roll(np.arange(m), -1)  # the end vertex b of each edge a
     e = np.roll(vp, -1, axis=0) - vp
-    base = np.arctan2(-e[:, 0], e[:, 1]).tolist()  # each edge's outward normal
-    ang = np.arctan2(nrm[:, 1], nrm[:, 0]).tolist()
-    ok = valid.tolist()
-    over = [math.nan] * (2 * m)  # a ring entry's normal angle proved at a corner (NaN: none)
-    pick = [-1] * (2 * m)  # the near pair whose normal each ring entry takes (-1: none)
-    rep = [0] * (2 * m)  # the near pair whose forces and states it shows
-    typ_of = [0] * (2 * m)
-    label = [-1] * (2 * m)  # the near pair whose states label the edge
-    exact_l = [False] * (2 * m)
-    for a in range(m):
-        b = a + 1 if a + 1 < m else 0
-        ra, rb = rows_of[a], rows_of[b]
-        at_b = {(kind[r], curve[r]): r for r in rb if kind[r] in (1, 2)}
-        shared = sorted((kind[r], curve[r], r) for r in ra if (kind[r], curve[r]) in at_b)
-        if shared:
-            t, cid, sa = shared[0]
-            sb = at_b[(t, cid)]
-            if ok[sa] and ok[sb]:
-                pick[2 * a], pick[2 * a + 1] = sa, sb
-            rep[2 * a], rep[2 * a + 1], label[2 * a] = sa, sb, sa
-            typ_of[2 * a], exact_l[2 * a] = t, True
-            continue
-        sa, sb = _closest(ra, ok, ang, base[a], -1), _closest(rb, ok, ang, base[a], +1)
-        # A valid normal supports the hull to EPS, so it lies at most about EPS / |e| past the edge's
-        # own normal (the other end is under its line): on a tiny edge the two may come in reverse order.
+    base = np.arctan2(-e[:, 0], e[:, 1])  # each edge's outward normal
+    ang = np.arctan2(nrm[:, 1], nrm[:, 0])
+    # An edge along one straight piece is exact: that piece's normal at both ends.
+    sh_a, sh_b = _shared(vi, kind, curve, m)
+    shared = sh_a >= 0
+    # Any other edge: at its start the valid normal just before its own, at its end the one just after.
+    sa = _closest(vi, start, valid, -_wrap(ang - base[vi]))
+    sb = _closest(vi, start, valid, _wrap(ang - base[(vi - 1) % m]))[nxt]
+    sb_normal = sb.copy()
+    # A valid normal supports the hull to EPS, so it lies at most about EPS / |e| past the edge's
+    # own normal (the other end is under its line): on a tiny edge the two may come in reverse order.
+    both = ~shared & (sa >= 0) & (sb >= 0)
+    turn = _wrap(ang[sb] - ang[sa])
+    reach = 4 * _SIDE + 2 * EPS / np.maximum(np.hypot(e[:, 0], e[:, 1]), EPS)
+    maybe = np.flatnonzero(both & (turn < 0) & (turn > -reach * (1 + 1e-9)))
+    for a in maybe.tolist():  # rare; judged as one edge at a time always was, to the last bit
+        b = int(nxt[a])
         reverse = 4 * _SIDE + 2 * EPS / max(math.hypot(*(vp[b] - vp[a])), EPS)
-        if sa >= 0 and sb >= 0 and -reverse < (ang[sb] - ang[sa] + math.pi) % (2 * math.pi) - math.pi < 0:
+        if -reverse < float(turn[a]) < 0:
             # Both normals near a tiny edge's own but in reverse order: the lines cross on the wrong
             # side and certify nothing (a span of almost a turn). The start's line, moved to the end
             # point, holds up to their offset along it: added to the slack.
-            na = nrm[sa]
-            slack = max(slack, float(viol[sa]) + max(0.0, float(na @ (vp[a] - vp[b]))))
-            sb_normal = sa
-        else:
-            sb_normal = sb
-        pick[2 * a], pick[2 * a + 1] = sa, sb_normal
-        rep[2 * a], rep[2 * a + 1] = (sa if sa >= 0 else ra[0]), (sb if sb >= 0 else rb[0])
-        three = [r for r in ra + rb if kind[r] == 3]
-        if three:
-            typ_of[2 * a], label[2 * a] = 3, three[0]
+            na = nrm[sa[a]]
+            slack = max(slack, float(viol[sa[a]]) + max(0.0, float(na @ (vp[a] - vp[b]))))
+            sb_normal[a] = sa[a]
+    # A type-3 row at either end (the start's first) labels the edge.
+    three = np.full(m, -1, np.intp)
+    rows3 = np.flatnonzero(kind == 3)
+    at3, first3 = np.unique(vi[rows3], return_index=True)
+    three[at3] = rows3[first3]
+    three = np.where(three >= 0, three, three[nxt])
+    pair_ok = valid[np.maximum(sh_a, 0)] & valid[np.maximum(sh_b, 0)]
+    picked = np.full(2 * m, -1, np.intp)  # the near pair whose normal each ring entry takes (-1: none)
+    picked[0::2] = np.where(shared, np.where(pair_ok, sh_a, -1), sa)
+    picked[1::2] = np.where(shared, np.where(pair_ok, sh_b, -1), sb_normal)
+    rep = np.empty(2 * m, np.intp)  # the near pair whose forces and states each ring entry shows
+    rep[0::2] = np.where(shared, sh_a, np.where(sa >= 0, sa, start))
+    rep[1::2] = np.where(shared, sh_b, np.where(sb >= 0, sb, start[nxt]))
+    label = np.full(2 * m, -1, np.intp)  # the near pair whose states label the edge
+    label[0::2] = np.where(shared, sh_a, three)
+    edge_type = np.zeros(2 * m, np.int8)
+    edge_type[0::2] = np.where(shared, kind[np.maximum(sh_a, 0)], np.where(three >= 0, 3, 0))
+    exact = np.zeros(2 * m, bool)
+    exact[0::2] = shared
+    over = np.full(2 * m, math.nan)  # a ring entry's normal angle proved at a corner (NaN: none)
     if prover is not None:
-        slack = _proved(prover, orig, base, pick, exact_l, over, slack, ang, vp)
-    picked = np.array(pick)
+        over_l = over.tolist()
+        slack = _proved(prover, orig, base.tolist(), picked.tolist(), exact.tolist(), over_l, slack,
+                        ang.tolist(), vp)
+        over = np.array(over_l)
     ring_n = np.where((picked >= 0)[:, None], nrm[np.maximum(picked, 0)], np.nan)
-    over_a = np.array(over)
-    ring_n = np.where(np.isfinite(over_a)[:, None], np.stack([np.cos(over_a), np.sin(over_a)], axis=1), ring_n)
-    ring_rows = ci[np.array(rep)]
-    lab = np.array(label)
-    edge_states = np.where((lab >= 0)[:, None], flat["states"][ci[np.maximum(lab, 0)]], -1).astype(np.int8)
-    edge_type = np.array(typ_of, np.int8)
-    exact = np.array(exact_l)
+    ring_n = np.where(np.isfinite(over)[:, None], np.stack([np.cos(over), np.sin(over)], axis=1), ring_n)
+    ring_rows = ci[rep]
+    edge_states = np.where((label >= 0)[:, None], flat["states"][ci[np.maximum(label, 0)]], -1).astype(np.int8)
     points = np.repeat(vp, 2, axis=0)
     points[1::2] = np.roll(vp, -1, axis=0)
     values = (ring_n * points).sum(axis=1)
@@ -220,9 +222,9 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
     # World coordinates for the region; the refinement reads the normalised gaps.
     world = BoundaryRing(st.centroid[:2] + st.scale * points, ring_n, st.scale * values + ring_n @ st.centroid[:2],
                          forces, ring.states, edge_type, edge_states, exact)
-    cands = ci.tolist()
+    cands, ends = ci.tolist(), [*start.tolist(), len(ci)]
     return Hull(verts, world, ring_rows, gaps[0::2], exact[0::2], outer, slack,
-                 [[cands[r] for r in rows] for rows in rows_of])
+                [cands[ends[a]:ends[a + 1]] for a in range(m)])
 
 
 def _proved(prover: CornerProver, orig: NDArray[np.intp], base: list[float], pick: list[int], exact: list[bool],
@@ -260,21 +262,59 @@ def _proved(prover: CornerProver, orig: NDArray[np.intp], base: list[float], pic
     return slack
 
 
-def _closest(rows: list[int], ok: list[bool], ang: list[float], base: float, side: int) -> int:
-    """The valid normal at a vertex nearest the edge's own normal, from the edge's ``side`` (-1 before, +1 after).
+def _wrap(x: FloatArray) -> FloatArray:
+    """Angles into ``[-pi, pi)``: ``(x + pi) % (2 pi) - pi``, the same float operations as on Python floats."""
+    return np.asarray(np.mod(x + math.pi, 2 * math.pi) - math.pi)
 
-    Where every valid normal lies past the edge's own (by more than :data:`_SIDE`), the one least past it.
+
+def _closest(vi: NDArray[np.intp], start: NDArray[np.intp], valid: NDArray[np.bool_], off: FloatArray) -> NDArray[np.intp]:
+    """At each vertex, the valid row whose normal lies nearest the edge's own from the edge's side, or -1.
+
+    ``off`` is each row's angle past the edge's own normal towards that side (negative: on the
+    edge's side). The nearest with ``off >= -_SIDE`` wins; where every valid normal lies farther
+    past the edge's own, the one least past it (a tiny edge, see the reverse order in
+    :func:`hull_ring`); ties go to the first row. One sort by (vertex, class, distance, row): the rows
+    of vertex ``a`` are contiguous and never empty, so its best is the sorted entry ``start[a]``.
     """
-    best, pick, past, beyond = math.inf, -1, -math.inf, -1
-    for r in rows:
-        if ok[r]:
-            off = side * (((ang[r] - base + math.pi) % (2 * math.pi)) - math.pi)
-            if -_SIDE <= off < best:
-                best, pick = off, r
-            elif past < off < -_SIDE:
-                past, beyond = off, r
-    # None on the edge's side: the valid one least past it (a tiny edge, see the reverse order in hull_ring).
-    return pick if pick >= 0 else beyond
+    near = off >= -_SIDE
+    cls = np.where(valid, np.where(near, 0, 1), 2)
+    dist = np.where(valid, np.where(near, off, -off), 0.0)
+    best = np.lexsort((np.arange(len(vi)), dist, cls, vi))[start]
+    return np.where(cls[best] < 2, best, -1)
+
+
+def _shared(vi: NDArray[np.intp], kind: NDArray[np.int_], curve: NDArray[np.int_],
+            m: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """The rows ``(sa, sb)`` of the straight piece each edge ``a -> a + 1`` lies on (-1: none).
+
+    A row at vertex ``a`` and one at ``a + 1`` of one straight piece (kind 1 or 2 and one ``curve``
+    id) put the edge on it; of several such pieces the least ``(kind, curve, row)`` at ``a`` is
+    taken, and at ``a + 1`` the last row of that piece.
+    """
+    sa = np.full(m, -1, np.intp)
+    sb = np.full(m, -1, np.intp)
+    rows = np.flatnonzero((kind == 1) | (kind == 2))
+    if len(rows) < 2:
+        return sa, sb
+    lo = int(curve[rows].min())
+    width = 2 * (int(curve[rows].max()) - lo + 1)
+    piece = (kind[rows] - 1) * (width // 2) + (curve[rows] - lo)  # orders as (kind, curve)
+    code_a = vi[rows] * width + piece  # (edge, piece) of the row as its edge's start
+    code_b = ((vi[rows] - 1) % m) * width + piece  # ... and as the previous edge's end
+    ob = np.argsort(code_b, kind="stable")
+    cb = code_b[ob]
+    last = np.flatnonzero(np.append(cb[1:] != cb[:-1], True))  # rows ascend within a code
+    uniq_b, row_b = cb[last], rows[ob[last]]
+    pos = np.minimum(np.searchsorted(uniq_b, code_a), len(uniq_b) - 1)
+    hit = np.flatnonzero(uniq_b[pos] == code_a)
+    if len(hit) == 0:
+        return sa, sb
+    hit = hit[np.lexsort((rows[hit], code_a[hit]))]  # by (edge, kind, curve, row)
+    edge = vi[rows[hit]]
+    first = hit[np.append(True, edge[1:] != edge[:-1])]
+    sa[vi[rows[first]]] = rows[first]
+    sb[vi[rows[first]]] = row_b[pos[first]]
+    return sa, sb
 
 
 def pair(hull: Hull, j: int, flat: dict[str, Any]) -> tuple[int, int]:
