@@ -29,6 +29,8 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+#: Rounds of :func:`_one_lap` that move a run's first kept point to the corners before the walk takes over.
+_ROUNDS = 8
 
 
 def start_lexicographic(p: FloatArray, eps: float) -> FloatArray:
@@ -75,6 +77,11 @@ def ring_polygon(points: FloatArray, eps: float) -> FloatArray:
     pops any point lying on the segment from its predecessor to its successor keeps exactly
     the corners. Fewer than three corners: :func:`canonical_polygon` (a point or a segment).
 
+    The walk is sequential (a chain of dropped points is judged from the last corner kept), but a
+    point equal to the one before it (bit for bit) changes no state of it, and once those are gone
+    on most rings a point the walk drops is dropped as soon as the next one comes:
+    :func:`_one_lap` decides those with whole-array tests, the walk runs only on the other rings.
+
     Examples
     --------
     >>> ring_polygon(np.array([[0, 0], [1, 0], [2, 0], [2, 2], [2, 2], [0, 2.0]]), 1e-9).tolist()
@@ -83,37 +90,108 @@ def ring_polygon(points: FloatArray, eps: float) -> FloatArray:
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     if len(p) < 3:
         return canonical_polygon(p) if len(p) else p
-    pts = p.tolist()
     e2 = eps * eps
-
-    def between(a: list[float], m: list[float], c: list[float]) -> bool:
-        ex, ey = c[0] - a[0], c[1] - a[1]
-        rx, ry = m[0] - a[0], m[1] - a[1]
-        ee = ex * ex + ey * ey
-        if rx * rx + ry * ry <= e2:  # a repeat of a
-            return True
-        along = rx * ex + ry * ey
-        return abs(ex * ry - ey * rx) <= eps * math.sqrt(ee) and 0 <= along <= ee
-
-    stack: list[list[float]] = []
-    for q in pts + pts[:2]:  # wrap round so the first points are judged against the last
-        while len(stack) >= 2 and between(stack[-2], stack[-1], q):
-            stack.pop()
-        if stack and (stack[-1][0] - q[0]) ** 2 + (stack[-1][1] - q[1]) ** 2 <= e2:
-            continue
-        stack.append(q)
-    ring = stack
-    first = ring[0]  # the wrap-around appended copies of the first corners: keep one lap
-    for i in range(1, len(ring)):
-        if (ring[i][0] - first[0]) ** 2 + (ring[i][1] - first[1]) ** 2 <= e2:
-            ring = ring[:i]
-            break
-    while len(ring) >= 3 and between(ring[-1], ring[0], ring[1]):  # the walk's start is judged last
+    seq = np.concatenate((p, p[:2]))  # wrap round so the first points are judged against the last
+    if np.all(np.isfinite(p)):
+        bits = seq.view(np.int64)
+        seq = seq[np.append(True, np.any(bits[1:] != bits[:-1], axis=1))]
+        ring = _one_lap(seq, eps)
+    else:
+        ring = None
+    if ring is None:
+        ring = _walk(seq.tolist(), eps)
+        first = ring[0]  # the wrap-around appended copies of the first corners: keep one lap
+        for i in range(1, len(ring)):
+            if (ring[i][0] - first[0]) ** 2 + (ring[i][1] - first[1]) ** 2 <= e2:
+                ring = ring[:i]
+                break
+    while len(ring) >= 3 and _between(ring[-1], ring[0], ring[1], eps):  # the walk's start is judged last
         ring = ring[1:]
     out = np.array(ring, dtype=np.float64)
     if len(out) < 3:
         return canonical_polygon(p)
     return start_lexicographic(out, eps)
+
+
+def _between(a: list[float], m: list[float], c: list[float], eps: float) -> bool:
+    """``m`` is a repeat of ``a`` or lies within ``eps`` of the segment ``a c``."""
+    ex, ey = c[0] - a[0], c[1] - a[1]
+    rx, ry = m[0] - a[0], m[1] - a[1]
+    ee = ex * ex + ey * ey
+    if rx * rx + ry * ry <= eps * eps:  # a repeat of a
+        return True
+    along = rx * ex + ry * ey
+    return abs(ex * ry - ey * rx) <= eps * math.sqrt(ee) and 0 <= along <= ee
+
+
+def _walk(pts: list[list[float]], eps: float) -> list[list[float]]:
+    """The stack walk: each point pops the points before it that lie between it and the corner before them."""
+    e2 = eps * eps
+    stack: list[list[float]] = []
+    for q in pts:
+        while len(stack) >= 2 and _between(stack[-2], stack[-1], q, eps):
+            stack.pop()
+        if stack and (stack[-1][0] - q[0]) ** 2 + (stack[-1][1] - q[1]) ** 2 <= e2:
+            continue
+        stack.append(q)
+    return stack
+
+
+def _on(a: FloatArray, m: FloatArray, c: FloatArray, eps: float) -> NDArray[np.bool_]:
+    """:func:`_between` of rows ``a[i], m[i], c[i]``: the same float operations, vectorised."""
+    ex, ey = c[:, 0] - a[:, 0], c[:, 1] - a[:, 1]
+    rx, ry = m[:, 0] - a[:, 0], m[:, 1] - a[:, 1]
+    ee = ex * ex + ey * ey
+    along = rx * ex + ry * ey
+    on = (np.abs(ex * ry - ey * rx) <= eps * np.sqrt(ee)) & (along >= 0) & (along <= ee)
+    return np.asarray(on | (rx * rx + ry * ry <= eps * eps))
+
+
+def _one_lap(seq: FloatArray, eps: float) -> list[list[float]] | None:
+    """One lap of the walk's stack over ``seq``, decided with whole-array tests, or ``None``.
+
+    Let *D* be the points between their neighbours and *R* the rest, and for each point of *D*
+    let *a* be the last point of *R* before it. The walk pops exactly *D* when every point of *D*
+    is between *a* and the point after it (on a run of *D* the walk judges from *a*), none pops
+    *a* on arrival (is not on the segment from the corner before *a*: it would be pushed, or
+    skipped as a repeat, and popped by the next point) and, in *R*, no point is between its
+    neighbours and no two neighbours repeat: those are all the tests the walk makes. The first
+    point of a run of *D* that is not between *a* and its successor is a corner of the walk: it
+    moves to *R* and the runs are judged again (a few rounds, then the walk). Squared distances
+    against ``eps**2`` (``**`` in the walk) must pass by a margin; a near tie goes to the walk.
+    """
+    e2 = eps * eps
+    t = np.flatnonzero(_on(seq[:-2], seq[1:-1], seq[2:], eps)) + 1
+    keep = np.ones(len(seq), bool)
+    keep[t] = False
+    for _ in range(_ROUNDS):  # the first point of a run that the walk keeps is a corner: again without it
+        a = np.maximum.accumulate(np.where(keep, np.arange(len(seq)), 0))[t - 1]  # the corner before each
+        kept = (a < t - 1) & ~_on(seq[a], seq[t], seq[t + 1], eps)
+        if not np.any(kept):
+            break
+        f = np.flatnonzero(kept)
+        f = f[np.append(True, a[f][1:] != a[f][:-1])]
+        keep[t[f]] = True
+        t = np.delete(t, f)
+    else:
+        return None
+    r = seq[keep]
+    d = np.diff(r, axis=0)
+    if len(r) < 3 or np.any(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= e2 * 1.0001) \
+            or np.any(_on(r[:-2], r[1:-1], r[2:], eps)):
+        return None
+    if len(t):
+        j = (np.cumsum(keep) - 1)[a]  # the corner as an index of r
+        if np.any(_on(r[j[j >= 1] - 1], seq[a[j >= 1]], seq[t[j >= 1]], eps)):
+            return None
+    # One lap: up to the first later corner within eps of the first (the walk's copy of it).
+    v = r[1:] - r[0]
+    back = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]
+    close = np.flatnonzero(back <= e2 * 1.0001)
+    if len(close) == 0 or back[close[0]] > e2 / 1.0001:
+        return None
+    out: list[list[float]] = r[:close[0] + 1].tolist()
+    return out
 
 
 def area(poly: FloatArray) -> float:
