@@ -186,8 +186,10 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
     # A type-3 row at either end (the start's first) labels the edge.
     three = np.full(m, -1, np.intp)
     rows3 = np.flatnonzero(kind == 3)
-    at3, first3 = np.unique(vi[rows3], return_index=True)
-    three[at3] = rows3[first3]
+    if len(rows3):
+        v3 = vi[rows3]
+        first3 = np.append(True, v3[1:] != v3[:-1])  # vi ascends: the first row of each vertex
+        three[v3[first3]] = rows3[first3]
     three = np.where(three >= 0, three, three[nxt])
     pair_ok = valid[np.maximum(sh_a, 0)] & valid[np.maximum(sh_b, 0)]
     picked = np.full(2 * m, -1, np.intp)  # the near pair whose normal each ring entry takes (-1: none)
@@ -278,8 +280,8 @@ def _closest(vi: NDArray[np.intp], start: NDArray[np.intp], valid: NDArray[np.bo
     """
     near = off >= -_SIDE
     cls = np.where(valid, np.where(near, 0, 1), 2)
-    dist = np.where(valid, np.where(near, off, -off), 0.0)
-    best = np.lexsort((np.arange(len(vi)), dist, cls, vi))[start]
+    dist = np.where(near, off, -off)
+    best = np.lexsort((dist, vi * 3 + cls))[start]  # a stable sort: ties keep the row order
     return np.where(cls[best] < 2, best, -1)
 
 

@@ -55,6 +55,10 @@ FloatArray = NDArray[np.float64]
 
 #: Edge label of a side of the clip box of an unbounded region (types 1-3 are the paper's; 0: none).
 CLIP = 4
+#: :data:`STATE_NAMES` as an array, to name a whole table of state codes at once.
+_NAMES = np.array(STATE_NAMES, dtype=object)
+
+
 @dataclass(frozen=True, eq=False)
 class BoundaryRing:
     r"""Boundary points of a convex region, counter-clockwise, each with its supporting line.
@@ -273,7 +277,7 @@ def _vertices(ring: BoundaryRing, unit: float, weight: float) -> list[dict[str, 
     points = round_fixed(p[keep], unit)
     dirs = round_fixed(ring.normals[keep])
     forces = round_fixed(ring.forces[keep], weight)
-    names = [[STATE_NAMES[c] for c in row] for row in ring.states[keep].tolist()]
+    names = _NAMES[ring.states[keep]].tolist()
     types = point_types(ring.states[keep]).tolist()
     return [
         {"point": pt, "direction": d, "forces": f, "contact_states": s, "type": t or None}
