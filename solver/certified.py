@@ -298,9 +298,9 @@ def boundary_pieces(ring: BoundaryRing, scale: float, min_length: float = 0.0) -
     length = np.hypot(e[:, 0], e[:, 1]).tolist()
     types = ring.edge_type.tolist()
     exact = ring.edge_exact.tolist()
-    states = [tuple(r) for r in ring.edge_states.tolist()]
+    states = _row_keys(ring.edge_states)
     pts = p.tolist()
-    pieces: list[list[Any]] = []  # [type, states, exact, points]
+    pieces: list[list[Any]] = []  # [type, states' key, exact, points, first edge]
     carry: list[float] | None = None
     for i in range(n):
         if length[i] <= eps:
@@ -320,17 +320,28 @@ def boundary_pieces(ring: BoundaryRing, scale: float, min_length: float = 0.0) -
             continue
         if pieces and pieces[-1][3][-1] != a:
             a = pieces[-1][3][-1]  # keep the chain connected across absorbed slivers
-        pieces.append([t, s, ex, [a, b]])
+        pieces.append([t, s, ex, [a, b], i])
     if len(pieces) > 1 and pieces[0][:3] == pieces[-1][:3] and (
             not pieces[0][2] or _collinear(pieces[-1][3][-2:], pieces[0][3][:2])):
         pieces[-1][3].extend(pieces[0][3][1:])
         pieces.pop(0)
     out = []
-    for t, s, ex, points in pieces:
+    rows = ring.edge_states.tolist()
+    for t, _, ex, points, i in pieces:
         label: int | str | None = "clip" if t == CLIP else (t or None)
+        s = rows[i]
         names = None if t in (0, CLIP) or min(s, default=-1) < 0 else tuple(STATE_NAMES[c] for c in s)
         out.append(BoundaryPiece(label, names, bool(ex or t == CLIP), np.array(points)))
     return out
+
+
+def _row_keys(codes: Codes) -> list[Any]:
+    """One hashable key per row of state codes, equal exactly when the rows are (base-4 digits, else tuples)."""
+    k = codes.shape[1]
+    if k <= 30 and (codes.size == 0 or (int(codes.min()) >= -1 and int(codes.max()) <= 2)):
+        keys: list[Any] = ((codes.astype(np.int64) + 1) @ (4 ** np.arange(k, dtype=np.int64))).tolist()
+        return keys
+    return [tuple(r) for r in codes.tolist()]
 
 
 def _collinear(e1: Any, e2: Any) -> bool:

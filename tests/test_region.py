@@ -474,3 +474,42 @@ def test_a_smooth_junction_on_a_straight_stretch_of_curve_is_placed_from_the_fac
     monkeypatch.setattr(ring, "place_junctions", lambda arrays, *a: arrays)
     blind = compute_region(data)
     assert not blind.crosscheck.labels_agree
+
+
+def _walk_polygon(p: np.ndarray, eps: float) -> np.ndarray:
+    """ring_polygon as the plain stack walk over every point (the reference of its whole-array path)."""
+    from solver import polygon
+
+    pts = p.tolist()
+    ring = polygon._walk(pts + pts[:2], eps)
+    for i in range(1, len(ring)):
+        if (ring[i][0] - ring[0][0]) ** 2 + (ring[i][1] - ring[0][1]) ** 2 <= eps * eps:
+            ring = ring[:i]
+            break
+    while len(ring) >= 3 and polygon._between(ring[-1], ring[0], ring[1], eps):
+        ring = ring[1:]
+    return polygon.start_lexicographic(np.array(ring), eps) if len(ring) >= 3 else polygon.canonical_polygon(p)
+
+
+def test_ring_polygon_keeps_the_corners_of_the_stack_walk() -> None:
+    # Convex rings with points on the edges (runs of them), exact and near repeats and rounding
+    # noise near eps: the whole-array path must give the walk's corners to the last bit.
+    from solver.polygon import ring_polygon
+
+    rng = np.random.default_rng(8)
+    for _ in range(400):
+        k = int(rng.integers(3, 10))
+        v = np.exp(1j * np.sort(rng.uniform(0, 2 * np.pi, k)))
+        pts = []
+        for i in range(k):
+            a, b = v[i], v[(i + 1) % k]
+            for s in np.sort(rng.uniform(0, 1, int(rng.integers(0, 4)))):
+                pts.append(a + s * (b - a) + complex(*rng.normal(size=2)) * 10 ** rng.uniform(-14, -8))
+            pts += [b] * int(rng.integers(1, 3))
+            if rng.uniform() < 0.3:
+                pts.append(b + complex(*rng.normal(size=2)) * 10 ** rng.uniform(-14, -8))
+        z = np.roll(np.array(pts), int(rng.integers(len(pts))))
+        p = np.stack([z.real, z.imag], axis=1)
+        eps = 10 ** rng.uniform(-12, -9)
+        got, want = ring_polygon(p, eps), _walk_polygon(p, eps)
+        assert got.shape == want.shape and np.array_equal(got, want), (p.tolist(), eps)
