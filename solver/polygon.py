@@ -29,8 +29,8 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-#: Rounds of :func:`_one_lap` that move a run's first kept point to the corners before the walk takes over.
-_ROUNDS = 8
+#: Rings this long (after repeats) or longer take the whole-array path: shorter, the walk costs less.
+_WHOLE = 24
 
 
 def start_lexicographic(p: FloatArray, eps: float) -> FloatArray:
@@ -79,8 +79,8 @@ def ring_polygon(points: FloatArray, eps: float) -> FloatArray:
 
     The walk is sequential (a chain of dropped points is judged from the last corner kept), but a
     point equal to the one before it (bit for bit) changes no state of it, and once those are gone
-    on most rings a point the walk drops is dropped as soon as the next one comes:
-    :func:`_one_lap` decides those with whole-array tests, the walk runs only on the other rings.
+    on most rings of the analytic method no two points in a row are dropped: :func:`_one_lap`
+    decides those with whole-array tests, the walk runs only on the other rings.
 
     Examples
     --------
@@ -95,7 +95,7 @@ def ring_polygon(points: FloatArray, eps: float) -> FloatArray:
     if np.all(np.isfinite(p)):
         bits = seq.view(np.int64)
         seq = seq[np.append(True, np.any(bits[1:] != bits[:-1], axis=1))]
-        ring = _one_lap(seq, eps)
+        ring = _one_lap(seq, eps) if len(seq) >= _WHOLE else None
     else:
         ring = None
     if ring is None:
@@ -150,39 +150,29 @@ def _on(a: FloatArray, m: FloatArray, c: FloatArray, eps: float) -> NDArray[np.b
 def _one_lap(seq: FloatArray, eps: float) -> list[list[float]] | None:
     """One lap of the walk's stack over ``seq``, decided with whole-array tests, or ``None``.
 
-    Let *D* be the points between their neighbours and *R* the rest, and for each point of *D*
-    let *a* be the last point of *R* before it. The walk pops exactly *D* when every point of *D*
-    is between *a* and the point after it (on a run of *D* the walk judges from *a*), none pops
-    *a* on arrival (is not on the segment from the corner before *a*: it would be pushed, or
-    skipped as a repeat, and popped by the next point) and, in *R*, no point is between its
-    neighbours and no two neighbours repeat: those are all the tests the walk makes. The first
-    point of a run of *D* that is not between *a* and its successor is a corner of the walk: it
-    moves to *R* and the runs are judged again (a few rounds, then the walk). Squared distances
-    against ``eps**2`` (``**`` in the walk) must pass by a margin; a near tie goes to the walk.
+    Let *D* be the points between their neighbours and *R* the rest. When no two points of *D*
+    are neighbours, the walk pops exactly *D* if no point of *D* pops the corner *a* before it on
+    arrival (is not on the segment from the corner before *a*: it is pushed, or skipped as a
+    repeat, and popped by the next point) and, in *R*, no point is between its neighbours and no
+    two neighbours repeat: those are all the tests the walk makes. A run of *D* (judged from the
+    corner before it) goes to the walk, as does a near tie: squared distances against
+    ``eps**2`` (``**`` in the walk) must pass by a margin.
     """
     e2 = eps * eps
     t = np.flatnonzero(_on(seq[:-2], seq[1:-1], seq[2:], eps)) + 1
+    if len(t) > 1 and np.any(t[1:] == t[:-1] + 1):
+        return None  # a run: the walk judges it from the corner before it (cheaper than rounds of tests here)
     keep = np.ones(len(seq), bool)
     keep[t] = False
-    for _ in range(_ROUNDS):  # the first point of a run that the walk keeps is a corner: again without it
-        a = np.maximum.accumulate(np.where(keep, np.arange(len(seq)), 0))[t - 1]  # the corner before each
-        kept = (a < t - 1) & ~_on(seq[a], seq[t], seq[t + 1], eps)
-        if not np.any(kept):
-            break
-        f = np.flatnonzero(kept)
-        f = f[np.append(True, a[f][1:] != a[f][:-1])]
-        keep[t[f]] = True
-        t = np.delete(t, f)
-    else:
-        return None
     r = seq[keep]
     d = np.diff(r, axis=0)
     if len(r) < 3 or np.any(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= e2 * 1.0001) \
             or np.any(_on(r[:-2], r[1:-1], r[2:], eps)):
         return None
     if len(t):
-        j = (np.cumsum(keep) - 1)[a]  # the corner as an index of r
-        if np.any(_on(r[j[j >= 1] - 1], seq[a[j >= 1]], seq[t[j >= 1]], eps)):
+        j = (np.cumsum(keep) - 1)[t - 1]  # the corner before each dropped point, as an index of r
+        j, dt = j[j >= 1], t[j >= 1]
+        if np.any(_on(r[j - 1], seq[dt - 1], seq[dt], eps)):
             return None
     # One lap: up to the first later corner within eps of the first (the walk's copy of it).
     v = r[1:] - r[0]

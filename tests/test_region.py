@@ -491,10 +491,14 @@ def _walk_polygon(p: np.ndarray, eps: float) -> np.ndarray:
     return polygon.start_lexicographic(np.array(ring), eps) if len(ring) >= 3 else polygon.canonical_polygon(p)
 
 
-def test_ring_polygon_keeps_the_corners_of_the_stack_walk() -> None:
+def test_ring_polygon_keeps_the_corners_of_the_stack_walk(monkeypatch: pytest.MonkeyPatch) -> None:
     # Convex rings with points on the edges (runs of them), exact and near repeats and rounding
-    # noise near eps: the whole-array path must give the walk's corners to the last bit.
+    # noise near eps: the whole-array path (here for rings of any length) must give the walk's
+    # corners to the last bit.
+    from solver import polygon
     from solver.polygon import ring_polygon
+
+    monkeypatch.setattr(polygon, "_WHOLE", 3)
 
     rng = np.random.default_rng(8)
     for _ in range(400):
