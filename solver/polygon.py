@@ -29,8 +29,9 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-#: Rings this long (after repeats) or longer take the whole-array path: shorter, the walk costs less.
-_WHOLE = 24
+#: Rings this long (with the wrap-around) or longer try the whole-array path: shorter, the walk costs less
+#: than the tests (about 12k instructions a point against 0.2-0.4 M for the tests).
+_WHOLE = 64
 
 
 def start_lexicographic(p: FloatArray, eps: float) -> FloatArray:
@@ -79,8 +80,8 @@ def ring_polygon(points: FloatArray, eps: float) -> FloatArray:
 
     The walk is sequential (a chain of dropped points is judged from the last corner kept), but a
     point equal to the one before it (bit for bit) changes no state of it, and once those are gone
-    on most rings of the analytic method no two points in a row are dropped: :func:`_one_lap`
-    decides those with whole-array tests, the walk runs only on the other rings.
+    on most long rings of the analytic method no two points in a row are dropped: :func:`_one_lap`
+    decides those with whole-array tests, the walk runs on short rings and the others.
 
     Examples
     --------
@@ -92,12 +93,11 @@ def ring_polygon(points: FloatArray, eps: float) -> FloatArray:
         return canonical_polygon(p) if len(p) else p
     e2 = eps * eps
     seq = np.concatenate((p, p[:2]))  # wrap round so the first points are judged against the last
-    if np.all(np.isfinite(p)):
+    ring = None
+    if len(seq) >= _WHOLE and np.all(np.isfinite(p)):
         bits = seq.view(np.int64)
         seq = seq[np.append(True, np.any(bits[1:] != bits[:-1], axis=1))]
-        ring = _one_lap(seq, eps) if len(seq) >= _WHOLE else None
-    else:
-        ring = None
+        ring = _one_lap(seq, eps)
     if ring is None:
         ring = _walk(seq.tolist(), eps)
         first = ring[0]  # the wrap-around appended copies of the first corners: keep one lap
@@ -129,9 +129,16 @@ def _walk(pts: list[list[float]], eps: float) -> list[list[float]]:
     e2 = eps * eps
     stack: list[list[float]] = []
     for q in pts:
-        while len(stack) >= 2 and _between(stack[-2], stack[-1], q, eps):
+        qx, qy = q
+        while len(stack) >= 2:  # _between(stack[-2], stack[-1], q), written out (the walk's inner loop)
+            (ax, ay), (mx, my) = stack[-2], stack[-1]
+            ex, ey, rx, ry = qx - ax, qy - ay, mx - ax, my - ay
+            ee = ex * ex + ey * ey
+            if not (rx * rx + ry * ry <= e2 or (abs(ex * ry - ey * rx) <= eps * math.sqrt(ee)
+                                                and 0 <= rx * ex + ry * ey <= ee)):
+                break
             stack.pop()
-        if stack and (stack[-1][0] - q[0]) ** 2 + (stack[-1][1] - q[1]) ** 2 <= e2:
+        if stack and (stack[-1][0] - qx) ** 2 + (stack[-1][1] - qy) ** 2 <= e2:
             continue
         stack.append(q)
     return stack
