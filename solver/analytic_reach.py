@@ -33,6 +33,7 @@ from scipy.spatial import ConvexHull, QhullError
 from solver.analytic_batch import evaluate_many, sample_many
 from solver.analytic_outer import TripletOuter, clip_lines, curve_lines
 from solver.analytic_pieces import Curves, Piece, frame, type3_piece
+from solver.analytic_refine import arc_pieces
 from solver.stance import Stance
 
 __all__ = ["Reach", "triplet_reach"]
@@ -307,7 +308,7 @@ def _guesses(tr: _Triplet, curves: Curves, pairs: NDArray[np.intp], dist: FloatA
     out: list[FloatArray] = []
     walks: list[tuple[int, FloatArray]] = []  # (row, COM steps towards the vertex)
     for (i, j), d, v in zip(pairs.tolist(), dist.tolist(), verts, strict=True):
-        pieces = int(min(_MAX_SPLIT, max(2, math.ceil(1.2 * math.sqrt(d / level)))))
+        pieces = arc_pieces(d, level, _MAX_SPLIT)
         if i < 0 and j < 0:
             continue
         if i < 0 or j < 0:

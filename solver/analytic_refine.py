@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from solver.analytic_hull import Hull, pair
 from solver.analytic_pieces import Curves, Piece, type3_piece
 
-__all__ = ["MAX_SPLIT", "refine"]
+__all__ = ["MAX_SPLIT", "arc_pieces", "refine"]
 
 FloatArray = NDArray[np.float64]
 #: Most pieces one arc is split into per round.
@@ -27,6 +27,16 @@ MAX_SPLIT = 24
 _ATTEMPTS = 3
 #: Offsets (rad) from a segment end's angles at which a bridge looks for its triplet's curve.
 _NEAR = np.concatenate([-0.5 ** np.arange(1, 14), 0.5 ** np.arange(1, 14)])
+
+
+def arc_pieces(gap: float, target: float, cap: int = MAX_SPLIT) -> int:
+    r"""Pieces to split an arc into so that its gap falls to ``target``, between 2 and ``cap``.
+
+    A chord's gap falls with the square of its angular width, so :math:`n` equal pieces leave
+    :math:`\text{gap}/n^2`: :math:`n = \lceil 1.2\sqrt{\text{gap}/\text{target}}\rceil` (20% spare, the
+    arc is not a circle).
+    """
+    return int(min(cap, max(2, math.ceil(1.2 * math.sqrt(gap / target)))))
 
 
 def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, curves: Curves,
@@ -79,7 +89,7 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
         gap = float(hull.edge_gap[j])
         # An edge with no certificate (an end without a supporting normal: a tight turn of the curve
         # the samples stepped over) gets the most pieces: its arc's length in angles is unknown.
-        pieces = MAX_SPLIT if not math.isfinite(gap) else int(min(MAX_SPLIT, max(2, math.ceil(1.2 * math.sqrt(gap / target)))))
+        pieces = MAX_SPLIT if not math.isfinite(gap) else arc_pieces(gap, target)
         # A retry means the split did not follow the arc: even steps in an angle are uneven along an
         # arc the angle parametrises badly (the bulge past the chord may sit in a small range of it).
         pieces = min(MAX_SPLIT, max(pieces, 4 << attempt)) if attempt else pieces
