@@ -184,9 +184,7 @@ def triplet_reach(st: Stance, polygon: FloatArray, bound: float, outers: list[Tr
 def _beyond(st: Stance, tr: _Triplet, curves: Curves, polygon: FloatArray,
             edges: tuple[FloatArray, FloatArray, FloatArray, FloatArray], level: float) -> Piece | None:
     """The triplet's curve points beyond the polygon (by a tenth of ``level``) that are vertices of the hull with it."""
-    if len(tr.depth) < len(tr.points):
-        tr.depth = np.concatenate([tr.depth, _distance(tr.points[len(tr.depth):], edges)])
-    far = np.flatnonzero(tr.depth > 0.1 * level)
+    far = np.flatnonzero(_depths(tr, edges) > 0.1 * level)
     if not len(far):
         return None
     try:
@@ -196,6 +194,13 @@ def _beyond(st: Stance, tr: _Triplet, curves: Curves, polygon: FloatArray,
     keep = far[verts[verts >= len(polygon)] - len(polygon)]
     cur = curves[tr.rec.curve][0]
     return type3_piece(cur, tr.phi[keep], tr.rec.idx, st.k, tr.rec.curve) if len(keep) else None
+
+
+def _depths(tr: _Triplet, edges: tuple[FloatArray, FloatArray, FloatArray, FloatArray]) -> FloatArray:
+    """Each of the triplet's curve points' distance beyond the polygon, measured once per point (kept in ``tr.depth``)."""
+    if len(tr.depth) < len(tr.points):
+        tr.depth = np.concatenate([tr.depth, _distance(tr.points[len(tr.depth):], edges)])
+    return tr.depth
 
 
 def _start(st: Stance, rec: TripletOuter, curves: Curves, flat: dict[str, FloatArray], samples: int) -> _Triplet:
@@ -278,9 +283,8 @@ def _facing(tr: _Triplet, verts: FloatArray, edges: tuple[FloatArray, FloatArray
     the larger of the two ends' distances beyond the polygon.
     """
     pts = np.concatenate([tr.points, tr.rec.segments])
-    if len(tr.depth) < len(tr.points):
-        tr.depth = np.concatenate([tr.depth, _distance(tr.points[len(tr.depth):], edges)])
-    depth = np.concatenate([tr.depth, _distance(tr.rec.segments, edges)]) if len(tr.rec.segments) else tr.depth
+    depth = _depths(tr, edges)
+    depth = np.concatenate([depth, _distance(tr.rec.segments, edges)]) if len(tr.rec.segments) else depth
     try:
         ring = ConvexHull(pts).vertices
     except (QhullError, ValueError):
