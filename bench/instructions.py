@@ -5,9 +5,10 @@ Run: ``python bench/instructions.py TREE "SETUP" "EXPRESSION" [N]``, e.g.::
     python bench/instructions.py . "import json; from solver import compute_region; \\
         d = json.load(open('examples/paper_stance.json'))" "compute_region(d, method='analytic').to_dict()"
 
-The setup runs, then the expression 3 times (warm-up) and N times (default 10), inside ``TREE``
-(its ``solver`` and ``app`` first on the path), under ``valgrind --tool=callgrind``; the same with
-N = 0 is subtracted, so the figure is the instructions of one call. On this shared machine wall
+The setup runs, then the expression 3 times (warm-up), then N times (default 10) inside one
+``eval``, in ``TREE`` (its ``solver`` and ``app`` first on the path), under ``valgrind
+--tool=callgrind`` collecting only inside that ``eval``; the same with N = 0 is subtracted, so the
+figure is the instructions of one call, without the start-up's noise. On this shared machine wall
 times drift by 2x while these counts repeat to about 1-3%: use them where two trees differ by
 less than the timing noise. Needs valgrind (Debian's ``valgrind`` package).
 """
@@ -23,13 +24,18 @@ import tempfile
 
 def collected(tree: str, setup: str, expr: str, count: int) -> int:
     """Instructions of the whole run with ``count`` timed calls."""
+    # Only what runs inside the final eval() is counted (callgrind's --toggle-collect), so the
+    # interpreter's start-up and the setup add nothing and no noise.
     code = (f"import sys\nsys.path.insert(0, {tree!r})\n{setup}\n"
-            f"for _ in range(3): {expr}\nfor _ in range({count}): {expr}\n")
+            f"for _ in range(3): {expr}\n_timed = compile({f'for _ in range({count}): {expr}'!r}, '<timed>', 'exec')\n"
+            f"eval(_timed)\n")
     with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as f:
         f.write(code)
     try:
-        out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable, f.name],
-                             cwd=tree, capture_output=True, text=True, check=False)
+        out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", "--collect-atstart=no",
+                              "--toggle-collect=*builtin_eval*", sys.executable, f.name],
+                             cwd=tree, capture_output=True, text=True, check=False,
+                             env={**os.environ, "PYTHONHASHSEED": "0"})
     finally:
         os.unlink(f.name)
     m = re.search(r"Collected : (\d+)", out.stderr)
