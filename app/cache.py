@@ -10,6 +10,8 @@ from typing import Any, Generic, TypeVar
 
 import orjson
 
+from solver.corner_forces import CornerForces
+
 __all__ = ["Lru", "RegionCache", "RegionEntry", "dumps", "signed_margin"]
 
 V = TypeVar("V")
@@ -70,13 +72,14 @@ class RegionEntry:
     socp: dict[str, Any]  # the SOCP block without vertices and boundary (polygon, bound, clip box)
     hit: bool = False
     svg: str | None = field(default=None, repr=False)
+    corners: CornerForces | None = field(default=None, repr=False)  # decides equilibria inside the polygon
     _shape: list[Any] = field(default_factory=list, repr=False)  # shared by the cache's copies
 
     @classmethod
-    def of(cls, d: Mapping[str, Any]) -> RegionEntry:
-        """The entry of a region's JSON."""
+    def of(cls, d: Mapping[str, Any], corners: CornerForces | None = None) -> RegionEntry:
+        """The entry of a region's JSON (and the forces at its SOCP polygon's corners)."""
         socp = {k: v for k, v in (d.get("socp") or {}).items() if k not in ("vertices", "boundary")}
-        return cls(dumps(d), str(d["status"]), socp)
+        return cls(dumps(d), str(d["status"]), socp, corners=corners)
 
     @property
     def region(self) -> dict[str, Any]:
@@ -86,13 +89,14 @@ class RegionEntry:
 
     @property
     def nbytes(self) -> int:
-        """Approximate memory held: the JSON, the picture and the kept polygon."""
+        """Approximate memory held: the JSON, the picture, the kept polygon and the corners' forces."""
         poly = self.socp.get("polygon") or []
-        return len(self.body) + len(self.svg or "") + 200 * len(poly) + 1000
+        corners = 0 if self.corners is None else self.corners.nbytes
+        return len(self.body) + len(self.svg or "") + 200 * len(poly) + corners + 1000
 
     def copy(self, hit: bool) -> RegionEntry:
         """The same entry, marked as a cache hit or miss."""
-        return RegionEntry(self.body, self.status, self.socp, hit, self.svg, self._shape)
+        return RegionEntry(self.body, self.status, self.socp, hit, self.svg, self.corners, self._shape)
 
     def margin(self, com: Any) -> float:
         """Signed distance (m) from ``com`` to the SOCP polygon's boundary, positive inside."""

@@ -1,7 +1,9 @@
-"""Equilibrium tests of the service: one solver kept per stance, and the answer with its margin.
+"""Equilibrium tests of the service: decided by the cached region, else one solve; the answer with its margin.
 
-An equilibrium test is one conic solve (:meth:`solver.socp.SupportSolver.hold`); its margin
-comes from the stance's SOCP region, cached beside it (:class:`app.cache.RegionEntry`).
+The stance's SOCP region is cached beside the test (:class:`app.cache.RegionEntry`): it gives the
+margin, and it decides most tests without a solve (:func:`decided`). A COM within the certified
+bound of the polygon's boundary takes one conic solve (:meth:`solver.socp.SupportSolver.hold`),
+on a solver kept per stance.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from solver.socp import SupportResult, SupportSolver, SupportStatus
 from solver.stance import Stance
 from solver.util import round12 as _r
 
-__all__ = ["INLINE_CONTACTS", "SolverPool", "answer"]
+__all__ = ["INLINE_CONTACTS", "SolverPool", "answer", "decided"]
 
 #: Most contacts of a stance whose equilibrium test runs on the event loop when its region is
 #: cached: one solve takes ~0.1 ms at 3 contacts and ~0.2 ms at 16 (0.7 ms at 64), the order of
@@ -39,14 +41,44 @@ class SolverPool:
         return self._solvers.put(key, (threading.Lock(), SupportSolver(stance, com=com)))
 
 
+def decided(entry: RegionEntry, com: Any, stance: Stance) -> dict[str, Any] | None:
+    """The answer when the cached region decides it without a solve, else ``None`` (one solve decides).
+
+    The region decides when it is empty; when ``com`` lies inside the SOCP polygon of a bounded or
+    unbounded region (the polygon's corners are support points with checked forces, and their
+    convex combination holds the body at ``com``: :class:`~solver.corner_forces.CornerForces`); and
+    when the region is bounded and ``com`` lies farther outside its polygon than the certified bound
+    (the region lies within the bound of the polygon). A COM in the band between takes the solve.
+    """
+    if entry.status == "empty":
+        return _answer(entry, com, None, None)
+    if entry.status not in ("bounded", "unbounded"):
+        return None
+    margin = entry.margin(com)
+    if margin > 0 and entry.corners is not None:
+        held = entry.corners.at(float(com[0]), float(com[1]))
+        return None if held is None else _answer(entry, com, held[0], held[1], margin)
+    bound = entry.socp.get("hausdorff_bound")
+    if entry.status == "bounded" and bound is not None and margin < -(bound + 1e-9 * stance.scale):
+        return _answer(entry, com, None, None, margin)
+    return None
+
+
 def answer(entry: RegionEntry, com: Any, res: SupportResult) -> dict[str, Any]:
     """The equilibrium answer (``EquilibriumResponse``) from the test's result and the region's cached entry."""
-    holds = res.status is SupportStatus.OPTIMAL
+    if res.status is SupportStatus.OPTIMAL and res.forces is not None:
+        return _answer(entry, com, res.forces, [s.value for s in res.states])
+    return _answer(entry, com, None, None)
+
+
+def _answer(entry: RegionEntry, com: Any, forces: Any, states: list[str] | None,
+            margin: float | None = None) -> dict[str, Any]:
+    """The answer for the forces that hold the body (N, ``(k, 3)``), or ``None`` when nothing does."""
     socp, status = entry.socp, entry.status
     out: dict[str, Any] = {
-        "holds": holds,
-        "forces": [[_r(v) for v in row] for row in res.forces.tolist()] if holds and res.forces is not None else None,
-        "contact_states": [s.value for s in res.states] if holds else None,
+        "holds": forces is not None,
+        "forces": None if forces is None else [[_r(v) for v in row] for row in forces.tolist()],
+        "contact_states": states,
         "margin": None,
         "margin_bound": socp.get("hausdorff_bound"),
         "margin_note": None,
@@ -55,7 +87,7 @@ def answer(entry: RegionEntry, com: Any, res: SupportResult) -> dict[str, Any]:
     if status == "empty":
         out["margin_note"] = "the region is empty: no centre of mass balances this stance"
         return out
-    out["margin"] = _r(entry.margin(com))
+    out["margin"] = _r(entry.margin(com) if margin is None else margin)
     if status == "unbounded":
         out["margin_note"] = (
             "the region is unbounded: the margin is relative to the region clipped to the box "

@@ -3,8 +3,8 @@
 Computations run in worker threads, admitted and with a deadline (:class:`app.admission.Admission`,
 which :class:`RegionService` extends). Work that costs less than the hop to a thread and back
 (~0.1-0.3 ms of CPU) is answered on the event loop instead: a cached region, and an
-equilibrium test whose region is cached (one conic solve, on stances of at most
-:data:`~app.equilibrium.INLINE_CONTACTS` contacts). Such answers take no computation slot,
+equilibrium test whose region is cached (decided by the region, or one conic solve on stances of
+at most :data:`~app.equilibrium.INLINE_CONTACTS` contacts). Such answers take no computation slot,
 so they are never shed and cannot outlast a deadline. The service never imports cvxpy.
 
 Layout: :mod:`app.admission` (slots, shedding, deadlines), :mod:`app.cache` (the region cache,
@@ -25,10 +25,11 @@ from pydantic import ValidationError
 
 from app.admission import Admission
 from app.cache import Lru, RegionCache, RegionEntry, dumps, signed_margin
-from app.equilibrium import INLINE_CONTACTS, SolverPool, answer
+from app.equilibrium import INLINE_CONTACTS, SolverPool, answer, decided
 from app.problems import solver_problem, stance_problem, validation_problem
 from app.schemas import PAPER_STANCE, StanceRequest
 from app.settings import Settings
+from solver.corner_forces import CornerForces
 from solver.errors import SolverFailure, StanceError
 from solver.region import Region, compute_region
 from solver.socp import SupportResult, SupportStatus
@@ -73,6 +74,10 @@ class RegionService(Admission):
         self.failures = Counter("stance_region_solver_failures", "Solver failures answered as problems.", registry=registry)
         self.regions = Counter("stance_region_regions_computed", "Regions computed (cache misses).", registry=registry)
         self.cache_hits = Counter("stance_region_cache_hits", "Region cache hits.", registry=registry)
+        self.decided = Counter(
+            "stance_region_equilibria_decided", "Equilibrium tests decided by the cached region, without a solve.",
+            registry=registry,
+        )
         self.cache_gauge = Gauge(
             "stance_region_cache_bytes", "Bytes held by the region caches.", registry=registry, multiprocess_mode="livesum"
         )
@@ -123,7 +128,8 @@ class RegionService(Admission):
         if region.socp is not None:
             self.solves.inc(region.socp.solves)
         self.regions.inc()
-        entry = RegionEntry.of(d)
+        corners = None if region.socp is None else CornerForces.of(region.socp, stance)
+        entry = RegionEntry.of(d, corners)
         self._keep(key, entry)
         return entry
 
@@ -196,36 +202,46 @@ class RegionService(Admission):
 
     # ------------------------------------------------------------------ equilibria
     def equilibrium(self, request: Mapping[str, Any], cancel: threading.Event | None = None) -> dict[str, Any]:
-        """Whether the COM holds (one solve) and its margin (from the cached SOCP region)."""
+        """Whether the COM holds (decided by the stance's SOCP region, else one solve) and its margin."""
         self.check_limits(request)
         stance = self.stance_of(request)
         key = self._key(stance, request, "socp", "summary")
         entry = self._hit(key)
+        if entry is None:
+            entry = self.region_entry(request, method="socp", stance=stance, cancel=cancel, detail="summary")
         com = np.asarray(request["com"], dtype=np.float64)
+        out = decided(entry, com, stance)
+        if out is not None:
+            self.decided.inc()
+            return out
         lock, solver = self._solvers.get(stance, key, com)
         with lock:
             res = solver.hold(com)
         self._check(res)
-        if entry is None:
-            entry = self.region_entry(request, method="socp", stance=stance, cancel=cancel, detail="summary")
         return answer(entry, com, res)
 
     def equilibrium_cached(self, request: Mapping[str, Any]) -> dict[str, Any] | None:
         """:meth:`equilibrium` for the event loop, or None when it should take a thread.
 
-        None when the stance's region is not cached (computing it takes milliseconds), when the
-        stance has more than :data:`~app.equilibrium.INLINE_CONTACTS` contacts, or when its
-        solver is in use by a thread (the event loop never waits for a lock).
+        None when the stance's region is not cached (computing it takes milliseconds), and, when
+        the region does not decide the test, when the stance has more than
+        :data:`~app.equilibrium.INLINE_CONTACTS` contacts or its solver is in use by a thread (the
+        event loop never waits for a lock).
         """
         self.check_limits(request)
         stance = self.stance_of(request)
-        if stance.k > INLINE_CONTACTS:
-            return None
         key = self._key(stance, request, "socp", "summary")
         entry = self.cache.get(key)
         if entry is None:
             return None
         com = np.asarray(request["com"], dtype=np.float64)
+        out = decided(entry, com, stance)
+        if out is not None:
+            self.cache_hits.inc()
+            self.decided.inc()
+            return out
+        if stance.k > INLINE_CONTACTS:
+            return None
         lock, solver = self._solvers.get(stance, key, com)
         if not lock.acquire(blocking=False):
             return None

@@ -293,6 +293,34 @@ def test_equilibrium_agrees_with_the_margin_on_a_grid(client, paper_stance):
     assert checked > 200 and inside > 20
 
 
+def test_equilibrium_is_decided_by_the_region_and_agrees_with_the_solve(paper_stance):
+    """Inside the polygon and far outside it the cached region answers without a solve; within its bound, one
+    solve. Either way ``holds`` is the conic solve's answer (re-solved here), and the forces balance."""
+    from solver.socp import SupportSolver, SupportStatus
+
+    with TestClient(create_app(Settings(warm=False, deadline_seconds=60.0))) as c:
+        service = c.app.state.service
+        first = c.post("/v1/equilibrium", json={**paper_stance, "com": [0.08, 0.04]}).json()
+        bound = first["margin_bound"]
+        st = Stance.from_dict(paper_stance)
+        check = SupportSolver(st, com=np.array([0.08, 0.04]))
+        corner = c.post("/v1/regions", json={**paper_stance, "method": "socp"}).json()["socp"]["polygon"][0]
+        decided0, solves0 = service.decided._value.get(), service.solves._value.get()
+        band = 0
+        for x in np.linspace(-0.02, 0.185, 12):
+            for y in np.linspace(-0.02, 0.165, 11):
+                com = [float(x), float(y)]
+                e = c.post("/v1/equilibrium", json={**paper_stance, "com": com}).json()
+                assert e["holds"] == (check.hold(np.array(com)).status is SupportStatus.OPTIMAL), (com, e)
+                band += abs(e["margin"]) <= bound + 1e-9 * st.scale
+                if e["holds"]:
+                    check_forces(paper_stance, com, e["forces"])
+        e = c.post("/v1/equilibrium", json={**paper_stance, "com": corner}).json()
+        assert abs(e["margin"]) <= bound  # a corner: within the bound of the boundary, so solved
+        decided, solved = service.decided._value.get() - decided0, service.solves._value.get() - solves0
+        assert decided + solved == 12 * 11 + 1 and solved == band + 1 and decided > 100
+
+
 def test_equilibrium_on_empty_and_unbounded(client):
     e = client.post("/v1/equilibrium", json={**EMPTY, "com": [0, 0]}).json()
     assert e == {**e, "holds": False, "margin": None, "region_status": "empty"}

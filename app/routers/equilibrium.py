@@ -33,15 +33,18 @@ async def post_equilibrium(
 ) -> Response:
     """Whether the contacts can hold the body with its COM at ``com``, and the COM's margin.
 
-    One conic solve decides it; the forces are one balancing set inside the friction cones.
-    The margin is the signed distance from ``com`` to the region's boundary.
+    The stance's certified region decides it where it can: inside its polygon the body holds,
+    with forces blended from those at the polygon's corners (equilibrium is linear and the cones
+    are convex); farther outside a bounded region than its bound it does not. Within the bound
+    of the boundary, one conic solve decides. The forces are one balancing set inside the
+    friction cones. The margin is the signed distance from ``com`` to the region's boundary.
 
     The margin comes from the stance's SOCP region (cached per process): it is the signed
     distance to the inner polygon, and the true boundary lies within ``margin_bound`` of it.
     So ``margin > 0`` implies ``holds`` and ``margin < -margin_bound`` implies not.
     """
     req = body.model_dump(exclude_none=True)
-    out = service.equilibrium_cached(req)  # one solve on the event loop: cheaper than the thread hop
+    out = service.equilibrium_cached(req)  # on the event loop (no solve, or one): cheaper than the thread hop
     if out is None:
         out = await service.run(service.equilibrium, req)
     return Response(dumps(out), media_type="application/json")
