@@ -19,13 +19,16 @@ Scenarios:
 * ``regions (cache hit)``: the paper stance, identical every time (served from the LRU);
 * ``regions (computed, both|socp)``: the paper stance with a distinct mu in [0.26, 0.30) per
   request, so every request is a cache miss and runs the full adaptive solve;
-* ``equilibrium``: the paper stance at random COM positions (one conic solve each; the
-  margin's region comes from the cache).
+* ``equilibrium``: the paper stance at random COM positions (the region comes from the cache and
+  decides most of them without a solve: inside its polygon by blending its corners' forces,
+  farther outside than its bound by the bound; within the bound of the boundary, one conic solve;
+  the share decided is printed).
 
 In-process rates (this process, one core, the server idle meanwhile): ``compute_region`` from
 the request dict, on the same mu distribution, without ``to_dict`` (the stricter basis of the
-ratio; with ``to_dict`` is printed too), and ``SupportSolver.hold`` on one reused solver at
-random COM positions (what the service does per equilibrium request).
+ratio; with ``to_dict`` is printed too), the equilibrium answer at random COM positions from the
+cached region, else by ``SupportSolver.hold`` (what the service does per equilibrium request),
+and ``SupportSolver.hold`` alone on one reused solver.
 
 CPU columns (Linux ``/proc``): the server's CPU time per request (uvicorn's parent and worker
 processes, user + system, over the measured slices) and the in-process CPU time per call
@@ -186,20 +189,35 @@ def process_cpu_seconds(pid: int) -> dict[int, float]:
     return out
 
 
-def in_process_work() -> dict[str, Callable[[int], object]]:
-    """The library work behind each scenario, as ``fn(index)`` (imports here: the server has its own)."""
+def in_process_work() -> tuple[dict[str, Callable[[int], object]], float]:
+    """The library work behind each scenario, as ``fn(index)`` (imports here: the server has its own).
+
+    Also the share of the equilibrium COMs that the cached region decides without a solve.
+    """
+    from app.cache import RegionEntry
+    from app.equilibrium import answer, decided
     from solver import Stance, compute_region
+    from solver.corner_forces import CornerForces
     from solver.socp import SupportSolver
 
     st = Stance.from_dict(PAPER)
     solver = SupportSolver(st, com=np.array([0.08, 0.04]))
     coms = np.random.default_rng(0).uniform([-0.01, -0.01], [0.175, 0.15], size=(4096, 2))
+    region = compute_region(st, method="socp")
+    entry = RegionEntry.of(region.to_dict("summary"), CornerForces.of(region.socp, st))
+
+    def equilibrium(n: int) -> object:  # what the service does per request once the region is cached
+        com = coms[n % len(coms)]
+        return decided(entry, com, st) or answer(entry, com, solver.hold(com))
+
+    share = sum(decided(entry, c, st) is not None for c in coms) / len(coms)
     return {
         "regions-miss": lambda n: compute_region({**PAPER, "mu": perturbed_mu(n)}),
         "regions-miss-socp": lambda n: compute_region({**PAPER, "mu": perturbed_mu(n)}, method="socp"),
         "socp+to_dict": lambda n: compute_region({**PAPER, "mu": perturbed_mu(n)}, method="socp").to_dict(),
-        "equilibrium": lambda n: solver.hold(coms[n % len(coms)]),
-    }
+        "equilibrium": equilibrium,
+        "hold": lambda n: solver.hold(coms[n % len(coms)]),
+    }, share
 
 
 def run_for(fn: Callable[[int], object], seconds: float, first: int) -> tuple[int, float, float]:
@@ -260,7 +278,8 @@ def main() -> int:
         loop_impl = "uvloop" if find_spec("uvloop") else "asyncio"
         print(f"uvicorn http={http_impl} loop={loop_impl} (its 'auto' choice); load average at start: {os.getloadavg()[0]:.2f} "
               f"(other processes on this machine distort the figures)")
-        work = in_process_work()
+        work, decided_share = in_process_work()
+        print(f"equilibrium COMs decided by the cached region without a solve: {100 * decided_share:.1f}%")
         for fn in work.values():
             fn(0)  # warm-up
         for k, scenario in enumerate(SCENARIOS):
@@ -296,7 +315,8 @@ def main() -> int:
         for name, label, unit in (("regions-miss", "compute_region, method both", "regions/s"),
                                   ("regions-miss-socp", "compute_region, method socp", "regions/s"),
                                   ("socp+to_dict", "compute_region, method socp + to_dict", "regions/s"),
-                                  ("equilibrium", "SupportSolver.hold (reused solver)", "solves/s ")):
+                                  ("equilibrium", "equilibrium answer (region, else solve)", "answers/s"),
+                                  ("hold", "SupportSolver.hold (reused solver)", "solves/s ")):
             print(f"  {label:37s} {ip_rate[name]:9.1f} {unit}  CPU {ip_cpu[name]:7.3f} ms each")
         print(f"{'HTTP scenario':26s} {'req/s':>8s} {'p50 ms':>7s} {'p99 ms':>7s} {'errors':>15s} "
               f"{'CPU ms/req':>10s} {'own CPU':>8s} {'in-process/s':>12s} {'x in-proc':>9s} {'x healthz':>9s} "
