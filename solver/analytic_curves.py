@@ -182,9 +182,9 @@ def _dot(a: list[float], b: list[float]) -> float:
 
 def _in_cone_l(f: list[float], n: list[float], mu: float, tol: float = CONE_TOL) -> bool:
     """:func:`in_cone` on plain lists (no numpy overhead)."""
-    fn = _dot(f, n)
-    ft = math.sqrt(max(_dot(f, f) - fn * fn, 0.0))
-    return mu * fn - ft >= -tol * max(math.sqrt(_dot(f, f)), 1e-300)
+    fn = f[0] * n[0] + f[1] * n[1] + f[2] * n[2]  # _dot written out: this runs per candidate force
+    ff = f[0] * f[0] + f[1] * f[1] + f[2] * f[2]
+    return mu * fn - math.sqrt(max(ff - fn * fn, 0.0)) >= -tol * max(math.sqrt(ff), 1e-300)
 
 
 def _angle(f: list[float], s: list[float], t: list[float]) -> float:

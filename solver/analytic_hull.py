@@ -8,6 +8,7 @@ result is a :class:`~solver.certified.BoundaryRing`, certified like the SOCP's.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -46,9 +47,22 @@ class Hull:
 
 
 def flatten(pieces: list[Piece], k: int) -> dict[str, Any]:
-    """All pieces' candidate rows as parallel arrays (points, normals, forces, states, kind, curve, ...)."""
+    """All pieces' candidate rows as parallel arrays (points, normals, forces, states, kind, curve, ...).
+
+    The optional per-row fields (NaN where a piece has none) are filled into one NaN array each, slice
+    by slice: a NaN block per piece to concatenate cost a numpy call per piece and field.
+    """
     counts = [len(q.points) for q in pieces]
-    phi = [q.phi if q.phi is not None else np.full((len(q.points), 3), np.nan) for q in pieces]
+    total = sum(counts)
+    ends = list(itertools.accumulate(counts))
+    optional: dict[str, FloatArray] = {}
+    for name, shape in (("phi", (3,)), ("speed", ()), ("tphi", (3,)), ("dcom", (2,))):
+        out = np.full((total, *shape), np.nan)
+        for q, stop, n in zip(pieces, ends, counts, strict=True):
+            v = getattr(q, name)
+            if v is not None:
+                out[stop - n : stop] = v
+        optional[name] = out
     return {
         "points": np.concatenate([q.points for q in pieces]) if pieces else np.zeros((0, 2)),
         "normals": np.concatenate([q.normals for q in pieces]) if pieces else np.zeros((0, 2)),
@@ -57,13 +71,7 @@ def flatten(pieces: list[Piece], k: int) -> dict[str, Any]:
         "kind": np.repeat([q.kind for q in pieces], counts).astype(int),
         "curve": np.repeat([q.curve for q in pieces], counts).astype(int),
         "triplet": np.repeat([q.triplet for q in pieces], counts).astype(int),
-        "phi": np.concatenate(phi) if pieces else np.zeros((0, 3)),
-        "speed": np.concatenate([q.speed if q.speed is not None else np.full(len(q.points), np.nan) for q in pieces])
-        if pieces else np.zeros(0),
-        "tphi": np.concatenate([q.tphi if q.tphi is not None else np.full((len(q.points), 3), np.nan) for q in pieces])
-        if pieces else np.zeros((0, 3)),
-        "dcom": np.concatenate([q.dcom if q.dcom is not None else np.full((len(q.points), 2), np.nan) for q in pieces])
-        if pieces else np.zeros((0, 2)),
+        **optional,
     }
 
 

@@ -118,6 +118,7 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
     hull_pts = np.zeros((0, 2))  # the hull's vertices so far (the hull of them is the hull of all)
     pending: list[FloatArray] = [p[flat]]  # points added since the depths were computed: the quasi-flat points first
     depth: FloatArray | None = None  # each contact's depth outside the hull (negative inside)
+    depth_l: list[float] = []  # the same as floats: read three at a time per triplet
     eq: FloatArray | None = None  # the hull's facets
     order_of = np.argsort(-area, kind="stable").tolist()
     # Every tame triplet's type-2 segments in one pass (the few later found inside the hull cost little there).
@@ -133,12 +134,13 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
         if tame[t]:
             if pending:
                 hull_pts, depth, eq = _grow(hull_pts, pending, p, eq, depth)
+                depth_l = [] if depth is None else depth.tolist()
                 pending = []
             if depth is not None:
-                d = depth[list(idx)]
-                if np.all(d < -1e-9):
+                d0, d1, d2 = depth_l[idx[0]], depth_l[idx[1]], depth_l[idx[2]]
+                if d0 < -1e-9 and d1 < -1e-9 and d2 < -1e-9:
                     continue  # Theorem 1: a tame triplet's region lies in its triangle, already inside
-                segments_only = bool(np.all(d <= 1e-12))  # touching the hull: only its edges' segments can lie on it
+                segments_only = d0 <= 1e-12 and d1 <= 1e-12 and d2 <= 1e-12  # touching the hull: only its edges' segments
             segments_only |= all_flat[t]  # its triangle is the hull of three candidates (see the module's notes)
         if not tame[t]:
             skipped.append(idx)
