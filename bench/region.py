@@ -5,7 +5,9 @@ is a median of interleaved runs (each round runs every variant once), and only t
 
 * ``socp`` is ``compute_region(..., method="socp").to_dict()``; ``floor`` is the bare Clarabel loop
   over the same number of directions on the project's own conic data (solver built inside the loop,
-  ``update(q)`` + ``solve()``), as ``../shared/tools/ratios.py`` measures it (issue 11: 1.3x);
+  ``update(q)`` + ``solve()``), as ``../shared/tools/ratios.py`` measures it (issue 11: 1.3x), at
+  uniform directions; ``x dirs`` divides by the same loop at the directions the region asked
+  (face normals and junctions take the interior-point method more iterations than uniform ones);
 * ``analytic``, ``both``: the other method and both with their cross-check, with JSON (issue 8:
   analytic 0.3x and both 1.5x socp on the paper stance, both 3x socp up to 8 contacts), and the
   cross-check alone on the two computed regions (0.05x);
@@ -45,6 +47,39 @@ def bare_loop(stance: Stance, m: int) -> None:
     s = clarabel.DefaultSolver(sp.csc_matrix((n, n)), q, A, b, cones, _settings(False))
     for j in range(m):
         a = 2 * math.pi * j / m
+        q[-2], q[-1] = -math.cos(a), -math.sin(a)
+        s.update(q=q)
+        s.solve()
+
+
+def queried_angles(data: dict) -> list[float]:
+    """The angles the SOCP region of ``data`` queries, in order (recorded from one run)."""
+    seen: list[float] = []
+    original = SupportSolver.solve_angle
+
+    def record(self: SupportSolver, theta: float) -> object:
+        seen.append(theta)
+        return original(self, theta)
+
+    SupportSolver.solve_angle = record  # type: ignore[method-assign, assignment]
+    try:
+        compute_region(data, method="socp")
+    finally:
+        SupportSolver.solve_angle = original  # type: ignore[method-assign]
+    return seen
+
+
+def bare_loop_at(stance: Stance, angles: list[float]) -> None:
+    """:func:`bare_loop` at the given angles (those the region queried) instead of uniform ones."""
+    import clarabel
+    import scipy.sparse as sp
+
+    A, b, cones = SupportSolver(stance).conic_data
+    n = A.shape[1]
+    q = np.zeros(n)
+    q[-2] = -1.0
+    s = clarabel.DefaultSolver(sp.csc_matrix((n, n)), q, A, b, cones, _settings(False))
+    for a in angles:
         q[-2], q[-1] = -math.cos(a), -math.sin(a)
         s.update(q=q)
         s.solve()
@@ -90,12 +125,13 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=30)
     ap.add_argument("--cvxpy", action="store_true", help="also time cvxpy with a direction Parameter")
     args = ap.parse_args()
-    print(f"{'stance':15s} {'k':>2s} {'solves':>6s} {'socp ms':>8s} {'floor ms':>8s} {'x floor':>7s} "
+    print(f"{'stance':15s} {'k':>2s} {'solves':>6s} {'socp ms':>8s} {'floor ms':>8s} {'x floor':>7s} {'x dirs':>6s} "
           f"{'2mm solves':>10s} {'x floor':>7s} {'analytic':>8s} {'xcheck':>7s} {'both':>6s}  "
           f"{'bounds (socp, analytic) / tol':>29s}  {'JSON full/summary KB':>20s}")
     for name in CASES:
         row(name, args.repeat, args.cvxpy)
-    print("ratios: socp and analytic/both/xcheck against socp + JSON; x floor against the bare Clarabel loop")
+    print("ratios: socp and analytic/both/xcheck against socp + JSON; x floor against the bare Clarabel loop "
+          "(uniform directions), x dirs against the same loop at the directions the region queried")
 
 
 def row(name: str, repeat: int, with_cvxpy: bool) -> None:
@@ -104,9 +140,11 @@ def row(name: str, repeat: int, with_cvxpy: bool) -> None:
     reg = compute_region(st)
     coarse = compute_region(st, tolerance=2e-3, method="socp")
     n1, n2 = reg.socp.solves, coarse.socp.solves
+    angles = queried_angles(data)
     fns = {
         "socp": lambda: compute_region(data, method="socp").to_dict(),
         "floor": lambda: bare_loop(st, n1),
+        "floor dirs": lambda: bare_loop_at(st, angles),
         "socp 2mm": lambda: compute_region(data, tolerance=2e-3, method="socp").to_dict(),
         "floor 2mm": lambda: bare_loop(st, n2),
         "analytic": lambda: compute_region(data, method="analytic").to_dict(),
@@ -119,6 +157,7 @@ def row(name: str, repeat: int, with_cvxpy: bool) -> None:
     tol = reg.socp.tolerance
     s = ms["socp"]
     print(f"{name:15s} {st.k:2d} {n1:6d} {s:8.2f} {ms['floor']:8.2f} {s / ms['floor']:7.2f} "
+          f"{s / ms['floor dirs']:6.2f} "
           f"{n2:10d} {ms['socp 2mm'] / ms['floor 2mm']:7.2f} {ms['analytic'] / s:7.2f}x "
           f"{ms['crosscheck'] / s:6.3f}x {ms['both'] / s:5.2f}x  "
           f"{reg.socp.hausdorff_bound / tol:14.2f} {reg.analytic.hausdorff_bound / tol:14.2f}  "
