@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from itertools import accumulate
 from typing import Any
 
 import numpy as np
@@ -125,6 +126,7 @@ class _Layout:
     types: NDArray[np.int8]  # each piece's type, 0 when untyped or clip
     region: NDArray[np.intp]  # each piece's region, 0 analytic, 1 SOCP
     first: NDArray[np.intp]  # segments of region r: first[r] to first[r + 1] - 1
+    facing: NDArray[np.intp]  # the region each piece's samples are read on, 1 - region
 
 
 def _layout(regions: tuple[CertifiedRegion, CertifiedRegion]) -> _Layout:
@@ -134,22 +136,24 @@ def _layout(regions: tuple[CertifiedRegion, CertifiedRegion]) -> _Layout:
         z = np.zeros(0)
         e = np.zeros(0, np.intp)
         c = np.zeros(0, np.complex128)
-        return _Layout(c, c, z, z, e, z, z, np.zeros(0, np.int8), e, np.zeros(3, np.intp))
-    n_seg = np.array([len(p.points) - 1 for p in pieces], np.intp)
+        return _Layout(c, c, z, z, e, z, z, np.zeros(0, np.int8), e, np.zeros(3, np.intp), e)
+    n_seg = [len(p.points) - 1 for p in pieces]
+    bounds = list(accumulate(n_seg, initial=0))  # each piece's first segment, and the end
     pts = np.concatenate([p.points for p in pieces], dtype=np.float64).view(np.complex128)[:, 0]
     piece = np.arange(len(pieces), dtype=np.intp).repeat(n_seg)
     at = np.arange(len(piece)) + piece  # segment j of piece q starts at point j + q: one extra point a piece
-    starts, ends = pts[at], pts[at + 1]
+    starts, ends = pts[at], pts[1:][at]
     seg = np.abs(ends - starts)
     cs = np.zeros(len(seg) + 1)
     seg.cumsum(out=cs[1:])
-    stop = n_seg.cumsum()
-    piece_start = cs[stop - n_seg]
+    at_bounds = cs[bounds]
     n_first = len(runs[0])
-    first = np.array([0, stop[n_first - 1] if n_first else 0, stop[-1]], np.intp)
+    first = np.array([0, bounds[n_first], bounds[-1]], np.intp)
     types = np.array([p.type if p.type in (1, 2, 3) else 0 for p in pieces], np.int8)
-    region = (np.arange(len(pieces)) >= n_first).astype(np.intp)
-    return _Layout(starts, ends, cs[:-1], seg, piece, piece_start, cs[stop] - piece_start, types, region, first)
+    n_second = len(pieces) - n_first
+    region = np.array([0] * n_first + [1] * n_second, np.intp)
+    return _Layout(starts, ends, cs[:-1], seg, piece, at_bounds[:-1], at_bounds[1:] - at_bounds[:-1], types, region,
+                   first, np.array([1] * n_first + [0] * n_second, np.intp))
 
 
 #: Sample slots of a piece (its first ``n`` are used).
@@ -181,8 +185,8 @@ def _label_mismatches(lay: _Layout, m: float, step: float, reach: float, centre:
     pts, owner = _samples(lay, m, step)
     if len(pts) == 0:
         return [], 0
-    typ, src = lay.types[owner], lay.region[owner]
-    seg, dist, t = nearest_on_boundaries(pts, 1 - src, lay.starts, lay.ends, lay.first, centre, reach)
+    typ, other_region = lay.types[owner], lay.facing[owner]
+    seg, dist, t = nearest_on_boundaries(pts, other_region, lay.starts, lay.ends, lay.first, centre, reach)
     dst = lay.piece[seg]
     at = lay.cum[seg] + t - lay.piece_start[dst]
     other = lay.types[dst]
@@ -190,7 +194,7 @@ def _label_mismatches(lay: _Layout, m: float, step: float, reach: float, centre:
     bad = (judged & (other != typ)).nonzero()[0]
     out = []
     for r in (0, 1) if len(bad) else ():  # the first few of each method's
-        for i in bad[src[bad] == r][:MAX_SAMPLES].tolist():
+        for i in bad[other_region[bad] != r][:MAX_SAMPLES].tolist():
             out.append({"point": [round12(float(pts[i].real)), round12(float(pts[i].imag))], "method": _NAMES[r],
                         "type": int(typ[i]), "other": int(other[i])})
     return out, int(np.count_nonzero(judged))
@@ -248,11 +252,11 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     a_s, a_a = _area(socp.polygon), _area(analytic.polygon)
     area_rel = abs(a_s - a_a) / a_s if a_s > 0 else (0.0 if a_a == 0 else math.inf)
     m = margin(socp, analytic)
-    x, y = socp.polygon[:, 0], socp.polygon[:, 1]
-    scale = max(float(x.max() - x.min()), float(y.max() - y.min()), socp.scale * 1e-12)
+    poly = socp.polygon
+    scale = max(*(poly.max(axis=0) - poly.min(axis=0)).tolist(), socp.scale * 1e-12)
     step = max(scale / 60, socp.tolerance)  # a few samples a piece find a wrong label; more cost time
     reach = haus + allowed + 3 * socp.tolerance
-    centre = complex(*(socp.polygon.sum(axis=0) / len(socp.polygon)))
+    centre = complex(*(poly.sum(axis=0) / len(poly)).tolist())
     bad, compared = _label_mismatches(_layout((analytic, socp)), m, step, reach, centre)
     agree = haus <= allowed and not bad and socp.status == analytic.status
     return Crosscheck("compared", bool(agree), hausdorff=haus, direction=u, allowed=allowed,

@@ -51,7 +51,7 @@ def _nearest_complex(zp: ComplexArray, cand: NDArray[np.intp], za: ComplexArray,
     :math:`p` on a segment is at :math:`t = \mathrm{Re}((p - a) \bar e) / |e|^2`, clipped to [0, 1].
     Ties go to the first candidate.
     """
-    inv = np.divide(1.0, ze, out=np.zeros_like(ze), where=ze != 0)  # conj(e) / |e|^2
+    inv = np.divide(1.0, ze, out=np.zeros(ze.shape, np.complex128), where=ze != 0)  # conj(e) / |e|^2
     r = zp[:, None] - za[cand]
     t = (r * inv[cand]).real
     t = np.minimum(np.maximum(t, 0.0), 1.0)
@@ -106,46 +106,49 @@ def nearest_on_boundaries(points: ComplexArray, which: NDArray[np.intp], starts:
     which = np.asarray(which, dtype=np.intp)
     za, zb, zp = np.asarray(starts) - centre, np.asarray(ends) - centre, np.asarray(points) - centre
     n_seg, n, count = len(za), len(zp), first[1:] - first[:-1]
+    if n == 0:
+        return np.zeros(0, np.intp), np.zeros(0), np.zeros(0)
     two_pi = 2 * math.pi
-    z = np.concatenate((za, zp))
+    ze = zb - za
+    # one arctan2 for the segment starts, the points and each segment's turn round the centre
+    z = np.concatenate((za, zp, zb * za.conj()))
     ang = np.arctan2(z.imag, z.real)
     owner = np.arange(len(count)).repeat(count)
     ref = ang[first[:-1]]  # each boundary's angles are measured from its first start
     a0 = ang[:n_seg] - ref[owner]
     a0 %= two_pi
-    turn = zb * za.conj()  # how far each segment turns round the centre: counter-clockwise, under half a turn
-    turn = np.arctan2(turn.imag, turn.real)
-    nxt = np.concatenate((a0[1:], a0[:1]))
-    nxt[first[1:] - 1] = two_pi
-    winds = (turn > -_BACK) & (turn < math.pi - 1e-9) & (a0 + turn <= nxt + 1e-12) & (za != 0)
-    star = np.bincount(owner, weights=~winds, minlength=len(count)) == 0
+    turn = ang[n_seg + n :]  # counter-clockwise, under half a turn, when the boundary winds
     m = count[which]
-    base = first[which][:, None]
-    rho = float(np.abs(zp).min(initial=math.inf))
-    if rho > 2 * reach and star.all():  # (false for a nan reach)
-        # A segment that turns back a little (solver noise at a corner) leaves the starts out of
-        # order there: search their running maximum instead, with every window widened by the
-        # most any segment lies behind it.
-        env = a0.copy()
-        for r in range(len(count)):
-            np.maximum.accumulate(env[first[r] : first[r + 1]], out=env[first[r] : first[r + 1]])
-        behind = float(np.max(env - np.minimum(a0, a0 + turn), initial=0.0))
-        half = math.asin(reach / rho) + behind + 1e-9  # the widest angle any point needs, and a margin for rounding
-        phi = ang[n_seg:] - ref[which]
-        q = np.concatenate((phi - half, phi + half))
-        q %= two_pi
-        shift = (4 * two_pi) * which  # boundary r's angles shifted by 8 pi r: one sorted array for all
-        k = (env + (4 * two_pi) * owner).searchsorted(q + np.concatenate((shift, shift)), side="right")
-        lo = k[:n] - base[:, 0] - 1  # the segment where each point's angle starts, in [0, m)
-        width = k[n:] - k[:n]
-        w = int(np.where(width < 0, width + m, width).max(initial=0)) + 1  # segments in the widest window
-        if w < count.min():  # one wrap at most
-            cand = lo[:, None] + np.arange(w)
-            return _nearest_complex(zp, np.where(cand < m[:, None], cand, cand - m[:, None]) + base, za, zb - za)
+    base = first[which]
+    rho = float(np.abs(zp).min())
+    if rho > 2 * reach:  # (false for a nan reach)
+        a1 = a0 + turn
+        nxt = np.concatenate((a0[1:], a0[:1]))
+        nxt[first[1:] - 1] = two_pi
+        if ((turn > -_BACK) & (turn < math.pi - 1e-9) & (a1 <= nxt + 1e-12) & (za != 0)).all():
+            # A segment that turns back a little (solver noise at a corner) leaves the starts out of
+            # order there: search their running maximum instead, with every window widened by the
+            # most any segment lies behind it. Boundary r's angles are shifted by 8 pi r, so one
+            # running maximum and one sorted search serve all boundaries.
+            off = (4 * two_pi) * owner
+            env = a0 + off
+            np.maximum.accumulate(env, out=env)
+            behind = float((env - (np.minimum(a0, a1) + off)).max(initial=0.0))
+            half = math.asin(reach / rho) + behind + 1e-9  # the widest angle any point needs, and a margin for rounding
+            q = (ang[n_seg : n_seg + n] - ref[which]) + np.array([[-half], [half]])
+            q %= two_pi
+            q += (4 * two_pi) * which
+            k = env.searchsorted(q, side="right")
+            lo = k[0] - base - 1  # the segment where each point's angle starts, in [0, m)
+            width = k[1] - k[0]
+            width += m * (width < 0)
+            w = int(width.max()) + 1  # segments in the widest window
+            if w < count.min():  # one wrap at most
+                return _nearest_complex(zp, (lo[:, None] + np.arange(w)) % m[:, None] + base[:, None], za, ze)
     w = int(count.max())  # every segment of the boundary, repeated round to the longest boundary
     if n * w > _DENSE_LIMIT:
-        return _nearest_each(zp, which, za, zb - za, first)
-    return _nearest_complex(zp, np.arange(w) % m[:, None] + base, za, zb - za)
+        return _nearest_each(zp, which, za, ze, first)
+    return _nearest_complex(zp, np.arange(w) % m[:, None] + base[:, None], za, ze)
 
 
 def _nearest_each(zp: ComplexArray, which: NDArray[np.intp], za: ComplexArray, ze: ComplexArray,

@@ -288,8 +288,9 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     """
     pa, pb = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     two_pi = 2 * math.pi
+    both = np.concatenate((pa, pb))
     if len(pa) >= 3 and len(pb) >= 3:  # the usual case in one pass over both polygons' edges
-        e = np.concatenate((pa[1:], pa[:1], pb[1:], pb[:1])) - np.concatenate((pa, pb))
+        e = np.concatenate((pa[1:], pa[:1], pb[1:], pb[:1])) - both
         lo = np.arctan2(-e[:, 0], e[:, 1])
         lo %= two_pi
     else:
@@ -297,12 +298,13 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     lo.sort()
     width = np.concatenate((lo[1:], lo[:1] + two_pi)) - lo
     mid = np.exp(1j * (lo + 0.5 * width))
-    if len(pa) + len(pb) > _DENSE_VERTICES:
+    na = len(pa)
+    if na + len(pb) > _DENSE_VERTICES:
         u = np.stack((mid.real, mid.imag), axis=1)
         ia, ib = _support_vertex(pa, u, np.angle(mid)), _support_vertex(pb, u, np.angle(mid))
-    else:
-        u = mid.view(np.float64).reshape(-1, 2)
-        ia, ib = (u @ pa.T).argmax(axis=1), (u @ pb.T).argmax(axis=1)
+    else:  # one product with both polygons' vertices
+        h = mid.view(np.float64).reshape(-1, 2) @ both.T
+        ia, ib = h[:, :na].argmax(axis=1), h[:, na:].argmax(axis=1)
     w = (pa[ia] - pb[ib]).view(np.complex128)[:, 0]
     at_lo = (w * np.exp(-1j * lo)).real
     psi = np.arctan2(w.imag, w.real)
@@ -313,9 +315,9 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     off += math.pi
     bottom = np.where(off % two_pi < width, -norm, math.inf)
     i, j, k, m = int(at_lo.argmax()), int(top.argmax()), int(at_lo.argmin()), int(bottom.argmin())
-    hi_val, hi_phi = (float(top[j]), float(psi[j])) if top[j] > at_lo[i] else (float(at_lo[i]), float(lo[i]))
-    lo_val, lo_phi = ((float(bottom[m]), float(psi[m]) + math.pi) if bottom[m] < at_lo[k]
-                      else (float(at_lo[k]), float(lo[k])))
+    t_j, a_i, b_m, a_k = float(top[j]), float(at_lo[i]), float(bottom[m]), float(at_lo[k])
+    hi_val, hi_phi = (t_j, float(psi[j])) if t_j > a_i else (a_i, float(lo[i]))
+    lo_val, lo_phi = (b_m, float(psi[m]) + math.pi) if b_m < a_k else (a_k, float(lo[k]))
     return (hi_val, np.array([math.cos(hi_phi), math.sin(hi_phi)]),
             lo_val, np.array([math.cos(lo_phi), math.sin(lo_phi)]))
 
