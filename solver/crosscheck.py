@@ -13,7 +13,8 @@ both ways; corners (within :func:`margin` of a piece's end) are not judged.
 
 Both boundaries are laid out as one polyline and all samples of both methods are projected in one
 pass (:func:`solver.nearest.nearest_on_boundaries`, exact for every sample near enough to be
-judged): a few dozen array operations in all, so the comparison costs a small part of a region.
+judged): some 150 array operations in all and none per sample or segment, each about 10 k instructions
+whatever its size, so the comparison costs a small part of a region.
 """
 
 from __future__ import annotations
@@ -127,6 +128,9 @@ class _Layout:
     region: NDArray[np.intp]  # each piece's region, 0 analytic, 1 SOCP
     first: NDArray[np.intp]  # segments of region r: first[r] to first[r + 1] - 1
     facing: NDArray[np.intp]  # the region each piece's samples are read on, 1 - region
+    delta: ComplexArray  # ends - starts
+    piece_bounds: list[float]  # arc length at each piece's start, and at the end, as Python floats
+    type_list: list[int]  # types as Python ints
 
 
 def _layout(regions: tuple[CertifiedRegion, CertifiedRegion]) -> _Layout:
@@ -136,24 +140,26 @@ def _layout(regions: tuple[CertifiedRegion, CertifiedRegion]) -> _Layout:
         z = np.zeros(0)
         e = np.zeros(0, np.intp)
         c = np.zeros(0, np.complex128)
-        return _Layout(c, c, z, z, e, z, z, np.zeros(0, np.int8), e, np.zeros(3, np.intp), e)
+        return _Layout(c, c, z, z, e, z, z, np.zeros(0, np.int8), e, np.zeros(3, np.intp), e, c, [0.0], [])
     n_seg = [len(p.points) - 1 for p in pieces]
     bounds = list(accumulate(n_seg, initial=0))  # each piece's first segment, and the end
     pts = np.concatenate([p.points for p in pieces], dtype=np.float64).view(np.complex128)[:, 0]
     piece = np.arange(len(pieces), dtype=np.intp).repeat(n_seg)
     at = np.arange(len(piece)) + piece  # segment j of piece q starts at point j + q: one extra point a piece
     starts, ends = pts[at], pts[1:][at]
-    seg = np.abs(ends - starts)
+    delta = ends - starts
+    seg = np.abs(delta)
     cs = np.zeros(len(seg) + 1)
     seg.cumsum(out=cs[1:])
     at_bounds = cs[bounds]
     n_first = len(runs[0])
     first = np.array([0, bounds[n_first], bounds[-1]], np.intp)
-    types = np.array([p.type if p.type in (1, 2, 3) else 0 for p in pieces], np.int8)
+    type_list = [p.type if p.type in (1, 2, 3) else 0 for p in pieces]
     n_second = len(pieces) - n_first
     region = np.array([0] * n_first + [1] * n_second, np.intp)
-    return _Layout(starts, ends, cs[:-1], seg, piece, at_bounds[:-1], at_bounds[1:] - at_bounds[:-1], types, region,
-                   first, np.array([1] * n_first + [0] * n_second, np.intp))
+    return _Layout(starts, ends, cs[:-1], seg, piece, at_bounds[:-1], at_bounds[1:] - at_bounds[:-1],
+                   np.array(type_list, np.int8), region, first, np.array([1] * n_first + [0] * n_second, np.intp),
+                   delta, at_bounds.tolist(), type_list)
 
 
 #: Sample slots of a piece (its first ``n`` are used).
@@ -162,16 +168,23 @@ _SLOTS = np.arange(MAX_SAMPLES)
 
 def _samples(lay: _Layout, m: float, step: float) -> tuple[ComplexArray, NDArray[np.intp]]:
     """Points along every typed piece, from ``m`` after its start to ``m`` before its end, and their piece."""
-    which = ((lay.types > 0) & (lay.piece_len > 2 * m)).nonzero()[0]
-    length = lay.piece_len[which]
-    n = np.minimum(np.maximum((length / step).astype(np.intp), 2), MAX_SAMPLES)
-    # evenly spaced over [start + m, end - m]: a row of slots a piece, cut to its count
-    spacing = (length - 2 * m) / (n - 1)
-    at = ((lay.piece_start[which] + m)[:, None] + spacing[:, None] * _SLOTS)[_SLOTS < n[:, None]]
-    s = lay.cum.searchsorted(at, side="right") - 1
+    # A few pieces: their counts and spacings in Python floats (the same IEEE operations as in numpy)
+    which, start, spacing, count = [], [], [], []
+    b = lay.piece_bounds
+    for q, typ in enumerate(lay.type_list):
+        length = b[q + 1] - b[q]
+        if typ > 0 and length > 2 * m:
+            n = min(max(int(length / step), 2), MAX_SAMPLES)
+            which.append(q)
+            start.append(b[q] + m)
+            spacing.append((length - 2 * m) / (n - 1))  # evenly spaced over [start + m, end - m]
+            count.append(n)
+    # a row of slots a piece, cut to its count
+    n_arr = np.array(count, np.intp)
+    at = (np.array(start)[:, None] + np.array(spacing)[:, None] * _SLOTS)[_SLOTS < n_arr[:, None]]
+    s = lay.cum[1:].searchsorted(at, side="right")  # cum[0] = 0 <= at: the segment where each sample lies
     t = (at - lay.cum[s]) / np.maximum(lay.seg[s], 1e-300)
-    a = lay.starts[s]
-    return a + t * (lay.ends[s] - a), which.repeat(n)
+    return lay.starts[s] + t * lay.delta[s], np.array(which, np.intp).repeat(n_arr)
 
 
 _NAMES = ("analytic", "socp")
@@ -190,7 +203,10 @@ def _label_mismatches(lay: _Layout, m: float, step: float, reach: float, centre:
     dst = lay.piece[seg]
     at = lay.cum[seg] + t - lay.piece_start[dst]
     other = lay.types[dst]
-    judged = (dist <= reach) & (at >= m) & (at <= lay.piece_len[dst] - m) & (other > 0)
+    # where a sample's foot may lie on each piece: [m, length - m] on a typed piece, nowhere on the others
+    b = lay.piece_bounds
+    hi = np.array([b[q + 1] - b[q] - m if typ > 0 else -math.inf for q, typ in enumerate(lay.type_list)])
+    judged = (dist <= reach) & (at >= m) & (at <= hi[dst])
     bad = (judged & (other != typ)).nonzero()[0]
     out = []
     for r in (0, 1) if len(bad) else ():  # the first few of each method's

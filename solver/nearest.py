@@ -125,7 +125,7 @@ def nearest_on_boundaries(points: ComplexArray, which: NDArray[np.intp], starts:
         a1 = a0 + turn
         nxt = np.concatenate((a0[1:], a0[:1]))
         nxt[first[1:] - 1] = two_pi
-        if ((turn > -_BACK) & (turn < math.pi - 1e-9) & (a1 <= nxt + 1e-12) & (za != 0)).all():
+        if turn.min() > -_BACK and turn.max() < math.pi - 1e-9 and (a1 <= nxt + 1e-12).all() and za.all():
             # A segment that turns back a little (solver noise at a corner) leaves the starts out of
             # order there: search their running maximum instead, with every window widened by the
             # most any segment lies behind it. Boundary r's angles are shifted by 8 pi r, so one
@@ -139,12 +139,12 @@ def nearest_on_boundaries(points: ComplexArray, which: NDArray[np.intp], starts:
             q %= two_pi
             q += (4 * two_pi) * which
             k = env.searchsorted(q, side="right")
-            lo = k[0] - base - 1  # the segment where each point's angle starts, in [0, m)
-            width = k[1] - k[0]
-            width += m * (width < 0)
-            w = int(width.max()) + 1  # segments in the widest window
+            # k[0] - base - 1: the segment where each point's angle starts, in [0, m); a window wraps
+            # round when k[1] < k[0]
+            w = int(((k[1] - k[0]) % m).max()) + 1  # segments in the widest window
             if w < count.min():  # one wrap at most
-                return _nearest_complex(zp, (lo[:, None] + np.arange(w)) % m[:, None] + base[:, None], za, ze)
+                cand = ((k[0] - base)[:, None] + np.arange(-1, w - 1)) % m[:, None] + base[:, None]
+                return _nearest_complex(zp, cand, za, ze)
     w = int(count.max())  # every segment of the boundary, repeated round to the longest boundary
     if n * w > _DENSE_LIMIT:
         return _nearest_each(zp, which, za, ze, first)

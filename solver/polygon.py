@@ -297,7 +297,10 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
         lo = np.concatenate((_edge_normal_angles(pa), _edge_normal_angles(pb), [0.0])) % two_pi
     lo.sort()
     width = np.concatenate((lo[1:], lo[:1] + two_pi)) - lo
-    mid = np.exp(1j * (lo + 0.5 * width))
+    n = len(lo)
+    # each interval's middle direction and its start's conjugate, in one exp: exp(-i lo) = exp(i (-lo))
+    rot = np.exp(1j * np.concatenate((lo + 0.5 * width, -lo)))
+    mid = rot[:n]
     na = len(pa)
     if na + len(pb) > _DENSE_VERTICES:
         u = np.stack((mid.real, mid.imag), axis=1)
@@ -306,14 +309,14 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
         h = mid.view(np.float64).reshape(-1, 2) @ both.T
         ia, ib = h[:, :na].argmax(axis=1), h[:, na:].argmax(axis=1)
     w = (pa[ia] - pb[ib]).view(np.complex128)[:, 0]
-    at_lo = (w * np.exp(-1j * lo)).real
+    at_lo = (w * rot[n:]).real
     psi = np.arctan2(w.imag, w.real)
     norm = np.abs(w)
     # +|w| at psi and -|w| at psi + pi, where they fall inside their interval
-    off = psi - lo
-    top = np.where(off % two_pi < width, norm, -math.inf)
-    off += math.pi
-    bottom = np.where(off % two_pi < width, -norm, math.inf)
+    off = (psi - lo) + _HALF_TURNS
+    inside = off % two_pi < width
+    top = np.where(inside[0], norm, -math.inf)
+    bottom = np.where(inside[1], -norm, math.inf)
     i, j, k, m = int(at_lo.argmax()), int(top.argmax()), int(at_lo.argmin()), int(bottom.argmin())
     t_j, a_i, b_m, a_k = float(top[j]), float(at_lo[i]), float(bottom[m]), float(at_lo[k])
     hi_val, hi_phi = (t_j, float(psi[j])) if t_j > a_i else (a_i, float(lo[i]))
@@ -322,6 +325,7 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
             lo_val, np.array([math.cos(lo_phi), math.sin(lo_phi)]))
 
 
+_HALF_TURNS = np.array([[0.0], [math.pi]])
 #: Up to this many vertices in all, the supporting vertices come from one product with every vertex
 #: (a few array operations); above it from a sorted search on each polygon's edge normals, whose
 #: fixed cost (``np.unwrap``, a dozen array operations a polygon) a product of this size does not reach.
