@@ -7,13 +7,14 @@ the answers of single queries (:class:`solver.socp.SupportResult`, :class:`solve
 
 from __future__ import annotations
 
+import math
 from enum import StrEnum
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["ContactState", "LIFTED", "LIFT_TOL", "SLIDE_ABS", "SLIDE_TOL", "SLIDING", "STATE_NAMES", "STICKING",
-           "cone_margins", "contact_states", "point_types", "state_codes"]
+           "cone_margins", "contact_states", "point_type", "point_types", "row_states", "state_codes"]
 
 FloatArray = NDArray[np.float64]
 Codes = NDArray[np.int8]
@@ -23,6 +24,8 @@ LIFTED, SLIDING, STICKING = 0, 1, 2
 STATE_NAMES = ("lifted", "sliding", "sticking")
 #: A contact is lifted when its force is at most this fraction of the weight.
 LIFT_TOL = 1e-5
+#: Rounds of more rows than this go through numpy in :func:`row_states` (plain floats below).
+ROW_LOOP = 24
 #: Sliding when :math:`\mu f\cdot n - \|f_t\| \le \max(` SLIDE_TOL :math:`\|f\|,` SLIDE_ABS :math:`)`
 #: (forces in weights). With Clarabel's default tolerances a force on its cone boundary comes back
 #: with a relative margin up to ~1e-5, hence 1e-4 and not the solver's 1e-8 (and, on ill-conditioned
@@ -77,6 +80,61 @@ def state_codes(forces: FloatArray, normals: FloatArray, mu: FloatArray, duals: 
     if duals is not None:
         sliding |= margin <= duals
     return np.where(norm <= LIFT_TOL, LIFTED, np.where(sliding, SLIDING, STICKING)).astype(np.int8)
+
+
+def row_states(rows: list[list[float]], normals: FloatArray, mu: FloatArray, start: int,
+               duals: int | None = None) -> list[tuple[int, ...]]:
+    r""":func:`state_codes` of forces stored flat in rows: ``rows[r][start + 3 i : start + 3 i + 3]`` is contact *i*'s.
+
+    ``duals``, if given, is where each row's cone multipliers start (one per contact). The codes
+    are those of :func:`state_codes`, to the bit: for a few rows (up to :data:`ROW_LOOP`) the
+    same formula on plain floats, since numpy's fixed cost per call (some twenty calls) would
+    outweigh the arithmetic. ``np.einsum`` sums the three products of a dot product as
+    :math:`(x_0 y_0 + x_2 y_2) + x_1 y_1` (two SIMD lanes, the third product in the first lane's
+    tail), so the plain sum is written in that order; the other operations are IEEE-exact in both.
+
+    Examples
+    --------
+    >>> n, mu = np.array([[0, 0, 1.0]] * 3), np.full(3, 0.5)
+    >>> row_states([[7.0, 0, 0, 1.0, 0.5, 0, 1.0, 0, 0, 0]], n, mu, 1)
+    [(2, 1, 0)]
+    """
+    m, k = len(rows), len(mu)
+    if m > ROW_LOOP:
+        a = np.array(rows)
+        w = None if duals is None else a[:, duals : duals + k]
+        return [tuple(r) for r in state_codes(a[:, start : start + 3 * k].reshape(m, k, 3), normals, mu, w).tolist()]
+    frames = [(3 * c + start, nx, ny, nz, u, c + duals if duals is not None else -1)
+              for c, ((nx, ny, nz), u) in enumerate(zip(normals.tolist(), mu.tolist(), strict=True))]
+    out = []
+    for row in rows:
+        codes = []
+        for i, nx, ny, nz, u, j in frames:
+            x, y, z = row[i], row[i + 1], row[i + 2]
+            fn = (x * nx + z * nz) + y * ny
+            n2 = (x * x + z * z) + y * y
+            t = n2 - fn * fn
+            margin = u * fn - (math.sqrt(t) if t >= 0.0 else 0.0 if t < 0.0 else t)  # np.maximum(t, 0): nan stays nan
+            norm = math.sqrt(n2)
+            if norm <= LIFT_TOL:
+                codes.append(LIFTED)
+            elif margin <= SLIDE_TOL * norm or margin <= SLIDE_ABS or (j >= 0 and margin <= row[j]):
+                codes.append(SLIDING)
+            else:
+                codes.append(STICKING)
+        out.append(tuple(codes))
+    return out
+
+
+def point_type(states: tuple[int, ...]) -> int:
+    """:func:`point_types` of one row of state codes, on plain integers."""
+    nonzero = len(states) - states.count(LIFTED)
+    if nonzero == 2:
+        return 1
+    if nonzero == 3:
+        sliding = states.count(SLIDING)
+        return 2 if sliding == 2 else 3 if sliding == 3 else 0
+    return 0
 
 
 def point_types(states: Codes) -> NDArray[np.int8]:

@@ -33,12 +33,12 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.certified import LIFTED, CertifiedRegion, certify, finish
+from solver.certified import LIFTED, CertifiedRegion, finish
 from solver.errors import Cancelled, SolverFailure
 from solver.polygon import canonical_polygon, wider_than
 from solver.socp import SupportSolver, SupportStatus
 from solver.stance import Stance
-from solver.support_ring import SupportRing, boundary_ring
+from solver.support_ring import SupportRing, certified_ring
 
 __all__ = ["support_region", "INITIAL_DIRECTIONS", "MAX_SOLVES", "CLIP_DIAMETERS"]
 
@@ -130,7 +130,6 @@ def _settle(ring: SupportRing, min_length: float) -> list[float]:
     """
     order, n = ring.order, len(ring.order)
     nxt, back, length, span = ring.carry_next, ring.carried_back, ring.length, ring.span
-    src = ring.face_sources()
     out: list[float] = []
     for i, s in enumerate(order):
         nrm = ring.normal[s]
@@ -138,7 +137,7 @@ def _settle(ring: SupportRing, min_length: float) -> list[float]:
             continue
         r, t = order[i - 1], order[(i + 1) % n]
         if nxt[s] or back[s]:  # exact: labelled only by a face point of its piece
-            ask = src[i] < 0
+            ask = ring.face_source(i) < 0
         elif not ring.same[s]:
             ask = True
             nrm = _junction(ring, i, nrm)
@@ -188,8 +187,8 @@ def _junction(ring: SupportRing, i: int, fallback: float) -> float:
         for c, (a, b) in enumerate(zip(ring.states[x], ring.states[other], strict=True)):
             if b != LIFTED or a == LIFTED:
                 continue
-            mx = float(np.linalg.norm(ring.a[x, 5 + 3 * c : 8 + 3 * c]))
-            my = float(np.linalg.norm(ring.a[y, 5 + 3 * c : 8 + 3 * c]))
+            mx = float(np.linalg.norm(np.array(ring.rows[x][5 + 3 * c : 8 + 3 * c])))
+            my = float(np.linalg.norm(np.array(ring.rows[y][5 + 3 * c : 8 + 3 * c])))
             if not my > mx > 0:
                 continue
             u = ux - mx * (uy - ux) / (my - mx)
@@ -295,8 +294,7 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
             break
     out = region("unbounded" if box is not None else "bounded", clip_box=box,
                  recession_directions=_dedupe_rays(rays))
-    out.ring = boundary_ring(stance, ring, box)
-    gaps, outer = certify(out.ring, noise)
+    out.ring, gaps, outer = certified_ring(stance, ring, box)
     limit = f"the cap of {cap} support queries" if capped else f"{n0} uniform directions" if directions else ""
     finish(out, gaps, outer, 3 * noise, noise, limit)
     if box is None and not wider_than(out.polygon, tol):

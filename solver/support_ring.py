@@ -9,31 +9,36 @@ from __future__ import annotations
 
 import bisect
 import math
+import struct
+from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.certified import CLIP, SLIDING, BoundaryRing, point_types, state_codes
+from solver.certified import CLIP, SLIDING, BoundaryRing
+from solver.contact_state import point_type, row_states
 from solver.junction import place_junctions
 from solver.stance import Stance
 
-__all__ = ["SupportRing", "boundary_ring", "chord_gaps"]
+__all__ = ["SupportRing", "boundary_ring", "certified_ring", "chord_gaps"]
 
 FloatArray = NDArray[np.float64]
 _TWO_PI = 2 * math.pi
 
 
 def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
-               ) -> tuple[list[float], list[float], list[float], list[float]]:
-    """:func:`~solver.certified.gaps_of` of the edges from rows ``a[i]`` to ``b[i]`` (``(dx, dy, h, px, py)``).
+               ) -> tuple[list[float], list[float], list[float], list[float], list[tuple[float, float] | None]]:
+    """:func:`~solver.certified.gaps_of` of the edges from rows ``a[i]`` to ``b[i]`` (``(dx, dy, h, px, py, ...)``).
 
-    Also each chord's normal angle in ``[0, 2 pi)``, its length, and where the two lines cross
+    Also each chord's normal angle in ``[0, 2 pi)``, its length, where the two lines cross
     along it (the crossing's projection as a fraction of the chord from ``a``; nan where the
-    lines are parallel or span half a turn). The same formula step by step
-    on plain floats, since numpy's fixed cost per call would outweigh the arithmetic of the few
-    edges a round changes; the transcendental functions are numpy's, one call for all edges (its
-    ``arctan2``, ``tan`` and ``hypot`` differ from :mod:`math` in the last bit), so the numbers are
-    the same to the bit.
+    lines are parallel or span half a turn), and the edge's vertex of the outer polygon (the
+    crossing, or ``b``'s point where :func:`~solver.certified.gaps_of` takes it; ``None`` for an
+    edge of half a turn or more, which :func:`~solver.certified.certify` leaves out). The same
+    formula step by step on plain floats, since numpy's fixed cost per call would outweigh the
+    arithmetic of the few edges a round changes; the transcendental functions are numpy's, one
+    call for all edges (its ``arctan2``, ``tan`` and ``hypot`` differ from :mod:`math` in the
+    last bit), so the numbers are the same to the bit.
 
     Examples
     --------
@@ -44,44 +49,56 @@ def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
     >>> d /= np.hypot(d[:, 0], d[:, 1])[:, None]
     >>> h = np.einsum("ij,ij->i", d, p) + rng.uniform(0, 1e-6, 40)
     >>> rows = np.column_stack((d, h, p)).tolist()
-    >>> gaps, normals, lengths, _ = chord_gaps(rows, rows[1:] + rows[:1], 1e-7)
+    >>> gaps, normals, lengths, _, corners = chord_gaps(rows, rows[1:] + rows[:1], 1e-7)
     >>> e = np.roll(p, -1, axis=0) - p
-    >>> gaps == gaps_of(p, d, h, 1e-7)[0].tolist(), normals == (np.arctan2(-e[:, 0], e[:, 1]) % _TWO_PI).tolist()
+    >>> want, outer, wide = gaps_of(p, d, h, 1e-7)
+    >>> gaps == want.tolist(), normals == (np.arctan2(-e[:, 0], e[:, 1]) % _TWO_PI).tolist()
     (True, True)
-    >>> lengths == np.hypot(e[:, 0], e[:, 1]).tolist()
-    True
+    >>> lengths == np.hypot(e[:, 0], e[:, 1]).tolist(), [list(c) for c in corners if c] == outer[~wide].tolist()
+    (True, True)
     """
     m = len(a)
-    ex = [q[3] - p[3] for p, q in zip(a, b, strict=True)]
-    ey = [q[4] - p[4] for p, q in zip(a, b, strict=True)]
-    cross = [p[0] * q[1] - p[1] * q[0] for p, q in zip(a, b, strict=True)]
-    dot = [p[0] * q[0] + p[1] * q[1] for p, q in zip(a, b, strict=True)]
-    angles = (np.arctan2(np.array([-x for x in ex] + cross), np.array(ey + dot)) % _TWO_PI).tolist()
-    gx, gy, half = [0.0] * m, [0.0] * m, [0.0] * m  # the point-to-crossing offsets, the half spans
-    along = [math.nan] * m
+    ex, ey, cross, dot, back = [0.0] * m, [0.0] * m, [0.0] * m, [0.0] * m, [0.0] * m
+    gx, gy = [0.0] * m, [0.0] * m  # the point-to-crossing offsets
+    raw: list[tuple[float, float, float] | None] = [None] * m  # the crossing and where it projects on the chord
     for i, (p, q) in enumerate(zip(a, b, strict=True)):
-        span = angles[m + i]
+        px, py, qx, qy = p[3], p[4], q[3], q[4]
+        ex_i, ey_i = qx - px, qy - py
+        c = p[0] * q[1] - p[1] * q[0]
+        ex[i], ey[i], cross[i], dot[i] = ex_i, ey_i, c, p[0] * q[0] + p[1] * q[1]
+        back[i] = px - qx  # -ex, exactly
+        if c != 0.0:
+            ox = (p[2] * q[1] - q[2] * p[1]) / c
+            oy = (p[0] * q[2] - q[0] * p[2]) / c
+            rx, ry = ox - px, oy - py
+            ee = ex_i * ex_i + ey_i * ey_i
+            t = (rx * ex_i + ry * ey_i) / ee if ee > 0 else 0.0
+            raw[i] = ox, oy, t
+            t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t  # as np.clip, nan stays nan
+            gx[i], gy[i] = rx - t * ex_i, ry - t * ey_i
+        else:  # cannot happen strictly inside a span; numpy's division would give inf
+            gx[i] = gy[i] = math.inf
+    turn = np.arctan2(np.array(back + cross), np.array(ey + dot)) % _TWO_PI
+    angles = turn.tolist()
+    tans = np.tan(turn[m:] * 0.5).tolist()  # of the half spans (those outside the spans that need it unused)
+    norms = np.hypot(np.array(ex + gx), np.array(ey + gy)).tolist()
+    along = [math.nan] * m
+    corners: list[tuple[float, float] | None] = []
+    gaps = []
+    for i, q in enumerate(b):
+        span, ex_i, ey_i = angles[m + i], ex[i], ey[i]
+        ee = ex_i * ex_i + ey_i * ey_i
         if span > _TWO_PI - 1e-12:  # the same direction, up to rounding
             span = angles[m + i] = 0.0
-        if not 1e-12 < span < math.pi - 1e-12:
-            continue  # parallel or half a turn: no crossing needed
-        half[i] = min(span, math.pi - 1e-12) / 2
-        c = cross[i]
-        if c == 0.0:  # cannot happen strictly inside the span; numpy's division would give inf
-            gx[i] = gy[i] = math.inf
-            continue
-        qx = (p[2] * q[1] - q[2] * p[1]) / c - p[3]
-        qy = (p[0] * q[2] - q[0] * p[2]) / c - p[4]
-        ee = ex[i] * ex[i] + ey[i] * ey[i]
-        t = (qx * ex[i] + qy * ey[i]) / ee if ee > 0 else 0.0
-        along[i] = t
-        t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t  # as np.clip, nan stays nan
-        gx[i], gy[i] = qx - t * ex[i], qy - t * ey[i]
-    norms = np.hypot(np.array(ex + gx), np.array(ey + gy)).tolist()
-    tans = np.tan(np.array(half)).tolist()
-    gaps = []
-    for i in range(m):
-        span, ee = angles[m + i], ex[i] * ex[i] + ey[i] * ey[i]
+        if 1e-12 < span < math.pi - 1e-12:
+            r = raw[i]
+            if r is None:
+                corners.append((q[3], q[4]))
+            else:
+                along[i] = r[2]
+                corners.append((r[0], r[1]) if ee > 0 and math.isfinite(r[0]) and math.isfinite(r[1]) else (q[3], q[4]))
+        else:  # parallel or half a turn: no crossing needed
+            corners.append(None if span > 1e-12 and ee > 0.0 else (q[3], q[4]))
         if ee <= 0.0:  # one point twice (a corner between two pieces): nothing between them
             gap = 0.0
         elif span >= math.pi - 1e-12:
@@ -93,38 +110,39 @@ def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
             gap = norms[m + i]
             gap = min(gap, cap) if math.isfinite(gap) else cap
         gaps.append(gap + noise)
-    return gaps, angles[:m], norms[:m], along
+    return gaps, angles[:m], norms[:m], along, corners
 
 
 class SupportRing:
     """The support results so far, in direction order, with what the next round needs of each edge.
 
     Rows ``(dx, dy, h, px, py, *z, *w)`` (direction, support value and point (m), then the raw
-    solution: forces in weights, the normalised COM, then the cone multipliers) are stored in
-    the order they arrive (``a``, ``codes``); ``order`` lists them by direction angle. An edge is
-    kept under the store index of its first point: it changes only when a point lands between its
-    ends, so a round recomputes just the edges on either side of its new points, in plain floats
-    (numpy's fixed cost per call on a few edges would cost as much as the solves).
+    solution: forces in weights, the normalised COM, then the cone multipliers) are stored as
+    the lists :meth:`~solver.socp.SupportSolver.solve_angle` returns, in the order they arrive
+    (``rows``); ``order`` lists them by direction angle. An edge is kept under the store index
+    of its first point: it changes only when a point lands between its ends, so a round
+    recomputes just the edges on either side of its new points, in plain floats (numpy's fixed
+    cost per call on a few edges would cost as much as the solves). Arrays are made once, by
+    :meth:`arrays`, for the final ring.
     """
 
     def __init__(self, stance: Stance, noise: float, etol: float) -> None:
         self.stance, self.noise, self.etol = stance, noise, etol
-        self.a = np.zeros((0, 5 + stance.k * 4 + 2))
-        self.codes = np.zeros((0, stance.k), np.int8)
         self.order: list[int] = []  # store indices by angle
         self.sorted_ang: list[float] = []  # their angles, for bisection
         # By store index: of the point,
-        self.rows: list[list[float]] = []  # (dx, dy, h, px, py)
+        self.rows: list[list[float]] = []
         self.ang: list[float] = []
         self.states: list[tuple[int, ...]] = []
         self.sliding: list[bool] = []  # every contact sliding
-        self.kinds: list[int] = []  # boundary types, filled in only when asked (:meth:`types`)
+        self.kinds: list[int] = []  # boundary types
         # and of the edge from it to the next point.
         self.gap: list[float] = []
         self.normal: list[float] = []  # the chord's outward normal, nan unless strictly inside the span
         self.span: list[float] = []
         self.length: list[float] = []
         self.crossing: list[float] = []  # where the ends' lines cross along the chord, a fraction of it
+        self.corner: list[tuple[float, float] | None] = []  # its outer polygon's vertex (:func:`chord_gaps`)
         self.carry_next: list[bool] = []  # this point's line carries the next point
         self.carried_back: list[bool] = []  # the next point's line carries this one
         self.same: list[bool] = []
@@ -135,20 +153,19 @@ class SupportRing:
         if not rows:
             return
         st = self.stance
-        new = np.array(rows)
         k = st.k
-        codes = state_codes(new[:, 5 : 5 + 3 * k].reshape(len(new), k, 3), st.normals, st.mu, new[:, 7 + 3 * k :])
+        states = row_states(rows, st.normals, st.mu, 5, 7 + 3 * k)
+        ang = (np.arctan2(np.array([r[1] for r in rows]), np.array([r[0] for r in rows])) % _TWO_PI).tolist()
         base = len(self.rows)
-        self.a, self.codes = np.concatenate((self.a, new)), np.concatenate((self.codes, codes))
-        ang = (np.arctan2(new[:, 1], new[:, 0]) % _TWO_PI).tolist()
-        self.rows += new[:, :5].tolist()
+        self.rows += rows
         self.ang += ang
-        states = [tuple(c) for c in codes.tolist()]
         self.states += states
-        self.sliding += [s.count(SLIDING) == st.k for s in states]
+        self.sliding += [s.count(SLIDING) == k for s in states]
+        self.kinds += [point_type(s) for s in states]
         pad = len(rows)
         for col in (self.gap, self.normal, self.span, self.length, self.crossing):
             col += [math.nan] * pad
+        self.corner += [None] * pad
         for flag in (self.carry_next, self.carried_back, self.same, self.curved):
             flag += [False] * pad
         order, keys = self.order, self.sorted_ang
@@ -159,79 +176,88 @@ class SupportRing:
             order.insert(pos, idx)
         n = len(order)
         at = [i for i, s in enumerate(order) if s >= base]
-        self._edges([(order[i], order[(i + 1) % n]) for i in sorted(set(at).union((i - 1) % n for i in at))])
+        self._edges([(order[i], order[(i + 1) % n]) for i in sorted(set(at).union([(i - 1) % n for i in at]))])
 
     def _edges(self, pairs: list[tuple[int, int]]) -> None:
         """The state of the edges from store row ``s`` to ``t`` for ``(s, t)`` in ``pairs``."""
-        rows, ang, states = self.rows, self.ang, self.states
+        rows, ang, states, sliding = self.rows, self.ang, self.states, self.sliding
         a, b = [rows[s] for s, _ in pairs], [rows[t] for _, t in pairs]
-        gaps, normals, lengths, along = chord_gaps(a, b, self.noise)
+        gaps, normals, lengths, along, corners = chord_gaps(a, b, self.noise)
         etol = self.etol
-        for (s, t), p, q, gap, normal, length, u in zip(pairs, a, b, gaps, normals, lengths, along, strict=True):
-            self.crossing[s] = u
-            span = (ang[t] - ang[s]) % _TWO_PI
-            off = (normal - ang[s]) % _TWO_PI
-            self.normal[s] = normal if length > 0 and 1e-9 < off < span - 1e-9 else math.nan
-            self.span[s], self.length[s], self.gap[s] = span, length, gap
-            self.carry_next[s] = p[2] - (p[0] * q[3] + p[1] * q[4]) <= etol
-            self.carried_back[s] = q[2] - (q[0] * p[3] + q[1] * p[4]) <= etol
-            self.same[s] = same = states[s] == states[t]
-            self.curved[s] = same and self.sliding[s]
+        crossing, nrm, span_of, length_of, gap_of, corner = (self.crossing, self.normal, self.span, self.length,
+                                                             self.gap, self.corner)
+        nxt, back, same_of, curved = self.carry_next, self.carried_back, self.same, self.curved
+        for (s, t), p, q, gap, normal, length, u, c in zip(pairs, a, b, gaps, normals, lengths, along, corners,
+                                                          strict=True):
+            crossing[s], corner[s] = u, c
+            a_s = ang[s]
+            span = (ang[t] - a_s) % _TWO_PI
+            off = (normal - a_s) % _TWO_PI
+            nrm[s] = normal if length > 0 and 1e-9 < off < span - 1e-9 else math.nan
+            span_of[s], length_of[s], gap_of[s] = span, length, gap
+            nxt[s] = p[2] - (p[0] * q[3] + p[1] * q[4]) <= etol
+            back[s] = q[2] - (q[0] * p[3] + q[1] * p[4]) <= etol
+            same_of[s] = same = states[s] == states[t]
+            curved[s] = same and sliding[s]
 
-    def faces(self) -> list[bool]:
-        """Per point in direction order: whether it is a face point.
+    def face(self, i: int) -> bool:
+        """Whether the point at position ``i`` in direction order is a face point.
 
         Its line carries both its neighbours and its states are a straight type's (1 or 2); at a
         smooth junction a curve's end point also carries its neighbours, with type 3.
         """
-        order, kinds = self.order, self.types()
-        return [self.carry_next[s] and self.carried_back[order[i - 1]] and kinds[s] in (1, 2)
-                for i, s in enumerate(order)]
+        order = self.order
+        s = order[i]
+        return self.carry_next[s] and self.carried_back[order[i - 1]] and self.kinds[s] in (1, 2)
 
-    def face_sources(self) -> list[int]:
-        """Per exact edge in direction order: the position of the face point that labels it, or -1.
+    def faces(self) -> list[bool]:
+        """:meth:`face` of every point in direction order."""
+        return [self.face(i) for i in range(len(self.order))]
+
+    def face_source(self, i: int) -> int:
+        """For the edge at position ``i`` in direction order, if exact: the position of the face point that labels it, or -1.
 
         A face point at either end labels the edge. So does one a step further along the same
         face: when the edge's end and that face point share their states, the edge between them
         is exact and the edge's far end lies on the face point's line, all three points are on
         one straight piece (a curve holds no straight stretch), so the edge is that piece too.
         """
-        order, n, rows, etol = self.order, len(self.order), self.rows, self.etol
+        order, n = self.order, len(self.order)
         nxt, back, states = self.carry_next, self.carried_back, self.states
-        face = self.faces()
+        s, j = order[i], (i + 1) % n
+        if not (nxt[s] or back[s]):
+            return -1
+        if self.face(i):
+            return i
+        if self.face(j):
+            return j
+        t, h, r = order[j], (i - 1) % n, order[i - 1]
+        if self.face(h) and (nxt[r] or back[r]) and states[r] == states[s] and self._on_line(r, t):
+            return h
+        k = (i + 2) % n
+        u = order[k]
+        if self.face(k) and (nxt[t] or back[t]) and states[t] == states[u] and self._on_line(u, s):
+            return k
+        return -1
 
-        def on_line(f: int, y: int) -> bool:
-            p, q = rows[f], rows[y]
-            return p[2] - (p[0] * q[3] + p[1] * q[4]) <= etol
+    def face_sources(self) -> list[int]:
+        """:meth:`face_source` of every edge in direction order (-1 for the sampled ones)."""
+        return [self.face_source(i) for i in range(len(self.order))]
 
-        out = []
-        for i, s in enumerate(order):
-            j, t = (i + 1) % n, order[(i + 1) % n]
-            if not (nxt[s] or back[s]):
-                out.append(-1)
-            elif face[i] or face[j]:
-                out.append(i if face[i] else j)
-            else:
-                h, r = (i - 1) % n, order[i - 1]
-                k, u = (i + 2) % n, order[(i + 2) % n]
-                if face[h] and (nxt[r] or back[r]) and states[r] == states[s] and on_line(r, t):
-                    out.append(h)
-                elif face[k] and (nxt[t] or back[t]) and states[t] == states[u] and on_line(u, s):
-                    out.append(k)
-                else:
-                    out.append(-1)
-        return out
+    def _on_line(self, f: int, y: int) -> bool:
+        p, q = self.rows[f], self.rows[y]
+        return p[2] - (p[0] * q[3] + p[1] * q[4]) <= self.etol
 
     def types(self) -> list[int]:
-        """The boundary type of every stored row (computed once per row, only when asked)."""
-        if len(self.kinds) < len(self.rows):
-            self.kinds += point_types(self.codes[len(self.kinds) :]).tolist()
+        """The boundary type of every stored row."""
         return self.kinds
 
     def arrays(self) -> tuple[FloatArray, NDArray[np.int8], NDArray[np.int8]]:
         """Rows, state codes and boundary types in direction order."""
-        idx = np.array(self.order, dtype=np.intp)
-        return self.a[idx], self.codes[idx], np.array(self.types(), np.int8)[idx]
+        order, k = self.order, self.stance.k
+        return (np.array([self.rows[s] for s in order]).reshape(len(order), -1),
+                np.array([self.states[s] for s in order], np.int8).reshape(len(order), k),
+                np.array([self.kinds[s] for s in order], np.int8))
 
 
 def boundary_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, float, float, float] | None) -> BoundaryRing:
@@ -244,15 +270,34 @@ def boundary_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, floa
     (unlabelled). Where a curve meets a type-2 face smoothly, the junction is placed from the
     face's forces (:func:`~solver.junction.place_junctions`).
     """
-    a, codes, types = ring.arrays()
-    k, n = stance.k, len(a)
-    j = np.arange(1, n + 1) % n
-    exact = np.array([ring.carry_next[s] or ring.carried_back[s] for s in ring.order], bool)
-    same = np.array([ring.same[s] for s in ring.order], bool)
-    src = np.where(exact, np.array(ring.face_sources(), np.intp), np.where(same, np.arange(n), -1))
-    edge_states = np.where((src >= 0)[:, None], codes[np.maximum(src, 0)], -1).astype(np.int8)
-    edge_type = np.where(src >= 0, types[np.maximum(src, 0)], 0).astype(np.int8)
+    return certified_ring(stance, ring, clip_box)[0]
+
+
+def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, float, float, float] | None
+                   ) -> tuple[BoundaryRing, FloatArray, FloatArray]:
+    """:func:`boundary_ring` and its :func:`~solver.certified.certify` (gaps, outer polygon), to the bit.
+
+    The gaps and outer vertices of the ring's edges are those :func:`chord_gaps` kept for them;
+    only the edges on either side of a placed junction are computed again.
+    """
+    order, n, k = ring.order, len(ring.order), stance.k
+    rows = [ring.rows[s] for s in order]
+    width = len(rows[0]) if rows else 5 + 4 * k + 2
+    # Packed, not np.array(rows): numpy's discovery of a nested list's shape costs more than the floats.
+    a = np.frombuffer(struct.pack(f"{n * width}d", *chain.from_iterable(rows))).reshape(n, width)
+    states = [ring.states[s] for s in order]
+    kinds = [ring.kinds[s] for s in order]
+    codes = np.frombuffer(bytearray(chain.from_iterable(states)), np.int8).reshape(n, k)
+    types = np.frombuffer(bytearray(kinds), np.int8)
+    nxt, back, same = ring.carry_next, ring.carried_back, ring.same
+    exact = [nxt[s] or back[s] for s in order]
+    src = [ring.face_source(i) if exact[i] else i if same[s] else -1 for i, s in enumerate(order)]
+    unknown = (255,) * k  # -1 as a byte
+    edge_states = np.frombuffer(bytearray(chain.from_iterable(states[x] if x >= 0 else unknown for x in src)),
+                                np.int8).reshape(n, k)
+    edge_type = np.frombuffer(bytearray(kinds[x] if x >= 0 else 0 for x in src), np.int8)
     if clip_box is not None:
+        j = np.arange(1, n + 1) % n
         p, q = a[:, 3:5], a[j, 3:5]
         tol = 1e-9 * max(1.0, abs(clip_box[2] - clip_box[0]))
         on = np.zeros(n, bool)
@@ -262,6 +307,39 @@ def boundary_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, floa
         edge_states[on] = -1
     forces = a[:, 5 : 5 + 3 * k].reshape(n, k, 3)
     arrays = place_junctions((a[:, 3:5].copy(), a[:, 0:2].copy(), a[:, 2].copy(), forces, codes, edge_type,
-                              edge_states, exact), stance.normals, stance.mu, ring.etol, types)
+                              edge_states, np.frombuffer(bytearray(exact), np.bool_)), stance.normals, stance.mu,
+                             ring.etol, types)
     p, nrm, h, f, c, et, es, ex = arrays
-    return BoundaryRing(p, nrm, h, f * stance.weight, c, et, es, ex)
+    out = BoundaryRing(p, nrm, h, f * stance.weight, c, et, es, ex)
+    if len(p) == n:
+        gaps, corners = [ring.gap[s] for s in order], [ring.corner[s] for s in order]
+    else:
+        gaps, corners = _spliced(ring, rows, np.column_stack((nrm, h, p)).tolist())
+    outer = [c for c in corners if c is not None]
+    return out, np.array(gaps, np.float64), np.frombuffer(struct.pack(f"{2 * len(outer)}d", *chain.from_iterable(outer))
+                                                         ).reshape(-1, 2)
+
+
+def _spliced(ring: SupportRing, old: list[list[float]], rows: list[list[float]]
+             ) -> tuple[list[float], list[tuple[float, float] | None]]:
+    """Gaps and outer vertices of the ring ``rows`` (``(dx, dy, h, px, py)``): the ring's ``old`` with points inserted.
+
+    An edge between two of the ring's points that were neighbours keeps what :func:`chord_gaps`
+    gave it (the rows are the same to the bit); the others, on either side of an inserted point,
+    are computed again.
+    """
+    order, n, m = ring.order, len(ring.order), len(rows)
+    src, i = [], 0
+    for r in rows:  # the ring's points come in order, the inserted ones between them
+        if i < n and r == old[i][:5]:
+            src.append(i)
+            i += 1
+        else:
+            src.append(-1)
+    redo = [j for j in range(m) if src[j] < 0 or src[(j + 1) % m] != (src[j] + 1) % n]
+    fresh = chord_gaps([rows[j] for j in redo], [rows[(j + 1) % m] for j in redo], ring.noise)
+    gaps = [ring.gap[order[x]] if x >= 0 else math.nan for x in src]
+    corners = [ring.corner[order[x]] if x >= 0 else None for x in src]
+    for j, g, c in zip(redo, fresh[0], fresh[4], strict=True):
+        gaps[j], corners[j] = g, c
+    return gaps, corners

@@ -372,8 +372,8 @@ def test_cone_multipliers_tell_sliding_on_a_nearly_straight_curve(name, monkeypa
     data = json.loads((Path(__file__).parent / "cases" / f"{name}.json").read_text())
     reg = compute_region(data)
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
-    real = ring.state_codes
-    monkeypatch.setattr(ring, "state_codes", lambda f, n, mu, duals=None: real(f, n, mu))
+    real = ring.row_states
+    monkeypatch.setattr(ring, "row_states", lambda rows, n, mu, start, duals=None: real(rows, n, mu, start))
     blind = compute_region(data)
     assert not blind.crosscheck.labels_agree  # the check sees the margins-only labels
     assert {m["method"] for m in blind.crosscheck.to_dict()["label_mismatches"]} >= {"socp"}
