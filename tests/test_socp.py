@@ -133,3 +133,34 @@ def test_the_solver_gets_the_same_matrix_as_conic_data_and_scipy_still_works(mon
     after = s2.query(np.array([0.6, 0.8]))
     assert after.status is before.status is SupportStatus.OPTIMAL
     assert abs(after.value - before.value) <= 1e-9
+
+
+def test_row_states_on_plain_floats_are_state_codes_to_the_bit():
+    """The plain-float state codes of a round's rows equal numpy's, also at the thresholds (a summation order
+    that differs from einsum's would flip some of these near-threshold rows)."""
+    from solver.contact_state import LIFT_TOL, SLIDE_TOL, row_states, state_codes
+
+    rng = np.random.default_rng(5)
+    k, m = 4, 6000
+    n = rng.normal(size=(k, 3))
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    mu = rng.uniform(0.2, 1.0, k)
+    t = np.cross(n, [0.3, 0.5, 0.8])
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    fn = rng.uniform(0, 1, (m, k))
+    # tangential parts at mu fn (1 - SLIDE_TOL |f| / fn ...) give margins next to the sliding threshold
+    eps = rng.choice([-1.0, 1.0], (m, k)) * 10.0 ** rng.uniform(-16, -3, (m, k))
+    ft = mu * fn
+    for _ in range(3):  # margin mu fn - |f_t| = SLIDE_TOL |f| (1 + eps): a fixed point, a few steps suffice
+        ft = mu * fn - SLIDE_TOL * np.hypot(fn, ft) * (1 + eps)
+    f = fn[..., None] * n + ft[..., None] * t
+    f[rng.random((m, k)) < 0.1] *= LIFT_TOL  # some near the lift threshold
+    duals = rng.uniform(0, 1e-4, (m, k))
+    rows = np.concatenate((np.zeros((m, 1)), f.reshape(m, -1), duals), axis=1).tolist()
+    for lo in range(0, m, 24):  # rounds of at most ROW_LOOP rows take the plain-float path
+        chunk = rows[lo : lo + 24]
+        a = np.array(chunk)
+        want = [tuple(r) for r in state_codes(a[:, 1 : 1 + 3 * k].reshape(-1, k, 3), n, mu).tolist()]
+        assert row_states(chunk, n, mu, 1) == want
+        want = [tuple(r) for r in state_codes(a[:, 1 : 1 + 3 * k].reshape(-1, k, 3), n, mu, a[:, 1 + 3 * k :]).tolist()]
+        assert row_states(chunk, n, mu, 1, duals=1 + 3 * k) == want
