@@ -128,7 +128,9 @@ class RegionService(Admission):
         if region.socp is not None:
             self.solves.inc(region.socp.solves)
         self.regions.inc()
-        corners = None if region.socp is None else CornerForces.of(region.socp, stance)
+        # the corners' forces only for the entries equilibrium tests read (their key: socp, summary)
+        corners = CornerForces.of(region.socp, stance) if region.socp is not None and key[-2:] == (
+            "socp", "summary") else None
         entry = RegionEntry.of(d, corners)
         self._keep(key, entry)
         return entry
