@@ -16,7 +16,7 @@ transition between pieces is placed to within a few tolerances; it stops as soon
 left undecided. Where a force vanishes across the edge (a curve ending at a tipping corner), the
 query goes where that force, extrapolated along the curve, reaches zero; otherwise along the
 chord's normal. An edge is *exact* (a straight piece of the boundary) when one end's supporting
-line carries the other end; it is labelled by a face point of its piece (:meth:`~solver.support_ring.SupportRing.face_sources`).
+line carries the other end; it is labelled by a face point of its piece (:meth:`~solver.support_ring.SupportRing.face_source`).
 
 The first pass asks :data:`INITIAL_DIRECTIONS` uniform directions, the axes: any recession direction
 of an unbounded region has a positive product with one of them, the set is symmetric under

@@ -2,7 +2,7 @@
 
 :class:`SupportRing` keeps what the next round of :mod:`solver.refine` needs of every edge (its
 gap, chord normal, exactness, end states) and recomputes only the edges a round changes;
-:func:`boundary_ring` turns it into the labelled :class:`~solver.certified.BoundaryRing`.
+:func:`certified_ring` turns it into the labelled :class:`~solver.certified.BoundaryRing`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from solver.contact_state import point_type, row_states
 from solver.junction import place_junctions
 from solver.stance import Stance
 
-__all__ = ["SupportRing", "boundary_ring", "certified_ring", "chord_gaps"]
+__all__ = ["SupportRing", "certified_ring", "chord_gaps"]
 
 FloatArray = NDArray[np.float64]
 _TWO_PI = 2 * math.pi
@@ -210,10 +210,6 @@ class SupportRing:
         s = order[i]
         return self.carry_next[s] and self.carried_back[order[i - 1]] and self.kinds[s] in (1, 2)
 
-    def faces(self) -> list[bool]:
-        """:meth:`face` of every point in direction order."""
-        return [self.face(i) for i in range(len(self.order))]
-
     def face_source(self, i: int) -> int:
         """For the edge at position ``i`` in direction order, if exact: the position of the face point that labels it, or -1.
 
@@ -240,28 +236,13 @@ class SupportRing:
             return k
         return -1
 
-    def face_sources(self) -> list[int]:
-        """:meth:`face_source` of every edge in direction order (-1 for the sampled ones)."""
-        return [self.face_source(i) for i in range(len(self.order))]
-
     def _on_line(self, f: int, y: int) -> bool:
         p, q = self.rows[f], self.rows[y]
         return p[2] - (p[0] * q[3] + p[1] * q[4]) <= self.etol
 
-    def types(self) -> list[int]:
-        """The boundary type of every stored row."""
-        return self.kinds
-
-    def arrays(self) -> tuple[FloatArray, NDArray[np.int8], NDArray[np.int8]]:
-        """Rows, state codes and boundary types in direction order."""
-        order, k = self.order, self.stance.k
-        return (np.array([self.rows[s] for s in order]).reshape(len(order), -1),
-                np.array([self.states[s] for s in order], np.int8).reshape(len(order), k),
-                np.array([self.kinds[s] for s in order], np.int8))
-
-
-def boundary_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, float, float, float] | None) -> BoundaryRing:
-    """The certified ring of support results ``a`` (rows of :class:`SupportRing`), with edge labels.
+def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, float, float, float] | None
+                   ) -> tuple[BoundaryRing, FloatArray, FloatArray]:
+    """The certified ring of the support results (rows of :class:`SupportRing`), with edge labels, and its certificate.
 
     An exact edge takes the states of a face point (a support point whose line carries both
     its neighbours: the answer to a query along that face's normal); otherwise it is straight
@@ -269,15 +250,9 @@ def boundary_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, floa
     sampled edge takes the states of its two ends when they agree, else it is a transition
     (unlabelled). Where a curve meets a type-2 face smoothly, the junction is placed from the
     face's forces (:func:`~solver.junction.place_junctions`).
-    """
-    return certified_ring(stance, ring, clip_box)[0]
 
-
-def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, float, float, float] | None
-                   ) -> tuple[BoundaryRing, FloatArray, FloatArray]:
-    """:func:`boundary_ring` and its :func:`~solver.certified.certify` (gaps, outer polygon), to the bit.
-
-    The gaps and outer vertices of the ring's edges are those :func:`chord_gaps` kept for them;
+    Returns the ring and what :func:`~solver.certified.certify` would give for it (gaps, outer
+    polygon), to the bit: the gaps and outer vertices of the ring's edges are those :func:`chord_gaps` kept for them;
     only the edges on either side of a placed junction are computed again.
     """
     order, n, k = ring.order, len(ring.order), stance.k
