@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.certified import CertifiedRegion
-from solver.contact_state import LIFT_TOL, LIFTED, SLIDE_ABS, SLIDE_TOL, SLIDING, STATE_NAMES, STICKING
+from solver.contact_state import STATE_NAMES, row_states
 from solver.stance import Stance
 
 __all__ = ["CHECK_TOL", "CornerForces"]
@@ -77,8 +77,8 @@ class CornerForces:
 
     corners: FloatArray
     forces: FloatArray
-    # plain floats, read by at(): corners less the first, forces flat, then normals, mu and the weight
-    _w: tuple[list[float], list[float], list[list[float]], list[list[float]], list[float], float]
+    # read by at(): corners less the first and forces flat as plain floats, then normals, mu and the weight
+    _w: tuple[list[float], list[float], list[list[float]], FloatArray, FloatArray, float]
 
     @classmethod
     def of(cls, region: CertifiedRegion, stance: Stance) -> CornerForces | None:
@@ -99,7 +99,7 @@ class CornerForces:
             return None
         flat = forces.reshape(len(poly), -1).tolist()
         wx, wy = (poly[1:] - poly[0]).T.tolist()
-        return cls(poly.copy(), forces.copy(), (wx, wy, flat, stance.normals.tolist(), stance.mu.tolist(), stance.weight))
+        return cls(poly.copy(), forces.copy(), (wx, wy, flat, stance.normals, stance.mu, stance.weight))
 
     @property
     def nbytes(self) -> int:
@@ -111,9 +111,9 @@ class CornerForces:
 
         The triangle of the fan from the first corner that holds the point is found by bisection
         on the corners' angles about it (the polygon is convex); the forces are the barycentric
-        combination of its three corners' forces. The states are those of
-        :func:`~solver.contact_state.contact_states` (the same thresholds, on plain floats: a
-        table serves one COM at a time, where numpy's cost per call would dominate).
+        combination of its three corners' forces. The states are
+        :func:`~solver.contact_state.row_states` of them (plain floats for one row, as
+        :func:`~solver.contact_state.contact_states` would give them).
         """
         wx, wy, flat, normals, mu, weight = self._w
         cx, cy = x - float(self.corners[0, 0]), y - float(self.corners[0, 1])
@@ -139,12 +139,6 @@ class CornerForces:
         s = a + b + c
         f0, fa, fb = flat[0], flat[lo + 1], flat[hi + 1]
         mix = [(c * u + a * v + b * t) / s for u, v, t in zip(f0, fa, fb, strict=True)]
-        states = []
-        for i, (nx, ny, nz) in enumerate(normals):
-            fx, fy, fz = mix[3 * i] / weight, mix[3 * i + 1] / weight, mix[3 * i + 2] / weight
-            fn, norm2 = fx * nx + fy * ny + fz * nz, fx * fx + fy * fy + fz * fz
-            norm = math.sqrt(norm2)
-            margin = mu[i] * fn - math.sqrt(max(norm2 - fn * fn, 0.0))
-            code = LIFTED if norm <= LIFT_TOL else SLIDING if margin <= max(SLIDE_TOL * norm, SLIDE_ABS) else STICKING
-            states.append(STATE_NAMES[code])
+        codes = row_states([[v / weight for v in mix]], normals, mu, 0)[0]
+        states = [STATE_NAMES[c] for c in codes]
         return np.array(mix).reshape(-1, 3), states
