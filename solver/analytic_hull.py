@@ -116,8 +116,9 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
         return None
     verts = np.asarray(h.vertices)
     vp = pts[verts]
-    step = np.hypot(*(vp - np.roll(vp, 1, axis=0)).T)
-    verts = verts[step > EPS] if np.any(step > EPS) else verts[:1]
+    dv = vp - vp[np.arange(-1, len(vp) - 1)]  # each vertex from the one before it
+    apart = np.hypot(dv[:, 0], dv[:, 1]) > EPS
+    verts = verts[apart] if apart.any() else verts[:1]
     m = len(verts)
     if m < 3:
         return None
@@ -164,8 +165,10 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
         vi, ci, nrm, valid, viol = new_index[vi[sel]], ci[sel], nrm[sel], valid[sel], viol[sel]
     kind, curve = flat["kind"][ci], flat["curve"][ci]
     start = np.searchsorted(vi, np.arange(m))  # each vertex's rows are contiguous (vi ascending), never empty
-    nxt = np.roll(np.arange(m), -1)  # the end vertex b of each edge a
-    e = np.roll(vp, -1, axis=0) - vp
+    nxt = np.arange(1, m + 1)  # the end vertex b of each edge a
+    nxt[-1] = 0
+    vb = vp[nxt]
+    e = vb - vp
     base = np.arctan2(-e[:, 0], e[:, 1])  # each edge's outward normal
     ang = np.arctan2(nrm[:, 1], nrm[:, 0])
     # An edge along one straight piece is exact: that piece's normal at both ends.
@@ -212,18 +215,18 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
     edge_type[0::2] = np.where(shared, kind[np.maximum(sh_a, 0)], np.where(three >= 0, 3, 0))
     exact = np.zeros(2 * m, bool)
     exact[0::2] = shared
-    over = np.full(2 * m, math.nan)  # a ring entry's normal angle proved at a corner (NaN: none)
+    ring_n = np.where((picked >= 0)[:, None], nrm[np.maximum(picked, 0)], np.nan)
     if prover is not None:
-        over_l = over.tolist()
+        over_l = [math.nan] * (2 * m)  # a ring entry's normal angle proved at a corner (NaN: none)
         slack = _proved(prover, orig, base.tolist(), picked.tolist(), exact.tolist(), over_l, slack,
                         ang.tolist(), vp)
         over = np.array(over_l)
-    ring_n = np.where((picked >= 0)[:, None], nrm[np.maximum(picked, 0)], np.nan)
-    ring_n = np.where(np.isfinite(over)[:, None], np.stack([np.cos(over), np.sin(over)], axis=1), ring_n)
+        proved = np.isfinite(over)
+        ring_n[proved, 0], ring_n[proved, 1] = np.cos(over[proved]), np.sin(over[proved])
     ring_rows = ci[rep]
     edge_states = np.where((label >= 0)[:, None], flat["states"][ci[np.maximum(label, 0)]], -1).astype(np.int8)
     points = np.repeat(vp, 2, axis=0)
-    points[1::2] = np.roll(vp, -1, axis=0)
+    points[1::2] = vb
     values = (ring_n * points).sum(axis=1)
     forces = flat["forces"][ring_rows] * st.weight
     ring = BoundaryRing(points, ring_n, values, forces, flat["states"][ring_rows], edge_type, edge_states, exact)
