@@ -94,7 +94,13 @@ def is_tame(positions: FloatArray, normals: FloatArray, mu: FloatArray, scale: f
     """
     if hull is None:
         return False
-    x = positions
+    if positions.shape[0] <= _FLOAT_CONTACTS:
+        return _is_tame_floats(positions.tolist(), normals.tolist(), mu.tolist(), scale, hull.tolist())
+    return _is_tame_arrays(positions, normals, mu, scale, hull)
+
+
+def _is_tame_arrays(x: FloatArray, normals: FloatArray, mu: FloatArray, scale: float, hull: NDArray[np.intp]) -> bool:
+    """:func:`is_tame` on arrays: every edge against every contact at once."""
     a, b = x[hull], x[np.concatenate((hull[1:], hull[:1]))]
     axis = b - a
     inside = x[hull, :2].mean(axis=0)
@@ -113,6 +119,42 @@ def is_tame(positions: FloatArray, normals: FloatArray, mu: FloatArray, scale: f
         cos = sigma[:, None] * (w * normals[None]).sum(axis=-1) / length
     bound = mu / np.sqrt(1.0 + mu**2) + GEOMETRY_TOL
     return bool(np.all(on_line | (cos > bound[None, :])))
+
+
+#: Up to this many contacts :func:`is_tame` runs on plain floats: its two dozen array operations on
+#: (edges, contacts, 3) arrays cost more than the nine edge-contact pairs of a 3-contact stance.
+_FLOAT_CONTACTS = 4
+
+
+def _is_tame_floats(x: list[list[float]], n: list[list[float]], mu: list[float], scale: float,
+                    hull: list[int]) -> bool:
+    """:func:`is_tame` on plain floats, every operation in the order the array version takes it.
+
+    The same IEEE operations give the same decisions bit for bit: the vertex mean adds the rows in
+    order, and numpy sums three products left to right as written here.
+    """
+    m = len(hull)
+    ix = sum(x[h][0] for h in hull) / m  # numpy's mean over axis 0 adds the rows in order
+    iy = sum(x[h][1] for h in hull) / m
+    tol = GEOMETRY_TOL * scale**2
+    bound = [v / math.sqrt(1.0 + v * v) + GEOMETRY_TOL for v in mu]
+    for e in range(m):
+        a, b = x[hull[e]], x[hull[(e + 1) % m]]
+        a0, a1, a2 = a
+        u0, u1, u2 = b[0] - a0, b[1] - a1, b[2] - a2
+        turn = u0 * (iy - a1) - u1 * (ix - a0)
+        if turn == 0 or turn != turn:
+            return False  # sign 0 (or NaN): no side of the edge is the inside
+        sigma = 1.0 if turn > 0 else -1.0
+        for (p0, p1, p2), (n0, n1, n2), lim in zip(x, n, bound, strict=True):
+            r0, r1, r2 = p0 - a0, p1 - a1, p2 - a2
+            w0, w1, w2 = u1 * r2 - u2 * r1, u2 * r0 - u0 * r2, u0 * r1 - u1 * r0
+            length = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+            if length <= tol:
+                continue  # no torque about the edge's own line
+            if not sigma * (w0 * n0 + w1 * n1 + w2 * n2) / length > lim:
+                return False
+    return True
 
 
 def support_hull(positions: FloatArray, centroid: FloatArray, scale: float) -> NDArray[np.intp] | None:

@@ -114,3 +114,51 @@ def test_support_polygon_degenerate_cases():
     assert Stance([[1, 2, 3]], [[0, 0, 1]]).support_polygon.tolist() == [[1.0, 2.0]]
     seg = Stance([[0, 0, 0], [2, 0, 0], [1, 0, 5]], FLAT, 0.5).support_polygon
     assert sorted(seg[:, 0].tolist()) == [0.0, 2.0]
+
+
+def test_tameness_on_floats_is_the_array_test_bit_for_bit():
+    """The plain-float path of is_tame (k <= 4) decides as the array path on every stance, at the threshold too.
+
+    Random stances, and the same stances with the mu of the contact-edge pair closest to its threshold
+    set within a few ulps of it (the others' mu tiny): there the last digit of the torque's cosine
+    decides, so a sum taken in another order than numpy's flips some answers.
+    """
+    from solver.classification import GEOMETRY_TOL, _is_tame_arrays, _is_tame_floats, support_hull
+    from tests.stances import random_stance
+
+    rng = np.random.default_rng(2026)
+    seen = {True: 0, False: 0}
+    for i in range(400):
+        k = 3 + i % 2
+        st = Stance.from_dict(random_stance(rng, k=k, max_tilt_deg=60.0))
+        x, n = st.positions, st.normals
+        hull = support_hull(x, st.centroid, st.scale)
+        if hull is None:
+            continue
+        mus = [st.mu]
+        # the cosines exactly as the array path computes them
+        a, b = x[hull], x[np.concatenate((hull[1:], hull[:1]))]
+        axis = b - a
+        inside = x[hull, :2].mean(axis=0)
+        sigma = np.sign(axis[:, 0] * (inside[1] - a[:, 1]) - axis[:, 1] * (inside[0] - a[:, 0]))
+        r = x[None, :, :] - a[:, None, :]
+        ax = axis[:, None, :]
+        w = np.stack((ax[..., 1] * r[..., 2] - ax[..., 2] * r[..., 1], ax[..., 2] * r[..., 0] - ax[..., 0] * r[..., 2],
+                      ax[..., 0] * r[..., 1] - ax[..., 1] * r[..., 0]), axis=-1)
+        length = np.sqrt((w * w).sum(axis=-1))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = np.where(length > GEOMETRY_TOL * st.scale**2, sigma[:, None] * (w * n[None]).sum(axis=-1) / length, 2.0)
+        e, c = np.unravel_index(np.argmin(cos), cos.shape)
+        target = float(cos[e, c]) - GEOMETRY_TOL
+        if 0.01 < target < 0.99:
+            mu0 = target / math.sqrt(1 - target * target)
+            for steps in range(-6, 7):
+                mu = np.full(k, 1e-3)
+                mu[c] = mu0 + steps * math.ulp(mu0)
+                mus.append(mu)
+        for mu in mus:
+            want = _is_tame_arrays(x, n, np.asarray(mu), st.scale, hull)
+            got = _is_tame_floats(x.tolist(), n.tolist(), [float(v) for v in mu], st.scale, hull.tolist())
+            assert got == want, (i, mu)
+            seen[want] += 1
+    assert seen[True] > 200 and seen[False] > 200  # both answers, many at the threshold
