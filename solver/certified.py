@@ -28,6 +28,7 @@ from solver.contact_state import (
     STATE_NAMES,
     STICKING,
     Codes,
+    point_type,
     point_types,
     state_codes,
 )
@@ -55,8 +56,6 @@ FloatArray = NDArray[np.float64]
 
 #: Edge label of a side of the clip box of an unbounded region (types 1-3 are the paper's; 0: none).
 CLIP = 4
-#: :data:`STATE_NAMES` as an array, to name a whole table of state codes at once.
-_NAMES = np.array(STATE_NAMES, dtype=object)
 
 
 @dataclass(frozen=True, eq=False)
@@ -270,19 +269,24 @@ class CertifiedRegion:
 def _vertices(ring: BoundaryRing, unit: float, weight: float) -> list[dict[str, Any]]:
     """Each distinct ring point with its normal, forces, contact states and type."""
     p = ring.points
-    step = np.abs(np.diff(p, axis=0, prepend=p[-1:] + 1.0)).sum(axis=1)
+    step = np.abs(p - p[np.arange(-1, len(p) - 1)]).sum(axis=1)
+    step[:1] = np.inf  # the first point always stays; each later one when it is not the one before
     keep = np.flatnonzero(step > 1e-7 * unit)
     if len(keep) == 0:
         keep = np.array([0])
     points = round_fixed(p[keep], unit)
     dirs = round_fixed(ring.normals[keep])
     forces = round_fixed(ring.forces[keep], weight)
-    names = _NAMES[ring.states[keep]].tolist()
-    types = point_types(ring.states[keep]).tolist()
-    return [
-        {"point": pt, "direction": d, "forces": f, "contact_states": s, "type": t or None}
-        for pt, d, f, s, t in zip(points, dirs, forces, names, types, strict=True)
-    ]
+    # A boundary has a few distinct state rows: each is named and typed once.
+    labels: dict[tuple[int, ...], tuple[list[str], int | None]] = {}
+    out = []
+    for pt, d, f, row in zip(points, dirs, forces, ring.states[keep].tolist(), strict=True):
+        key = tuple(row)
+        label = labels.get(key)
+        if label is None:
+            label = labels[key] = ([STATE_NAMES[c] for c in key], point_type(key) or None)
+        out.append({"point": pt, "direction": d, "forces": f, "contact_states": list(label[0]), "type": label[1]})
+    return out
 
 
 def boundary_pieces(ring: BoundaryRing, scale: float, min_length: float = 0.0) -> list[BoundaryPiece]:
