@@ -291,12 +291,16 @@ def type2_candidates(
     return out
 
 
+#: Components (1, 2, 0) and (2, 0, 1) of a 3-vector: ``a x b = a[_C1] b[_C2] - a[_C2] b[_C1]``.
+_C1, _C2 = np.array([1, 2, 0]), np.array([2, 0, 1])
+
+
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``a x b`` over the last axis (broadcasting), written out: no :func:`numpy.cross` overhead."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
-    return out
+    r"""``a x b`` over the last axis (broadcasting): :math:`(a_1b_2 - a_2b_1,\ a_2b_0 - a_0b_2,\ a_0b_1 - a_1b_0)`.
+
+    Seven array operations whatever the shapes (:func:`numpy.cross` costs more than the algebra),
+    each component the same two products and difference as written out. ``take`` rather than
+    fancy indexing: its result is C-ordered, and so the product, as the matrix products and
+    ``einsum`` calls downstream expect (a layout change would change their rounding).
+    """
+    return np.asarray(a.take(_C1, axis=-1) * b.take(_C2, axis=-1) - a.take(_C2, axis=-1) * b.take(_C1, axis=-1))

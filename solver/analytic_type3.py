@@ -33,6 +33,8 @@ def _trig_vec(phi: FloatArray) -> FloatArray:
 
 #: The trigonometric vectors at the 9 sample angles of a degree-4 polynomial's coefficients.
 _P9 = _trig_vec(2 * np.pi * np.arange(9) / 9)
+#: Gradient pairs (D, D), (D, G), (G, G) of the 2 x 2 normal matrix in :meth:`Type3Curve.project`.
+_GI, _GJ = np.array([0, 0, 1]), np.array([0, 1, 1])
 
 
 def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDArray[np.intp], phi_a: FloatArray
@@ -79,6 +81,40 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
     return out, tr[ii]
 
 
+def _cofactor_index() -> tuple[NDArray[np.intp], ...]:
+    """Flat indices into ``(3, 3)`` rows for :func:`_cofactors`: row *i*, component *c* of :math:`w_{i+1}\times w_{i+2}`."""
+    i, c = np.divmod(np.arange(9), 3)
+    i1, i2, c1, c2 = (i + 1) % 3, (i + 2) % 3, (c + 1) % 3, (c + 2) % 3
+    return i1 * 3 + c1, i2 * 3 + c2, i1 * 3 + c2, i2 * 3 + c1
+
+
+_X1, _X2, _X3, _X4 = _cofactor_index()
+#: Force components *a* and position components *b* of the products :func:`_moments` sums over contacts.
+_FA, _XB = np.array([2, 2, 0, 1, 1, 0]), np.array([0, 1, 2, 2, 0, 1])
+
+
+def _cofactors(w: FloatArray) -> FloatArray:
+    r"""Rows :math:`w_{i+1}\times w_{i+2}` of stacks of 3 x 3 matrices ``(..., 3, 3)`` (the cofactors of the rows).
+
+    One gather per factor on the flattened rows (``take``: C-ordered, see
+    :func:`~solver.analytic_curves._cross`), the same products and differences as ``_cross`` of
+    the cyclically shifted rows.
+    """
+    wf = w.reshape(*w.shape[:-2], 9)
+    return np.asarray(wf.take(_X1, axis=-1) * wf.take(_X2, axis=-1)
+                      - wf.take(_X3, axis=-1) * wf.take(_X4, axis=-1)).reshape(w.shape)
+
+
+def _moments(x: FloatArray, forces: FloatArray) -> tuple[FloatArray, FloatArray]:
+    r"""COM :math:`(-\tau_y, \tau_x)` ``(..., 2)`` and :math:`\tau_z` of forces ``(..., 3, 3)`` at positions ``(3, 3)`` or ``(n, 3, 3)``.
+
+    :math:`-\tau_y = \sum_i (f_{iz}x_{ix} - f_{ix}x_{iz})`, :math:`\tau_x = \sum_i (f_{iz}x_{iy} - f_{iy}x_{iz})`,
+    :math:`\tau_z = \sum_i (x_{ix}f_{iy} - x_{iy}f_{ix})`: the six sums over the contacts in one product.
+    """
+    m = (forces.take(_FA, axis=-1) * x.take(_XB, axis=-1)).sum(axis=-2)
+    return m[..., :2] - m[..., 2:4], m[..., 4] - m[..., 5]
+
+
 def _evaluate(x: FloatArray, u_cols: tuple[FloatArray, ...], kl_cols: tuple[FloatArray, ...], phi: FloatArray,
               tangents: bool) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray]:
     """:meth:`Type3Curve.evaluate` on one curve's matrices, or on each row's own (many curves at once).
@@ -91,39 +127,29 @@ def _evaluate(x: FloatArray, u_cols: tuple[FloatArray, ...], kl_cols: tuple[Floa
     u0, u1, u2 = u_cols
     c3, s3 = cs[:, :, None], sn[:, :, None]
     u = c3 * u0 + s3 * u1 + u2  # (n, contact, xyz)
-    xs = _cross(u[:, [1, 2, 0]], u[:, [2, 0, 1]])  # cofactor rows X_i
+    xs = _cofactors(u)  # cofactor rows X_i
     det = (u[:, 0] * xs[:, 0]).sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         c = xs[:, :, 2] / det[:, None]
-    keep = np.all(c > 0, axis=1) & np.all(np.isfinite(c), axis=1)
-    f = np.where(keep[:, None], c, 0.0)[:, :, None] * u
-    # D = 0 implies tau_z = 0 only if the rows (u_x), (u_y) are independent: check it.
-    tau_z = (x[..., 0] * f[..., 1]).sum(axis=1) - (x[..., 1] * f[..., 0]).sum(axis=1)
-    keep &= np.abs(tau_z) <= TAU_TOL
-    pts = _com(x, f)
-    if not tangents:
-        return pts, f, keep, np.full((n, 3), np.nan), np.full((n, 2), np.nan)
-    m0, m1, m2 = kl_cols
-    cw, sw = cs[None, :, :, None], sn[None, :, :, None]
-    w = m0 * cw + m1 * sw + m2
-    dw = m1 * cw - m0 * sw
-    wx = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])
-    grad = (dw * wx).sum(axis=3)  # (2, n, 3): dD/dphi_i and dG/dphi_i
-    tphi = _cross(grad[0], grad[1])  # (n, 3)
-    du = c3 * u1 - s3 * u0
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        rhs = ((tphi * c)[:, :, None] * du).sum(axis=1)
+        keep = ((c > 0) & (c < np.inf)).all(axis=1)  # every c_i > 0 and finite
+        f = np.where(keep[:, None], c, 0.0)[:, :, None] * u
+        # D = 0 implies tau_z = 0 only if the rows (u_x), (u_y) are independent: check it.
+        pts, tau_z = _moments(x, f)
+        keep &= np.abs(tau_z) <= TAU_TOL
+        if not tangents:
+            return pts, f, keep, np.full((n, 3), np.nan), np.full((n, 2), np.nan)
+        m0, m1, m2 = kl_cols
+        cw, sw = cs[None, :, :, None], sn[None, :, :, None]
+        w = m0 * cw + m1 * sw + m2
+        dw = m1 * cw - m0 * sw
+        grad = (dw * _cofactors(w)).sum(axis=3)  # (2, n, 3): dD/dphi_i and dG/dphi_i
+        tphi = _cross(grad[0], grad[1])  # (n, 3)
+        du = c3 * u1 - s3 * u0
+        ct = (tphi * c)[:, :, None]
+        rhs = (ct * du).sum(axis=1)
         dc = -(xs * rhs[:, None, :]).sum(axis=2) / det[:, None]
-        df = dc[:, :, None] * u + (c * tphi)[:, :, None] * du
-    return pts, f, keep, tphi, _com(x, df)
-
-
-def _com(x: FloatArray, forces: FloatArray) -> FloatArray:
-    r""":func:`~solver.analytic_curves.com_of` with positions ``(3, 3)`` or per row ``(n, 3, 3)``: :math:`(-\tau_y, \tau_x)`."""
-    out = np.empty((*forces.shape[:-2], 2))
-    out[..., 0] = (forces[..., 2] * x[..., 0]).sum(axis=-1) - (forces[..., 0] * x[..., 2]).sum(axis=-1)
-    out[..., 1] = (forces[..., 2] * x[..., 1]).sum(axis=-1) - (forces[..., 1] * x[..., 2]).sum(axis=-1)
-    return out
+        df = dc[:, :, None] * u + ct * du
+    return pts, f, keep, tphi, _moments(x, df)[0]
 
 
 class Type3Curve:
@@ -199,29 +225,28 @@ class Type3Curve:
         """
         phi = np.array(phi, float)
         m0, m1, m2 = self._kl_cols
-        for it in range(iterations + 1):
-            cs, sn = np.cos(phi)[None, :, :, None], np.sin(phi)[None, :, :, None]
-            w = m0 * cs + m1 * sn + m2  # (2, n, contact, 3): K_i P_i and L_i P_i
-            dw = m1 * cs - m0 * sn
-            xs = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])  # w_{i+1} x w_{i+2}
-            res = (w[:, :, 0] * xs[:, :, 0]).sum(axis=2)  # (D, G)
-            grad = (dw * xs).sum(axis=3)  # (2, n, 3)
-            gd, gg = grad[0], grad[1]
-            m11, m12, m22 = (gd * gd).sum(axis=1), (gd * gg).sum(axis=1), (gg * gg).sum(axis=1)
-            with np.errstate(invalid="ignore", divide="ignore"):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for it in range(iterations + 1):
+                cs, sn = np.cos(phi)[None, :, :, None], np.sin(phi)[None, :, :, None]
+                w = m0 * cs + m1 * sn + m2  # (2, n, contact, 3): K_i P_i and L_i P_i
+                dw = m1 * cs - m0 * sn
+                xs = _cofactors(w)  # w_{i+1} x w_{i+2}
+                res = (w[:, :, 0] * xs[:, :, 0]).sum(axis=2)  # (D, G)
+                grad = (dw * xs).sum(axis=3)  # (2, n, 3)
+                gd, gg = grad[0], grad[1]
+                m11, m12, m22 = (grad[_GI] * grad[_GJ]).sum(axis=2)  # gd.gd, gd.gg, gg.gg
                 det = m11 * m22 - m12 * m12
                 y1 = (res[1] * m12 - res[0] * m22) / det
                 y2 = (res[0] * m12 - res[1] * m11) / det
-            if it == iterations:
-                break
-            step = y1[:, None] * gd + y2[:, None] * gg
-            phi = phi + step
-            if not np.any(np.abs(step) > 1e-9):  # NaN rows stop too: they fail the test below
-                break
-        scale = np.prod(np.sqrt((w * w).sum(axis=3)), axis=2)
-        with np.errstate(invalid="ignore"):
+                if it == iterations:
+                    break
+                step = y1[:, None] * gd + y2[:, None] * gg
+                phi = phi + step
+                if not (np.abs(step) > 1e-9).any():  # NaN rows stop too: they fail the test below
+                    break
+            scale = np.prod(np.sqrt((w * w).sum(axis=3)), axis=2)
             ok = ((np.abs(res[0]) <= 1e-12 * scale[0]) & (np.abs(res[1]) <= 1e-9 * scale[1])
-                  & np.all(np.isfinite(phi), axis=1))
+                  & np.isfinite(phi).all(axis=1))
         return phi, ok
 
     def forces(self, phi: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
