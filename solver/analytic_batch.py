@@ -36,6 +36,9 @@ def evaluate_many(curves: list[Type3Curve], phis: list[FloatArray], tangents: bo
     """:meth:`Type3Curve.evaluate` of points ``phis[i]`` on ``curves[i]``, in one pass."""
     if not curves:
         return []
+    if len(curves) == 1:  # one curve (three contacts): its own matrices broadcast, nothing to gather or split
+        c = curves[0]
+        return [_evaluate(c.x, c._u_cols, c._kl_cols, phis[0], tangents)]
     counts = [len(p) for p in phis]
     tri = np.repeat(np.arange(len(curves)), counts)
     x = np.stack([c.x for c in curves])[tri]

@@ -131,11 +131,16 @@ def curve_ends(pieces: list[Piece]) -> FloatArray:
 def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
     """A straight (type-1 or type-2) candidate as a piece: both end points carry the segment's normal."""
     n = len(c.points)
-    forces = np.zeros((n, k, 3))
     states = np.zeros(k, np.int8)
-    for local, g in enumerate(idx):  # plain indexing: a fancy assignment costs more than the three copies
-        forces[:, g] = c.forces[:, local]
-        states[g] = _CODE[c.states[local]]
+    if k == 3 and idx == (0, 1, 2):  # the whole stance: the forces as they are
+        forces = c.forces.copy()
+        for g in idx:
+            states[g] = _CODE[c.states[g]]
+    else:
+        forces = np.zeros((n, k, 3))
+        for local, g in enumerate(idx):  # plain indexing: a fancy assignment costs more than the three copies
+            forces[:, g] = c.forces[:, local]
+            states[g] = _CODE[c.states[local]]
     (x0, y0), (x1, y1) = c.points[0].tolist(), c.points[-1].tolist()
     length = math.hypot(x1 - x0, y1 - y0)  # the normal (dy, -dx) / length, NaN for a point
     row = [math.nan, math.nan] if length == 0 else [(y1 - y0) / length, -(x1 - x0) / length]
@@ -153,10 +158,14 @@ def type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, 
     pts, f, keep, tphi, dx = cur.evaluate(phi, tangents) if evaluated is None else evaluated
     if not np.any(keep):
         return None
-    forces = np.zeros((int(np.count_nonzero(keep)), k, 3))
-    forces[:, list(idx)] = f[keep]
-    states = np.zeros(k, np.int8)
-    states[list(idx)] = _CODE["sliding"]
+    if k == 3 and tuple(idx) == (0, 1, 2):  # the whole stance: the kept rows are the forces
+        forces = f[keep]
+        states = np.full(3, _CODE["sliding"], np.int8)
+    else:
+        forces = np.zeros((int(np.count_nonzero(keep)), k, 3))
+        forces[:, list(idx)] = f[keep]
+        states = np.zeros(k, np.int8)
+        states[list(idx)] = _CODE["sliding"]
     if not tangents:
         return Piece(3, -1, m, pts[keep], forces, states, phi[keep], np.full((len(forces), 2), np.nan))
     tphi, dx = tphi[keep], dx[keep]

@@ -47,14 +47,16 @@ _FEW = 120
 
 
 def _basis_rec(phi: FloatArray) -> FloatArray:
-    """:func:`_fourier_basis` transposed, ``(9, n)``, by the angle-addition recurrence."""
+    """:func:`_fourier_basis` transposed, ``(9, n)``, by the angle-addition recurrence (written in place)."""
     out = np.empty((9, len(phi)))
     out[0] = 1.0
-    c1, s1 = np.cos(phi), np.sin(phi)
-    c2, s2 = c1 * c1 - s1 * s1, 2.0 * s1 * c1
-    out[1], out[2], out[3], out[4] = c1, s1, c2, s2
-    out[5], out[6] = c2 * c1 - s2 * s1, s2 * c1 + c2 * s1
-    out[7], out[8] = c2 * c2 - s2 * s2, 2.0 * s2 * c2
+    c1, s1, c2, s2 = np.cos(phi, out=out[1]), np.sin(phi, out=out[2]), out[3], out[4]
+    np.subtract(c1 * c1, s1 * s1, out=c2)
+    np.multiply(2.0 * s1, c1, out=s2)
+    np.subtract(c2 * c1, s2 * s1, out=out[5])
+    np.add(s2 * c1, c2 * s1, out=out[6])
+    np.subtract(c2 * c2, s2 * s2, out=out[7])
+    np.multiply(2.0 * s2, c2, out=out[8])
     return out
 
 
