@@ -166,27 +166,33 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
         phi = lo - flo * h / (fhi - flo)
     phi = np.where((phi >= lo) & (phi <= hi), phi, lo + 0.5 * h)
     slack = 1e-9 * h  # a root on a grid node: Newton may land an ulp outside its cell
-    out = phi.copy()
+    # The sign of F at the low end never changes: an end moves only to a point of F's sign there.
+    plo = flo > 0
+    out = phi.copy() if big else phi
     act = np.arange(len(phi))  # the brackets still moving
-    for it in range(_NEWTON_STEPS):
-        f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi))
-        same = (f > 0) == (flo > 0)
-        lo, flo, hi = np.where(same, phi, lo), np.where(same, f, flo), np.where(same, hi, phi)
-        with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for it in range(_NEWTON_STEPS):
+            f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi))
+            same = (f > 0) == plo
+            lo, hi = np.where(same, phi, lo), np.where(same, hi, phi)
             step = phi - f / df
-        # A closed bracket: once Newton has converged the step lands on its own end (f = 0 there, or
-        # the end just moved to it), and an open one would throw the root away for a bisection.
-        new = np.where((step >= lo - slack) & (step <= hi + slack), step, 0.5 * (lo + hi))
-        out[act] = new
-        if it == _NEWTON_STEPS - 1 or not big:
-            phi = new
-            continue
-        moving = ~(np.abs(new - phi) <= _SETTLED)  # NaN keeps moving, as before
-        phi = new
-        if np.count_nonzero(moving) < 0.7 * len(moving):
-            act, phi, lo, hi, flo, fd = act[moving], phi[moving], lo[moving], hi[moving], flo[moving], fd[:, :, moving]
-            if len(act) == 0:
+            # A closed bracket: once Newton has converged the step lands on its own end (f = 0 there, or
+            # the end just moved to it), and an open one would throw the root away for a bisection.
+            new = np.where((step >= lo - slack) & (step <= hi + slack), step, 0.5 * (lo + hi))
+            if not big:  # every bracket runs every step: the last one's points are the roots
+                phi = new
+                continue
+            out[act] = new
+            if it == _NEWTON_STEPS - 1:
                 break
+            moving = ~(np.abs(new - phi) <= _SETTLED)  # NaN keeps moving, as before
+            phi = new
+            if np.count_nonzero(moving) < 0.7 * len(moving):
+                act, phi, lo, hi, plo, fd = act[moving], phi[moving], lo[moving], hi[moving], plo[moving], fd[:, :, moving]
+                if len(act) == 0:
+                    break
+    if not big:
+        out = phi
     val = np.einsum("ri,ir->r", coef[r2], _basis_rec(out[n1:]))
     keep = np.concatenate([np.ones(n1, bool), np.abs(val) <= tol2])
     return rows[keep], out[keep]
