@@ -38,13 +38,18 @@ def evaluate_many(curves: list[Type3Curve], phis: list[FloatArray], tangents: bo
         return []
     if len(curves) == 1:  # one curve (three contacts): its own matrices broadcast, nothing to gather or split
         c = curves[0]
-        return [_evaluate(c.x, c._u_cols, c._kl_cols, phis[0], tangents)]
+        return [_evaluate(c._xf, c._u_rows, c._kl_rows, phis[0], tangents)]
     counts = [len(p) for p in phis]
     tri = np.repeat(np.arange(len(curves)), counts)
-    x = np.stack([c.x for c in curves])[tri]
-    u_cols = tuple(np.stack([c._u_cols[j] for c in curves])[tri] for j in range(3))
-    kl_cols = tuple(np.concatenate([c._kl_cols[j] for c in curves], axis=1)[:, tri] for j in range(3)) if tangents else ()
-    out = _evaluate(x, u_cols, kl_cols, np.concatenate(phis), tangents)
+
+    def rows(parts: list[FloatArray]) -> FloatArray:
+        """Each point's curve's column ``(m, 1)`` gathered: ``(m, n)``."""
+        return np.asarray(np.stack([p[:, 0] for p in parts])[tri].T)
+
+    x = rows([c._xf for c in curves])
+    u_rows = tuple(rows([c._u_rows[j] for c in curves]) for j in range(3))
+    kl_rows = tuple(rows([c._kl_rows[j] for c in curves]) for j in range(3)) if tangents else ()
+    out = _evaluate(x, u_rows, kl_rows, np.concatenate(phis), tangents)
     cuts = np.cumsum(counts)[:-1]
     parts = [np.split(a, cuts) for a in out]
     return [(p, f, k, t, d) for p, f, k, t, d in zip(*parts, strict=True)]

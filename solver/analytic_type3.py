@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.analytic_curves import TAU_TOL, Candidate, _cross
+from solver.analytic_curves import _C1, _C2, TAU_TOL, Candidate, _cross
 from solver.analytic_roots import FIT, all_roots, rows_matmul
 
 __all__ = ["Evaluated", "Type3Curve", "type3_candidates"]
@@ -33,8 +33,6 @@ def _trig_vec(phi: FloatArray) -> FloatArray:
 
 #: The trigonometric vectors at the 9 sample angles of a degree-4 polynomial's coefficients.
 _P9 = _trig_vec(2 * np.pi * np.arange(9) / 9)
-#: Gradient pairs (D, D), (D, G), (G, G) of the 2 x 2 normal matrix in :meth:`Type3Curve.project`.
-_GI, _GJ = np.array([0, 0, 1]), np.array([0, 1, 1])
 
 
 def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDArray[np.intp], phi_a: FloatArray
@@ -81,75 +79,102 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
     return out, tr[ii]
 
 
-def _cofactor_index() -> tuple[NDArray[np.intp], ...]:
-    """Flat indices into ``(3, 3)`` rows for :func:`_cofactors`: row *i*, component *c* of :math:`w_{i+1}\times w_{i+2}`."""
+def _cofactor_index(blocks: int) -> tuple[NDArray[np.intp], ...]:
+    """Row indices into ``(9 blocks, n)`` component rows for :func:`_cofactors`: of row *i*, component *c*
+    of :math:`w_{i+1}\times w_{i+2}`, in each block of 9 (one 3 x 3 matrix per block)."""
     i, c = np.divmod(np.arange(9), 3)
     i1, i2, c1, c2 = (i + 1) % 3, (i + 2) % 3, (c + 1) % 3, (c + 2) % 3
-    return i1 * 3 + c1, i2 * 3 + c2, i1 * 3 + c2, i2 * 3 + c1
+    off = 9 * np.repeat(np.arange(blocks), 9)
+    return tuple(np.tile(v, blocks) + off for v in (i1 * 3 + c1, i2 * 3 + c2, i1 * 3 + c2, i2 * 3 + c1))
 
 
-_X1, _X2, _X3, _X4 = _cofactor_index()
-#: Force components *a* and position components *b* of the products :func:`_moments` sums over contacts.
+#: Component rows are laid out "structure of arrays": row ``3 i + d`` of a ``(9, n)`` array is
+#: component *d* of contact *i* at each of the *n* points, so that every operation runs along the
+#: points (a long inner loop) rather than over 3-vectors. ``_ROW`` maps a row to its contact
+#: (``_ROW2`` for two stacked matrices, D's and G's), ``_COL`` to its component.
+_ROW, _COL = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
+_ROW2 = np.tile(_ROW, 2)
+_COF1, _COF2 = _cofactor_index(1), _cofactor_index(2)
+#: Rows :math:`f_{i,a}` and the positions :math:`x_{i,b}` they multiply in :func:`_moments` (contact-major).
 _FA, _XB = np.array([2, 2, 0, 1, 1, 0]), np.array([0, 1, 2, 2, 0, 1])
+_FROWS = (3 * np.arange(3)[:, None] + _FA).ravel()
+#: Rows of the first row vector (i = 0) of each of the two matrices: :math:`(D, G) = w_0 \cdot X_0`.
+_R0 = np.array([0, 1, 2, 9, 10, 11])
+#: Gradient pairs (D, D), (D, G), (G, G) of the 2 x 2 normal matrix in :meth:`Type3Curve.project`.
+_GI, _GJ = np.array([0, 1, 2, 0, 1, 2, 3, 4, 5]), np.array([0, 1, 2, 3, 4, 5, 3, 4, 5])
 
 
-def _cofactors(w: FloatArray) -> FloatArray:
-    r"""Rows :math:`w_{i+1}\times w_{i+2}` of stacks of 3 x 3 matrices ``(..., 3, 3)`` (the cofactors of the rows).
+def _cofactors(w: FloatArray, index: tuple[NDArray[np.intp], ...] = _COF1) -> FloatArray:
+    r"""Rows :math:`w_{i+1}\times w_{i+2}` (the cofactors of a 3 x 3 matrix's rows), component rows ``(9 blocks, n)``.
 
-    One gather per factor on the flattened rows (``take``: C-ordered, see
-    :func:`~solver.analytic_curves._cross`), the same products and differences as ``_cross`` of
-    the cyclically shifted rows.
+    The same products and differences as :func:`~solver.analytic_curves._cross` of the cyclically
+    shifted rows, one row gather per factor.
     """
-    wf = w.reshape(*w.shape[:-2], 9)
-    return np.asarray(wf.take(_X1, axis=-1) * wf.take(_X2, axis=-1)
-                      - wf.take(_X3, axis=-1) * wf.take(_X4, axis=-1)).reshape(w.shape)
+    i1, i2, i3, i4 = index
+    return np.asarray(w[i1] * w[i2] - w[i3] * w[i4])
 
 
-def _moments(x: FloatArray, forces: FloatArray) -> tuple[FloatArray, FloatArray]:
-    r"""COM :math:`(-\tau_y, \tau_x)` ``(..., 2)`` and :math:`\tau_z` of forces ``(..., 3, 3)`` at positions ``(3, 3)`` or ``(n, 3, 3)``.
+def _sum3(a: FloatArray) -> FloatArray:
+    """Sum over axis 0 of length 3 in order, ``(a0 + a1) + a2``: numpy's order for a reduction of 3 terms."""
+    return np.asarray(a[0] + a[1] + a[2])
+
+
+def _moments(xf: FloatArray, forces: FloatArray) -> tuple[FloatArray, FloatArray]:
+    r"""COM :math:`(-\tau_y, \tau_x)` ``(2, n)`` and :math:`\tau_z` ``(n,)`` of forces (component rows ``(9, n)``).
 
     :math:`-\tau_y = \sum_i (f_{iz}x_{ix} - f_{ix}x_{iz})`, :math:`\tau_x = \sum_i (f_{iz}x_{iy} - f_{iy}x_{iz})`,
-    :math:`\tau_z = \sum_i (x_{ix}f_{iy} - x_{iy}f_{ix})`: the six sums over the contacts in one product.
+    :math:`\tau_z = \sum_i (x_{ix}f_{iy} - x_{iy}f_{ix})`: the six sums over the contacts from one product.
+    ``xf`` holds the positions :math:`x_{i,b}` the rows :data:`_FROWS` meet, ``(18, 1 or n)``.
     """
-    m = (forces.take(_FA, axis=-1) * x.take(_XB, axis=-1)).sum(axis=-2)
-    return m[..., :2] - m[..., 2:4], m[..., 4] - m[..., 5]
+    m = _sum3((forces[_FROWS] * xf).reshape(3, 6, -1))
+    return m[:2] - m[2:4], m[4] - m[5]
+
+
+def _rows(a: FloatArray) -> FloatArray:
+    """Component rows ``(9, 1 or n)`` of per-contact vectors ``(3, 3)`` or ``(n, 3, 3)``."""
+    return a.reshape(1, 9).T if a.ndim == 2 else a.reshape(len(a), 9).T
 
 
 def _evaluate(x: FloatArray, u_cols: tuple[FloatArray, ...], kl_cols: tuple[FloatArray, ...], phi: FloatArray,
               tangents: bool) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray]:
     """:meth:`Type3Curve.evaluate` on one curve's matrices, or on each row's own (many curves at once).
 
-    ``x`` is ``(3, 3)`` or ``(n, 3, 3)``, the columns of :math:`U_i` likewise, those of
-    :math:`K_i, L_i` ``(2, 1 or n, 3, 3)``: every product below broadcasts over the rows.
+    ``x`` is ``(18, 1 or n)`` (the positions :func:`_moments` reads), the columns of :math:`U_i`
+    component rows ``(9, 1 or n)``, those of :math:`K_i, L_i` ``(18, 1 or n)`` (D's, then G's):
+    every product below broadcasts along the points (see :data:`_ROW`).
     """
     n = len(phi)
     cs, sn = np.cos(phi), np.sin(phi)
+    ct_, st_ = cs.T, sn.T  # (contact, n)
     u0, u1, u2 = u_cols
-    c3, s3 = cs[:, :, None], sn[:, :, None]
-    u = c3 * u0 + s3 * u1 + u2  # (n, contact, xyz)
+    c9, s9 = ct_[_ROW], st_[_ROW]
+    u = c9 * u0 + s9 * u1 + u2  # (9, n): u_i(phi_i)
     xs = _cofactors(u)  # cofactor rows X_i
-    det = (u[:, 0] * xs[:, 0]).sum(axis=1)
+    det = u[0] * xs[0] + u[1] * xs[1] + u[2] * xs[2]
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        c = xs[:, :, 2] / det[:, None]
-        keep = ((c > 0) & (c < np.inf)).all(axis=1)  # every c_i > 0 and finite
-        f = np.where(keep[:, None], c, 0.0)[:, :, None] * u
+        c = xs[2::3] / det  # (3, n)
+        pos = (c > 0) & (c < np.inf)  # every c_i > 0 and finite
+        keep = pos[0] & pos[1] & pos[2]
+        f = np.where(keep, c, 0.0)[_ROW] * u
         # D = 0 implies tau_z = 0 only if the rows (u_x), (u_y) are independent: check it.
         pts, tau_z = _moments(x, f)
         keep &= np.abs(tau_z) <= TAU_TOL
+        forces = np.ascontiguousarray(f.T).reshape(n, 3, 3)
         if not tangents:
-            return pts, f, keep, np.full((n, 3), np.nan), np.full((n, 2), np.nan)
+            return pts.T.copy(), forces, keep, np.full((n, 3), np.nan), np.full((n, 2), np.nan)
         m0, m1, m2 = kl_cols
-        cw, sw = cs[None, :, :, None], sn[None, :, :, None]
-        w = m0 * cw + m1 * sw + m2
-        dw = m1 * cw - m0 * sw
-        grad = (dw * _cofactors(w)).sum(axis=3)  # (2, n, 3): dD/dphi_i and dG/dphi_i
-        tphi = _cross(grad[0], grad[1])  # (n, 3)
-        du = c3 * u1 - s3 * u0
-        ct = (tphi * c)[:, :, None]
-        rhs = (ct * du).sum(axis=1)
-        dc = -(xs * rhs[:, None, :]).sum(axis=2) / det[:, None]
-        df = dc[:, :, None] * u + ct * du
-    return pts, f, keep, tphi, _moments(x, df)[0]
+        c18, s18 = ct_[_ROW2], st_[_ROW2]
+        w = m0 * c18 + m1 * s18 + m2  # (18, n): K_i P_i and L_i P_i
+        dw = m1 * c18 - m0 * s18
+        grad = _sum3((dw * _cofactors(w, _COF2)).reshape(6, 3, n).transpose(1, 0, 2))  # (6, n): dD/dphi_i, dG/dphi_i
+        gd, gg = grad[:3], grad[3:]
+        tphi = gd[_C1] * gg[_C2] - gd[_C2] * gg[_C1]  # (3, n)
+        du = c9 * u1 - s9 * u0
+        ctp = tphi * c
+        rhs = _sum3((ctp[_ROW] * du).reshape(3, 3, n))
+        dc = -_sum3((xs * rhs[_COL]).reshape(3, 3, n).transpose(1, 0, 2)) / det
+        df = dc[_ROW] * u + ctp[_ROW] * du
+    return pts.T.copy(), forces, keep, tphi.T.copy(), _moments(x, df)[0].T.copy()
 
 
 class Type3Curve:
@@ -174,7 +199,8 @@ class Type3Curve:
         # U[i] columns (mu s, mu t, n); M[i] columns (s, t, -mu n): the tangent-plane normal.
         self.x = np.asarray(x, float)
         self.u_mat = np.stack([mu3 * s, mu3 * t, n], axis=2)
-        self._u_cols = (mu3 * s, mu3 * t, np.array(n, float))  # the columns of u_mat, contiguous
+        # the columns of u_mat as component rows (9, 1), for _evaluate
+        self._u_rows = tuple(_rows(np.ascontiguousarray(col)) for col in (mu3 * s, mu3 * t, np.asarray(n, float)))
         m_mat = np.stack([s, t, -mu3 * n], axis=2)
         h = np.zeros((3, 3, 3))
         h[:, 0, 0] = h[:, 1, 1] = 1.0
@@ -184,8 +210,10 @@ class Type3Curve:
         e = np.stack([np.broadcast_to(so, (3, 3)), np.broadcast_to(to, (3, 3)), _cross(no, self.x)], axis=1)
         ell = _cross(no, m_mat.transpose(0, 2, 1))  # (contact, column, xyz)
         self.l_mat = e @ ell.transpose(0, 2, 1)
-        # columns j of K_i and L_i stacked (2, 1, contact, 3), for :meth:`project`
-        self._kl_cols = tuple(np.stack([self.k_mat[..., j], self.l_mat[..., j]])[:, None] for j in range(3))
+        # columns j of K_i and L_i as component rows (18, 1), D's then G's, for :meth:`project` and _evaluate
+        self._kl_rows = tuple(np.concatenate([self.k_mat[..., j].ravel(), self.l_mat[..., j].ravel()])[:, None]
+                              for j in range(3))
+        self._xf = self.x[:, _XB].reshape(18, 1)  # the positions _moments reads
         # For sampling (_sample_rows): K_a, K_b, K_c and the cross products of the columns of K_b, K_c.
         nb, nc = [1, 2, 0], [2, 0, 1]
         kb, kc, lb, lc = self.k_mat[nb], self.k_mat[nc], self.l_mat[nb], self.l_mat[nc]
@@ -224,29 +252,32 @@ class Type3Curve:
         Returns the points and a mask of those that converged.
         """
         phi = np.array(phi, float)
-        m0, m1, m2 = self._kl_cols
+        n = len(phi)
+        m0, m1, m2 = self._kl_rows
         with np.errstate(invalid="ignore", divide="ignore"):
             for it in range(iterations + 1):
-                cs, sn = np.cos(phi)[None, :, :, None], np.sin(phi)[None, :, :, None]
-                w = m0 * cs + m1 * sn + m2  # (2, n, contact, 3): K_i P_i and L_i P_i
-                dw = m1 * cs - m0 * sn
-                xs = _cofactors(w)  # w_{i+1} x w_{i+2}
-                res = (w[:, :, 0] * xs[:, :, 0]).sum(axis=2)  # (D, G)
-                grad = (dw * xs).sum(axis=3)  # (2, n, 3)
-                gd, gg = grad[0], grad[1]
-                m11, m12, m22 = (grad[_GI] * grad[_GJ]).sum(axis=2)  # gd.gd, gd.gg, gg.gg
+                c18, s18 = np.cos(phi).T[_ROW2], np.sin(phi).T[_ROW2]
+                w = m0 * c18 + m1 * s18 + m2  # (18, n): K_i P_i and L_i P_i (component rows, see _ROW)
+                dw = m1 * c18 - m0 * s18
+                xs = _cofactors(w, _COF2)  # w_{i+1} x w_{i+2}
+                res = _sum3((w[_R0] * xs[_R0]).reshape(2, 3, n).transpose(1, 0, 2))  # (D, G)
+                grad = _sum3((dw * xs).reshape(6, 3, n).transpose(1, 0, 2))  # (6, n)
+                gd, gg = grad[:3], grad[3:]
+                m11, m12, m22 = _sum3((grad[_GI] * grad[_GJ]).reshape(3, 3, n).transpose(1, 0, 2))  # gd.gd, gd.gg, gg.gg
                 det = m11 * m22 - m12 * m12
                 y1 = (res[1] * m12 - res[0] * m22) / det
                 y2 = (res[0] * m12 - res[1] * m11) / det
                 if it == iterations:
                     break
-                step = y1[:, None] * gd + y2[:, None] * gg
+                step = (y1 * gd + y2 * gg).T
                 phi = phi + step
                 if not (np.abs(step) > 1e-9).any():  # NaN rows stop too: they fail the test below
                     break
-            scale = np.prod(np.sqrt((w * w).sum(axis=3)), axis=2)
+            nrm = np.sqrt(_sum3((w * w).reshape(6, 3, n).transpose(1, 0, 2))).reshape(2, 3, n)
+            scale = nrm[:, 0] * nrm[:, 1] * nrm[:, 2]
             ok = ((np.abs(res[0]) <= 1e-12 * scale[0]) & (np.abs(res[1]) <= 1e-9 * scale[1])
                   & np.isfinite(phi).all(axis=1))
+        phi = np.ascontiguousarray(phi)
         return phi, ok
 
     def forces(self, phi: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
@@ -281,7 +312,7 @@ class Type3Curve:
         cofactors), and the COM by the linear map :func:`~solver.analytic_curves.com_of` of :math:`df`: closed form, no
         finite differences. Forces are zero on infeasible rows; tangents are NaN when not asked.
         """
-        return _evaluate(self.x, self._u_cols, self._kl_cols, phi, tangents)
+        return _evaluate(self._xf, self._u_rows, self._kl_rows, phi, tangents)
 
     def lifted_angles(self, phi: FloatArray, lifted: int) -> FloatArray:
         r"""The angles :math:`\phi_l` at which the curve passes through a tipping segment's end ``phi`` (3,).
