@@ -56,26 +56,31 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
     f = q[..., 0] ** 2 + q[..., 1] ** 2 - q[..., 2] ** 2
     rows, phi_b = all_roots(rows_matmul(f, FIT))
     ar, tr = axis[rows], tri[rows]
-    pbv = _trig_vec(phi_b)
-    gb = (pbv[:, :, None] * bmat[rows]).sum(axis=1)  # G = gb . P_c
+    # Per root, component rows (9, R) of its curve's K_b, K_c and B (row-major 3 x 3; see _ROW).
+    which = tr * 3 + ar
+    kbr, kcr = kb.reshape(-1, 9)[which].T, kc.reshape(-1, 9)[which].T
+    br = bmat.reshape(-1, 9)[rows].T
+    pc_, ps_ = np.cos(phi_b), np.sin(phi_b)
+    gb = pc_ * br[0:3] + ps_ * br[3:6] + br[6:9]  # G = gb . P_c
     # (3) in closed form: alpha cos + beta sin + gamma = 0; keep the solutions of (7).
-    kbp = (kb[tr, ar] * pbv[:, None, :]).sum(axis=2)
-    abg = (_cross(wa[rows], kbp)[:, :, None] * kc[tr, ar]).sum(axis=1)
-    al, be, ga = abg[:, 0], abg[:, 1], abg[:, 2]
+    kbp = kbr[0::3] * pc_ + kbr[1::3] * ps_ + kbr[2::3]  # K_b P_b
+    war = wa[rows].T
+    cr = war[_C1] * kbp[_C2] - war[_C2] * kbp[_C1]  # K_a P_a x K_b P_b
+    al, be, ga = cr[0] * kcr[0:3] + cr[1] * kcr[3:6] + cr[2] * kcr[6:9]
     with np.errstate(invalid="ignore", divide="ignore"):
         d = np.arccos(-ga / np.hypot(al, be))
     base = np.arctan2(be, al)
-    cand = np.stack([base - d, base + d], axis=1)  # (n, 2)
-    gval = gb[:, 0, None] * np.cos(cand) + gb[:, 1, None] * np.sin(cand) + gb[:, 2, None]
-    ok2 = np.isfinite(cand) & (np.abs(gval) <= 1e-6 * np.sqrt((gb * gb).sum(axis=1))[:, None])
-    ok2[:, 1] &= d > 1e-9  # a double root once
-    ii, jj = np.nonzero(ok2)
+    cand = np.stack([base - d, base + d])  # (2, R)
+    gval = gb[0] * np.cos(cand) + gb[1] * np.sin(cand) + gb[2]
+    ok2 = np.isfinite(cand) & (np.abs(gval) <= 1e-6 * np.sqrt(gb[0] * gb[0] + gb[1] * gb[1] + gb[2] * gb[2]))
+    ok2[1] &= d > 1e-9  # a double root once
+    ii, jj = np.nonzero(ok2.T)  # root by root, as the points come
     a_i = ar[ii]
     out = np.empty((len(ii), 3))
     at = np.arange(len(ii))
     out[at, a_i] = phi_a[rows[ii]]
     out[at, (a_i + 1) % 3] = phi_b[ii]
-    out[at, (a_i + 2) % 3] = cand[ii, jj]
+    out[at, (a_i + 2) % 3] = cand[jj, ii]
     return out, tr[ii]
 
 
