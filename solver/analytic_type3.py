@@ -46,9 +46,11 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
     if len(phi_a) == 0:
         return np.zeros((0, 3)), np.zeros(0, np.intp)
     k_mat, kb, kc, l_mat, ck, cl = stack
-    pa = _trig_vec(phi_a)
-    wa = (pa[:, None, :] * k_mat[tri, axis]).sum(axis=2)  # (N, 3): H_a u_a
-    va = (pa[:, None, :] * l_mat[tri, axis]).sum(axis=2)
+    which = tri * 3 + axis
+    kar, lar = k_mat.reshape(-1, 9)[which].T, l_mat.reshape(-1, 9)[which].T  # component rows (9, N), see _ROW
+    pc_, ps_ = np.cos(phi_a), np.sin(phi_a)
+    wa = (kar[0::3] * pc_ + kar[1::3] * ps_ + kar[2::3]).T.copy()  # (N, 3): H_a u_a = K_a P_a
+    va = (lar[0::3] * pc_ + lar[1::3] * ps_ + lar[2::3]).T.copy()  # L_a P_a
     # A[n, j, k] = det[wa, K_b[:, j], K_c[:, k]] (and B likewise)
     amat = np.einsum("nk,njk->nj", wa, ck[tri, axis]).reshape(-1, 3, 3)
     bmat = np.einsum("nk,njk->nj", va, cl[tri, axis]).reshape(-1, 3, 3)
@@ -57,7 +59,7 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
     rows, phi_b = all_roots(rows_matmul(f, FIT))
     ar, tr = axis[rows], tri[rows]
     # Per root, component rows (9, R) of its curve's K_b, K_c and B (row-major 3 x 3; see _ROW).
-    which = tr * 3 + ar
+    which = which[rows]
     kbr, kcr = kb.reshape(-1, 9)[which].T, kc.reshape(-1, 9)[which].T
     br = bmat.reshape(-1, 9)[rows].T
     pc_, ps_ = np.cos(phi_b), np.sin(phi_b)
