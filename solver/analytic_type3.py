@@ -137,11 +137,6 @@ def _moments(xf: FloatArray, forces: FloatArray) -> tuple[FloatArray, FloatArray
     return m[:2] - m[2:4], m[4] - m[5]
 
 
-def _rows(a: FloatArray) -> FloatArray:
-    """Component rows ``(9, 1 or n)`` of per-contact vectors ``(3, 3)`` or ``(n, 3, 3)``."""
-    return a.reshape(1, 9).T if a.ndim == 2 else a.reshape(len(a), 9).T
-
-
 def _evaluate(x: FloatArray, u_cols: tuple[FloatArray, ...], kl_cols: tuple[FloatArray, ...], phi: FloatArray,
               tangents: bool) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray]:
     """:meth:`Type3Curve.evaluate` on one curve's matrices, or on each row's own (many curves at once).
@@ -207,19 +202,20 @@ class Type3Curve:
         self.x = np.asarray(x, float)
         self.u_mat = np.stack([mu3 * s, mu3 * t, n], axis=2)
         # the columns of u_mat as component rows (9, 1), for _evaluate
-        self._u_rows = tuple(_rows(np.ascontiguousarray(col)) for col in (mu3 * s, mu3 * t, np.asarray(n, float)))
-        m_mat = np.stack([s, t, -mu3 * n], axis=2)
+        u9 = self.u_mat.reshape(9, 3)
+        self._u_rows = (u9[:, 0:1], u9[:, 1:2], u9[:, 2:3])
         h = np.zeros((3, 3, 3))
         h[:, 0, 0] = h[:, 1, 1] = 1.0
         h[:, 2, 0], h[:, 2, 1] = -self.x[:, 1], self.x[:, 0]
         self.k_mat = h @ self.u_mat
         # E_i l = (l . s_o, l . t_o, l . (n_o x x_i)) and l = n_o x m.
-        e = np.stack([np.broadcast_to(so, (3, 3)), np.broadcast_to(to, (3, 3)), _cross(no, self.x)], axis=1)
-        ell = _cross(no, m_mat.transpose(0, 2, 1))  # (contact, column, xyz)
+        e = np.empty((3, 3, 3))
+        e[:, 0], e[:, 1], e[:, 2] = so, to, _cross(no, self.x)
+        ell = _cross(no, np.stack([s, t, -mu3 * n], axis=1))  # (contact, column, xyz)
         self.l_mat = e @ ell.transpose(0, 2, 1)
         # columns j of K_i and L_i as component rows (18, 1), D's then G's, for :meth:`project` and _evaluate
-        self._kl_rows = tuple(np.concatenate([self.k_mat[..., j].ravel(), self.l_mat[..., j].ravel()])[:, None]
-                              for j in range(3))
+        kl = np.concatenate([self.k_mat.reshape(9, 3), self.l_mat.reshape(9, 3)])
+        self._kl_rows = (kl[:, 0:1], kl[:, 1:2], kl[:, 2:3])
         self._xf = self.x[:, _XB].reshape(18, 1)  # the positions _moments reads
         # For sampling (_sample_rows): K_a, K_b, K_c and the cross products of the columns of K_b, K_c.
         nb, nc = [1, 2, 0], [2, 0, 1]
