@@ -87,8 +87,11 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
 
 
 def _cofactor_index(blocks: int) -> tuple[NDArray[np.intp], ...]:
-    """Row indices into ``(9 blocks, n)`` component rows for :func:`_cofactors`: of row *i*, component *c*
-    of :math:`w_{i+1}\times w_{i+2}`, in each block of 9 (one 3 x 3 matrix per block)."""
+    r"""Row indices for :func:`_cofactors` into component rows ``(9 blocks, n)``.
+
+    Of row *i*, component *c* of :math:`w_{i+1}\times w_{i+2}`, in each block of 9 rows (one 3 x 3
+    matrix per block).
+    """
     i, c = np.divmod(np.arange(9), 3)
     i1, i2, c1, c2 = (i + 1) % 3, (i + 2) % 3, (c + 1) % 3, (c + 2) % 3
     off = 9 * np.repeat(np.arange(blocks), 9)
