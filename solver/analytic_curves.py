@@ -163,8 +163,11 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
 
 def _com_rows(xl: list[list[float]], fl: list[list[list[float]]]) -> FloatArray:
     """:func:`com_of` on plain lists: ``fl[row][contact]`` forces at the points ``xl``."""
-    return np.array([[sum(f[2] * p[0] - f[0] * p[2] for f, p in zip(row, xl, strict=True)),
-                      sum(f[2] * p[1] - f[1] * p[2] for f, p in zip(row, xl, strict=True))] for row in fl])
+    (x0, y0, z0), (x1, y1, z1), (x2, y2, z2) = xl
+    # 0.0 + ... in order: the float sum() of the three terms, to the bit (signed zeros included)
+    return np.array([[0.0 + (f0[2] * x0 - f0[0] * z0) + (f1[2] * x1 - f1[0] * z1) + (f2[2] * x2 - f2[0] * z2),
+                      0.0 + (f0[2] * y0 - f0[1] * z0) + (f1[2] * y1 - f1[1] * z1) + (f2[2] * y2 - f2[1] * z2)]
+                     for f0, f1, f2 in fl])
 
 
 def _solve_trig(a: float, b: float, c: float) -> list[float]:
@@ -217,15 +220,13 @@ def _ray_in_cone(v: list[float], n: list[float], mu: float) -> tuple[float, floa
     if abs(a1) > 1e-14:
         pts.append(a0 / a1)
     pts = sorted(p for p in pts if p >= 0.0)
-
-    def g(tt: float) -> list[float]:
-        return [-tt * v[0], -tt * v[1], 1.0 - tt * v[2]]
-
-    ok = [p for p in pts if _in_cone_l(g(p), n, mu)]
+    v0, v1, v2 = v
+    ok = [p for p in pts if _in_cone_l([-p * v0, -p * v1, 1.0 - p * v2], n, mu)]  # g(p) = e - p v
     if not ok:
         return None
     lo, hi = ok[0], ok[-1]
-    if _in_cone_l(g(hi + 1.0 + hi), n, mu):
+    far = hi + 1.0 + hi
+    if _in_cone_l([-far * v0, -far * v1, 1.0 - far * v2], n, mu):
         return None  # unbounded: not a tame stance
     return lo, hi
 
@@ -256,8 +257,13 @@ def type2_candidates(
         for m in (i, j):
             q = [xl[r][0] - xl[m][0], xl[r][1] - xl[m][1], xl[r][2] - xl[m][2]]
             phis = _solve_trig(_dot(sl[m], q), _dot(tl[m], q), mul[m] * _dot(nl[m], q))
-            sols.append([(p, [mul[m] * math.cos(p) * sl[m][d] + mul[m] * math.sin(p) * tl[m][d] + nl[m][d]
-                              for d in range(3)]) for p in phis])
+            sm, tm, nm, mu_m = sl[m], tl[m], nl[m], mul[m]
+            sol = []
+            for p in phis:
+                mc, ms = mu_m * math.cos(p), mu_m * math.sin(p)  # u = mu cos s + mu sin t + n, as (mu cos) s
+                sol.append((p, [mc * sm[0] + ms * tm[0] + nm[0], mc * sm[1] + ms * tm[1] + nm[1],
+                                mc * sm[2] + ms * tm[2] + nm[2]]))
+            sols.append(sol)
         for pi, ui in sols[0]:
             for pj, uj in sols[1]:
                 curve += 1
