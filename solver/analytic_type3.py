@@ -47,7 +47,7 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
         return np.zeros((0, 3)), np.zeros(0, np.intp)
     k_mat, kb, kc, l_mat, ck, cl = stack
     which = tri * 3 + axis
-    kar, lar = k_mat.reshape(-1, 9)[which].T, l_mat.reshape(-1, 9)[which].T  # component rows (9, N), see _ROW
+    kar, lar = k_mat.reshape(-1, 9)[which].T, l_mat.reshape(-1, 9)[which].T  # component rows (9, N): row 3 i + d
     pc_, ps_ = np.cos(phi_a), np.sin(phi_a)
     wa = (kar[0::3] * pc_ + kar[1::3] * ps_ + kar[2::3]).T.copy()  # (N, 3): H_a u_a = K_a P_a
     va = (lar[0::3] * pc_ + lar[1::3] * ps_ + lar[2::3]).T.copy()  # L_a P_a
@@ -58,7 +58,7 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
     f = q[..., 0] ** 2 + q[..., 1] ** 2 - q[..., 2] ** 2
     rows, phi_b = all_roots(rows_matmul(f, FIT))
     ar, tr = axis[rows], tri[rows]
-    # Per root, component rows (9, R) of its curve's K_b, K_c and B (row-major 3 x 3; see _ROW).
+    # Per root, component rows (9, R) of its curve's K_b, K_c and B (row-major 3 x 3).
     which = which[rows]
     kbr, kcr = kb.reshape(-1, 9)[which].T, kc.reshape(-1, 9)[which].T
     br = bmat.reshape(-1, 9)[rows].T
@@ -86,42 +86,27 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
     return out, tr[ii]
 
 
-def _cofactor_index(blocks: int) -> tuple[NDArray[np.intp], ...]:
-    r"""Row indices for :func:`_cofactors` into component rows ``(9 blocks, n)``.
-
-    Of row *i*, component *c* of :math:`w_{i+1}\times w_{i+2}`, in each block of 9 rows (one 3 x 3
-    matrix per block).
-    """
-    i, c = np.divmod(np.arange(9), 3)
-    i1, i2, c1, c2 = (i + 1) % 3, (i + 2) % 3, (c + 1) % 3, (c + 2) % 3
-    off = 9 * np.repeat(np.arange(blocks), 9)
-    return tuple(np.tile(v, blocks) + off for v in (i1 * 3 + c1, i2 * 3 + c2, i1 * 3 + c2, i2 * 3 + c1))
-
-
-#: Component rows are laid out "structure of arrays": row ``3 i + d`` of a ``(9, n)`` array is
-#: component *d* of contact *i* at each of the *n* points, so that every operation runs along the
-#: points (a long inner loop) rather than over 3-vectors. ``_ROW`` maps a row to its contact
-#: (``_ROW2`` for two stacked matrices, D's and G's), ``_COL`` to its component.
-_ROW, _COL = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
-_ROW2 = np.tile(_ROW, 2)
-_COF1, _COF2 = _cofactor_index(1), _cofactor_index(2)
-#: Rows :math:`f_{i,a}` and the positions :math:`x_{i,b}` they multiply in :func:`_moments` (contact-major).
+#: Arrays of points are laid out "structure of arrays": ``(3, 3, n)`` is row *i* (a contact's
+#: vector), component *d*, point; two matrices (D's and G's) stack to ``(2, 3, 3, n)``. Every
+#: operation then runs along the points (a long inner loop) rather than over 3-vectors.
+#: ``_R4`` extends an index of 3 cyclically by one, for :func:`_cofactors`.
+_R4 = np.array([1, 2, 0, 1])
+#: Force components *a* and the positions :math:`x_{i,b}` they multiply in :func:`_moments` (contact-major rows).
 _FA, _XB = np.array([2, 2, 0, 1, 1, 0]), np.array([0, 1, 2, 2, 0, 1])
 _FROWS = (3 * np.arange(3)[:, None] + _FA).ravel()
-#: Rows of the first row vector (i = 0) of each of the two matrices: :math:`(D, G) = w_0 \cdot X_0`.
-_R0 = np.array([0, 1, 2, 9, 10, 11])
 #: Gradient pairs (D, D), (D, G), (G, G) of the 2 x 2 normal matrix in :meth:`Type3Curve.project`.
-_GI, _GJ = np.array([0, 1, 2, 0, 1, 2, 3, 4, 5]), np.array([0, 1, 2, 3, 4, 5, 3, 4, 5])
+_GI, _GJ = np.array([0, 0, 1]), np.array([0, 1, 1])
 
 
-def _cofactors(w: FloatArray, index: tuple[NDArray[np.intp], ...] = _COF1) -> FloatArray:
-    r"""Rows :math:`w_{i+1}\times w_{i+2}` (the cofactors of a 3 x 3 matrix's rows), component rows ``(9 blocks, n)``.
+def _cofactors(w: FloatArray) -> FloatArray:
+    r"""Rows :math:`w_{i+1}\times w_{i+2}` (the cofactors of 3 x 3 matrices' rows), ``(..., 3, 3, n)``.
 
-    The same products and differences as :func:`~solver.analytic_curves._cross` of the cyclically
-    shifted rows, one row gather per factor.
+    With :math:`W_{ab} = w_{a+1, b+1}` (indices mod 3, ``a, b = 0..3``), component *c* of row *i*
+    is :math:`W_{ic}W_{i+1,c+1} - W_{i,c+1}W_{i+1,c}`: the same products and difference as
+    :func:`~solver.analytic_curves._cross` of the cyclically shifted rows, from two gathers.
     """
-    i1, i2, i3, i4 = index
-    return np.asarray(w[i1] * w[i2] - w[i3] * w[i4])
+    big = w[..., _R4, :, :][..., _R4, :]
+    return np.asarray(big[..., :3, :3, :] * big[..., 1:, 1:, :] - big[..., :3, 1:, :] * big[..., 1:, :3, :])
 
 
 def _sum3(a: FloatArray) -> FloatArray:
@@ -145,41 +130,42 @@ def _evaluate(x: FloatArray, u_cols: tuple[FloatArray, ...], kl_cols: tuple[Floa
     """:meth:`Type3Curve.evaluate` on one curve's matrices, or on each row's own (many curves at once).
 
     ``x`` is ``(18, 1 or n)`` (the positions :func:`_moments` reads), the columns of :math:`U_i`
-    component rows ``(9, 1 or n)``, those of :math:`K_i, L_i` ``(18, 1 or n)`` (D's, then G's):
-    every product below broadcasts along the points (see :data:`_ROW`).
+    ``(9, 1 or n)`` (row ``3 i + d``: contact *i*, component *d*), those of :math:`K_i, L_i`
+    ``(18, 1 or n)`` (D's, then G's): every product below broadcasts along the points (see :data:`_R4`).
     """
     n = len(phi)
     cs, sn = np.cos(phi), np.sin(phi)
-    ct_, st_ = cs.T, sn.T  # (contact, n)
-    u0, u1, u2 = u_cols
-    c9, s9 = ct_[_ROW], st_[_ROW]
-    u = c9 * u0 + s9 * u1 + u2  # (9, n): u_i(phi_i)
+    cb, sb = cs.T[:, None, :], sn.T[:, None, :]  # (contact, 1, n)
+    u0, u1, u2 = (col.reshape(3, 3, -1) for col in u_cols)
+    u = cb * u0 + sb * u1 + u2  # (3, 3, n): u_i(phi_i)
     xs = _cofactors(u)  # cofactor rows X_i
-    det = u[0] * xs[0] + u[1] * xs[1] + u[2] * xs[2]
+    det = u[0, 0] * xs[0, 0] + u[0, 1] * xs[0, 1] + u[0, 2] * xs[0, 2]
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        c = xs[2::3] / det  # (3, n)
+        c = xs[:, 2] / det  # (3, n)
         pos = (c > 0) & (c < np.inf)  # every c_i > 0 and finite
         keep = pos[0] & pos[1] & pos[2]
-        f = np.where(keep, c, 0.0)[_ROW] * u
+        f = (np.where(keep, c, 0.0)[:, None, :] * u).reshape(9, n)
         # D = 0 implies tau_z = 0 only if the rows (u_x), (u_y) are independent: check it.
         pts, tau_z = _moments(x, f)
         keep &= np.abs(tau_z) <= TAU_TOL
         forces = np.ascontiguousarray(f.T).reshape(n, 3, 3)
         if not tangents:
             return pts.T.copy(), forces, keep, np.full((n, 3), np.nan), np.full((n, 2), np.nan)
-        m0, m1, m2 = kl_cols
-        c18, s18 = ct_[_ROW2], st_[_ROW2]
-        w = m0 * c18 + m1 * s18 + m2  # (18, n): K_i P_i and L_i P_i
-        dw = m1 * c18 - m0 * s18
-        grad = _sum3((dw * _cofactors(w, _COF2)).reshape(6, 3, n).transpose(1, 0, 2))  # (6, n): dD/dphi_i, dG/dphi_i
-        gd, gg = grad[:3], grad[3:]
+        m0, m1, m2 = (col.reshape(2, 3, 3, -1) for col in kl_cols)
+        cw, sw = cb[None], sb[None]
+        w = m0 * cw + m1 * sw + m2  # (2, 3, 3, n): K_i P_i and L_i P_i
+        dw = m1 * cw - m0 * sw
+        p = dw * _cofactors(w)
+        gd, gg = p[:, :, 0] + p[:, :, 1] + p[:, :, 2]  # (3, n) each: dD/dphi_i and dG/dphi_i
         tphi = gd[_C1] * gg[_C2] - gd[_C2] * gg[_C1]  # (3, n)
-        du = c9 * u1 - s9 * u0
-        ctp = tphi * c
-        rhs = _sum3((ctp[_ROW] * du).reshape(3, 3, n))
-        dc = -_sum3((xs * rhs[_COL]).reshape(3, 3, n).transpose(1, 0, 2)) / det
-        df = dc[_ROW] * u + ctp[_ROW] * du
-    return pts.T.copy(), forces, keep, tphi.T.copy(), _moments(x, df)[0].T.copy()
+        du = cb * u1 - sb * u0
+        ctp = (tphi * c)[:, None, :]
+        q = ctp * du
+        rhs = q[0] + q[1] + q[2]  # (3, n)
+        r = xs * rhs
+        dc = -(r[:, 0] + r[:, 1] + r[:, 2]) / det
+        df = dc[:, None, :] * u + ctp * du
+    return pts.T.copy(), forces, keep, tphi.T.copy(), _moments(x, df.reshape(9, n))[0].T.copy()
 
 
 class Type3Curve:
@@ -258,18 +244,20 @@ class Type3Curve:
         Returns the points and a mask of those that converged.
         """
         phi = np.array(phi, float)
-        n = len(phi)
-        m0, m1, m2 = self._kl_rows
+        m0, m1, m2 = (col.reshape(2, 3, 3, 1) for col in self._kl_rows)
         with np.errstate(invalid="ignore", divide="ignore"):
             for it in range(iterations + 1):
-                c18, s18 = np.cos(phi).T[_ROW2], np.sin(phi).T[_ROW2]
-                w = m0 * c18 + m1 * s18 + m2  # (18, n): K_i P_i and L_i P_i (component rows, see _ROW)
-                dw = m1 * c18 - m0 * s18
-                xs = _cofactors(w, _COF2)  # w_{i+1} x w_{i+2}
-                res = _sum3((w[_R0] * xs[_R0]).reshape(2, 3, n).transpose(1, 0, 2))  # (D, G)
-                grad = _sum3((dw * xs).reshape(6, 3, n).transpose(1, 0, 2))  # (6, n)
-                gd, gg = grad[:3], grad[3:]
-                m11, m12, m22 = _sum3((grad[_GI] * grad[_GJ]).reshape(3, 3, n).transpose(1, 0, 2))  # gd.gd, gd.gg, gg.gg
+                cw, sw = np.cos(phi).T[None, :, None, :], np.sin(phi).T[None, :, None, :]
+                w = m0 * cw + m1 * sw + m2  # (2, 3, 3, n): K_i P_i and L_i P_i (see _R4)
+                dw = m1 * cw - m0 * sw
+                xs = _cofactors(w)  # w_{i+1} x w_{i+2}
+                r0 = w[:, 0] * xs[:, 0]
+                res = r0[:, 0] + r0[:, 1] + r0[:, 2]  # (D, G)
+                p = dw * xs
+                grad = p[:, :, 0] + p[:, :, 1] + p[:, :, 2]  # (2, 3, n)
+                gd, gg = grad[0], grad[1]
+                mm = grad[_GI] * grad[_GJ]
+                m11, m12, m22 = mm[:, 0] + mm[:, 1] + mm[:, 2]  # gd.gd, gd.gg, gg.gg
                 det = m11 * m22 - m12 * m12
                 y1 = (res[1] * m12 - res[0] * m22) / det
                 y2 = (res[0] * m12 - res[1] * m11) / det
@@ -279,7 +267,8 @@ class Type3Curve:
                 phi = phi + step
                 if not (np.abs(step) > 1e-9).any():  # NaN rows stop too: they fail the test below
                     break
-            nrm = np.sqrt(_sum3((w * w).reshape(6, 3, n).transpose(1, 0, 2))).reshape(2, 3, n)
+            ww = w * w
+            nrm = np.sqrt(ww[:, :, 0] + ww[:, :, 1] + ww[:, :, 2])  # (2, 3, n)
             scale = nrm[:, 0] * nrm[:, 1] * nrm[:, 2]
             ok = ((np.abs(res[0]) <= 1e-12 * scale[0]) & (np.abs(res[1]) <= 1e-9 * scale[1])
                   & np.isfinite(phi).all(axis=1))
