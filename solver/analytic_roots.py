@@ -46,16 +46,21 @@ _SETTLED = 0.0
 _FEW = 120
 
 
-def _basis_rec(phi: FloatArray) -> FloatArray:
-    """:func:`_fourier_basis` transposed, ``(9, n)``, by the angle-addition recurrence (written in place)."""
-    out = np.empty((9, len(phi)))
-    out[0] = 1.0
+def _basis_rec(phi: FloatArray, out: FloatArray | None = None) -> FloatArray:
+    r""":func:`_fourier_basis` transposed, ``(9, n)``, by the angle-addition recurrence (written in place).
+
+    :math:`\cos 3\phi = \cos 2\phi\cos\phi - \sin 2\phi\sin\phi` and
+    :math:`\cos 4\phi = \cos 2\phi\cos 2\phi - \sin 2\phi\sin 2\phi` in one pass (rows 1, 3 and
+    2, 4 times those of order 2). ``out``: a ``(9, n)`` buffer whose row 0 is already 1.
+    """
+    if out is None:
+        out = np.empty((9, len(phi)))
+        out[0] = 1.0
     c1, s1, c2, s2 = np.cos(phi, out=out[1]), np.sin(phi, out=out[2]), out[3], out[4]
     np.subtract(c1 * c1, s1 * s1, out=c2)
     np.multiply(2.0 * s1, c1, out=s2)
-    np.subtract(c2 * c1, s2 * s1, out=out[5])
+    np.subtract(c2 * out[1:4:2], s2 * out[2:5:2], out=out[5:8:2])  # cos 3phi, cos 4phi
     np.add(s2 * c1, c2 * s1, out=out[6])
-    np.subtract(c2 * c2, s2 * s2, out=out[7])
     np.multiply(2.0 * s2, c2, out=out[8])
     return out
 
@@ -170,9 +175,14 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     plo = flo > 0
     out = phi.copy() if big else phi
     act = np.arange(len(phi))  # the brackets still moving
+    basis = np.empty((9, len(phi)))
+    basis[0] = 1.0
     with np.errstate(invalid="ignore", divide="ignore"):
         for it in range(_NEWTON_STEPS):
-            f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi))
+            if basis.shape[1] != len(phi):  # the brackets were trimmed: a contiguous buffer, as einsum had
+                basis = np.empty((9, len(phi)))
+                basis[0] = 1.0
+            f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi, basis))
             same = (f > 0) == plo
             lo, hi = np.where(same, phi, lo), np.where(same, hi, phi)
             step = phi - f / df
