@@ -35,6 +35,22 @@ def _trig_vec(phi: FloatArray) -> FloatArray:
 _P9 = _trig_vec(2 * np.pi * np.arange(9) / 9)
 
 
+#: Columns per matrix product in :func:`_p9_product`: 9 x 8000 x 3 stays below OpenBLAS's
+#: multithreading threshold (see :data:`solver.analytic_roots._ROWS`).
+_COLS = 8000
+
+
+def _p9_product(cols: FloatArray) -> FloatArray:
+    """``_P9 @ cols`` for ``cols (3, m)``, in blocks of :data:`_COLS` columns.
+
+    Each entry is the same 3-term product of the BLAS kernel as in the per-row stacked product
+    ``_P9 @ a`` (``a (N, 3, 3)``), which it replaces (one call instead of one per row).
+    """
+    if cols.shape[1] <= _COLS:
+        return np.asarray(_P9 @ cols)
+    return np.concatenate([_P9 @ cols[:, i:i + _COLS] for i in range(0, cols.shape[1], _COLS)], axis=1)
+
+
 def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDArray[np.intp], phi_a: FloatArray
                  ) -> tuple[FloatArray, NDArray[np.intp]]:
     r"""Curve points with :math:`\phi_a` fixed, for rows of curves ``tri`` and axes ``axis`` (:meth:`Type3Curve.sample`).
@@ -54,8 +70,14 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
     # A[n, j, k] = det[wa, K_b[:, j], K_c[:, k]] (and B likewise)
     amat = np.einsum("nk,njk->nj", wa, ck[tri, axis]).reshape(-1, 3, 3)
     bmat = np.einsum("nk,njk->nj", va, cl[tri, axis]).reshape(-1, 3, 3)
-    q = _cross(_P9 @ amat, _P9 @ bmat)  # (N, 9, 3)
-    f = q[..., 0] ** 2 + q[..., 1] ** 2 - q[..., 2] ** 2
+    # A^T P_b and B^T P_b at the 9 sample angles, for every row at once: one matrix product (9, 3) x (3, 6N)
+    n = len(amat)
+    pab = _p9_product(np.concatenate([amat, bmat]).transpose(1, 0, 2).reshape(3, -1)).reshape(9, 2, n, 3)
+    pa, pb = pab[:, 0], pab[:, 1]  # (9, N, 3)
+    q0 = pa[..., 1] * pb[..., 2] - pa[..., 2] * pb[..., 1]  # q = (A^T P_b) x (B^T P_b)
+    q1 = pa[..., 2] * pb[..., 0] - pa[..., 0] * pb[..., 2]
+    q2 = pa[..., 0] * pb[..., 1] - pa[..., 1] * pb[..., 0]
+    f = (q0 ** 2 + q1 ** 2 - q2 ** 2).T.copy()  # (N, 9), C-ordered for the product below
     rows, phi_b = all_roots(rows_matmul(f, FIT))
     ar, tr = axis[rows], tri[rows]
     # Per root, component rows (9, R) of its curve's K_b, K_c and B (row-major 3 x 3).

@@ -16,7 +16,7 @@ import numpy as np
 from solver.analytic_batch import evaluate_many
 from solver.analytic_pieces import curve_of
 from solver.analytic_roots import _basis_rec, _fourier_basis
-from solver.analytic_type3 import _cofactors, _moments
+from solver.analytic_type3 import _P9, _cofactors, _moments, _p9_product
 from tests.test_analytic import random_tame
 
 
@@ -87,3 +87,13 @@ def test_many_curves_at_once_are_each_curve_alone_to_the_bit() -> None:
         for (cur, phi), got in zip(pairs, evaluate_many(curves, phis, tangents), strict=True):
             for a, b in zip(got, cur.evaluate(phi, tangents), strict=True):
                 np.testing.assert_array_equal(a, b)
+
+
+def test_one_wide_product_is_the_per_row_product_to_the_bit() -> None:
+    # _sample_rows evaluates A^T P_b for all rows by one (9, 3) x (3, 6N) product instead of N small
+    # ones; the regions stay bit-identical only if BLAS computes each entry the same way in both.
+    rng = np.random.default_rng(6)
+    for n in (1, 7, 72, 1500, 3000):  # 3000 rows: several column blocks
+        a = rng.normal(size=(n, 3, 3)) * 10.0 ** rng.uniform(-3, 3, (n, 3, 3))
+        wide = _p9_product(a.transpose(1, 0, 2).reshape(3, -1)).reshape(9, n, 3).transpose(1, 0, 2)
+        np.testing.assert_array_equal(wide, _P9 @ a)
