@@ -52,10 +52,13 @@ class Piece:
     dcom: FloatArray | None = None  # (n, 2) ... and the COM's along it (Type3Curve.evaluate)
 
 
-def _perp(v: FloatArray) -> FloatArray:
+def _perp(v: FloatArray, length: FloatArray) -> FloatArray:
+    """The unit normals :math:`(v_y, -v_x)/|v|` of rows ``v (n, 2)`` of lengths ``length`` (NaN for a zero row)."""
+    n = np.empty_like(v)
+    n[:, 0], n[:, 1] = v[:, 1], -v[:, 0]
     with np.errstate(invalid="ignore", divide="ignore"):
-        n = np.stack((v[..., 1], -v[..., 0]), axis=-1) / np.hypot(v[..., 0], v[..., 1])[..., None]
-    return np.asarray(n)
+        n /= length[:, None]
+    return n
 
 
 def triplet_pieces(st: Stance, idx: tuple[int, int, int], samples: int, curve0: int,
@@ -169,9 +172,10 @@ def type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, 
     if not tangents:
         return Piece(3, -1, m, pts[keep], forces, states, phi[keep], np.full((len(forces), 2), np.nan))
     tphi, dx = tphi[keep], dx[keep]
+    length = np.hypot(dx[:, 0], dx[:, 1])
     with np.errstate(invalid="ignore", divide="ignore"):
-        speed = np.hypot(dx[:, 0], dx[:, 1]) / np.sqrt((tphi * tphi).sum(axis=1))
-    return Piece(3, -1, m, pts[keep], forces, states, phi[keep], _perp(dx), speed, tphi, dx)
+        speed = length / np.sqrt((tphi * tphi).sum(axis=1))
+    return Piece(3, -1, m, pts[keep], forces, states, phi[keep], _perp(dx, length), speed, tphi, dx)
 
 
 def frame(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -212,19 +216,24 @@ def with_tangents(pieces: list[Piece], curves: Curves, k: int) -> list[Piece]:
             pass  # a degenerate hull: keep every point
     out: list[Piece | None] = []
     lazy: list[tuple[int, Piece, FloatArray]] = []  # (slot in out, piece, its points' angles to keep)
-    start = 0
-    for q in pieces:
-        mask = keep[start:start + len(q.points)]
-        start += len(q.points)
+    if not pieces:
+        return []
+    sizes = [len(q.points) for q in pieces]
+    starts = np.cumsum([0, *sizes[:-1]]).tolist()
+    # points kept per piece, all pieces in one reduction (reduceat needs every piece to have a point)
+    counts = (np.add.reduceat(keep, starts, dtype=np.intp).tolist() if min(sizes) > 0
+              else [int(np.count_nonzero(keep[a:a + m])) for a, m in zip(starts, sizes, strict=True)])
+    for q, start, size, count in zip(pieces, starts, sizes, counts, strict=True):
+        if count == 0:
+            continue
         if q.kind == 3 and q.tphi is None:
-            if np.any(mask):
-                assert q.phi is not None
-                lazy.append((len(out), q, q.phi[mask]))
-                out.append(None)
-        elif np.all(mask) or (q.kind != 3 and np.any(mask)):
+            assert q.phi is not None
+            lazy.append((len(out), q, q.phi[keep[start:start + size]]))
+            out.append(None)
+        elif count == size or q.kind != 3:
             out.append(q)  # straight pieces stay whole: their two ends share the segment's id
-        elif np.any(mask):
-            out.append(_rows(q, mask))
+        else:
+            out.append(_rows(q, keep[start:start + size]))
     if lazy:
         curs = [curves[q.triplet][0] for _, q, _ in lazy]
         evaluated = evaluate_many(curs, [phi for _, _, phi in lazy])
