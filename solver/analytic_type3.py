@@ -10,6 +10,8 @@ the COM in closed form. Normalised frame and forces in weights, as in :mod:`solv
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -111,8 +113,6 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
 #: Arrays of points are laid out "structure of arrays": ``(3, 3, n)`` is row *i* (a contact's
 #: vector), component *d*, point; two matrices (D's and G's) stack to ``(2, 3, 3, n)``. Every
 #: operation then runs along the points (a long inner loop) rather than over 3-vectors.
-#: ``_R4`` extends an index of 3 cyclically by one, for :func:`_cofactors`.
-_R4 = np.array([1, 2, 0, 1])
 #: Force components *a* and the positions :math:`x_{i,b}` they multiply in :func:`_moments` (contact-major rows).
 _FA, _XB = np.array([2, 2, 0, 1, 1, 0]), np.array([0, 1, 2, 2, 0, 1])
 _FROWS = (3 * np.arange(3)[:, None] + _FA).ravel()
@@ -120,15 +120,30 @@ _FROWS = (3 * np.arange(3)[:, None] + _FA).ravel()
 _GI, _GJ = np.array([0, 0, 1]), np.array([0, 1, 1])
 
 
-def _cofactors(w: FloatArray) -> FloatArray:
-    r"""Rows :math:`w_{i+1}\times w_{i+2}` (the cofactors of 3 x 3 matrices' rows), ``(..., 3, 3, n)``.
+def _cofactor_index(blocks: int) -> tuple[NDArray[np.intp], ...]:
+    r"""Row indices for :func:`_cofactors` into flattened rows ``(9 blocks, n)``.
 
-    With :math:`W_{ab} = w_{a+1, b+1}` (indices mod 3, ``a, b = 0..3``), component *c* of row *i*
-    is :math:`W_{ic}W_{i+1,c+1} - W_{i,c+1}W_{i+1,c}`: the same products and difference as
-    :func:`~solver.analytic_curves._cross` of the cyclically shifted rows, from two gathers.
+    Of row *i*, component *c* of :math:`w_{i+1}\times w_{i+2}`, in each block of 9 rows (one 3 x 3
+    matrix per block).
     """
-    big = w[..., _R4, :, :][..., _R4, :]
-    return np.asarray(big[..., :3, :3, :] * big[..., 1:, 1:, :] - big[..., :3, 1:, :] * big[..., 1:, :3, :])
+    i, c = np.divmod(np.arange(9), 3)
+    i1, i2, c1, c2 = (i + 1) % 3, (i + 2) % 3, (c + 1) % 3, (c + 2) % 3
+    off = 9 * np.repeat(np.arange(blocks), 9)
+    return tuple(np.tile(v, blocks) + off for v in (i1 * 3 + c1, i2 * 3 + c2, i1 * 3 + c2, i2 * 3 + c1))
+
+
+_COF = {9: _cofactor_index(1), 18: _cofactor_index(2)}
+
+
+def _cofactors(w: FloatArray) -> FloatArray:
+    r"""Rows :math:`w_{i+1}\times w_{i+2}` (the cofactors of 3 x 3 matrices' rows), ``(3, 3, n)`` or ``(2, 3, 3, n)``.
+
+    The same products and difference as :func:`~solver.analytic_curves._cross` of the cyclically
+    shifted rows, from four gathers of whole rows (along the first axis, where a gather is cheapest).
+    """
+    flat = w.reshape(math.prod(w.shape[:-1]), w.shape[-1])
+    i1, i2, i3, i4 = _COF[len(flat)]
+    return np.asarray(flat[i1] * flat[i2] - flat[i3] * flat[i4]).reshape(w.shape)
 
 
 def _sum3(a: FloatArray) -> FloatArray:
@@ -153,7 +168,13 @@ def _evaluate(x: FloatArray, u_cols: tuple[FloatArray, ...], kl_cols: tuple[Floa
 
     ``x`` is ``(18, 1 or n)`` (the positions :func:`_moments` reads), the columns of :math:`U_i`
     ``(9, 1 or n)`` (row ``3 i + d``: contact *i*, component *d*), those of :math:`K_i, L_i`
-    ``(18, 1 or n)`` (D's, then G's): every product below broadcasts along the points (see :data:`_R4`).
+    ``(18, 1 or n)`` (D's, then G's): every product below broadcasts along the points.
+
+    Arrays of points are laid out "structure of arrays": ``(3, 3, n)`` is row *i* (a contact's
+    vector), component *d*, point; two matrices (D's and G's) stack to ``(2, 3, 3, n)``. Every
+    operation then runs along the points (a long inner loop) rather than over 3-vectors, and the
+    sums over three terms are written out in numpy's order, ``(a0 + a1) + a2``, so that the
+    results are those of the per-point formulas to the bit.
     """
     n = len(phi)
     cs, sn = np.cos(phi), np.sin(phi)
@@ -270,7 +291,7 @@ class Type3Curve:
         with np.errstate(invalid="ignore", divide="ignore"):
             for it in range(iterations + 1):
                 cw, sw = np.cos(phi).T[None, :, None, :], np.sin(phi).T[None, :, None, :]
-                w = m0 * cw + m1 * sw + m2  # (2, 3, 3, n): K_i P_i and L_i P_i (see _R4)
+                w = m0 * cw + m1 * sw + m2  # (2, 3, 3, n): K_i P_i and L_i P_i (layout of _evaluate)
                 dw = m1 * cw - m0 * sw
                 xs = _cofactors(w)  # w_{i+1} x w_{i+2}
                 r0 = w[:, 0] * xs[:, 0]
