@@ -97,8 +97,8 @@ def _brackets(values: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Row and grid cell of every sign change of ``values (N, grid)`` (cyclic)."""
     pos = values > 0
     change = np.empty_like(pos)
-    change[:, :-1] = pos[:, :-1] != pos[:, 1:]
-    change[:, -1] = pos[:, -1] != pos[:, 0]
+    np.not_equal(pos[:, :-1], pos[:, 1:], out=change[:, :-1])
+    np.not_equal(pos[:, -1], pos[:, 0], out=change[:, -1])
     rows, cols = np.nonzero(change)
     return rows, cols
 
@@ -140,8 +140,7 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     r1, c1 = _brackets(vals)
     r2, c2 = _brackets(dvals)
     h = 2 * np.pi / _GRID
-    nxt = c2 + 1
-    nxt[nxt == _GRID] = 0
+    nxt = (c2 + 1) & (_GRID - 1)  # the next grid node, cyclically (_GRID is a power of 2)
     fa, fb = vals[r2, c2], vals[r2, nxt]
     # A double root phi* in a cell [a, a + h] puts |F| <= tol + B d^2 / 2 at both ends, d their
     # distances to phi* (d_a + d_b = h) and B = sum k^2 |c_k| >= |F''|: cells where that cannot
@@ -163,8 +162,7 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     fd = np.ascontiguousarray(np.stack([fun.T, _derivative(fun.T)]))  # the function and its derivative
     lo = _PHI_GRID[cols]
     hi = lo + h
-    nxt = cols + 1
-    nxt[nxt == _GRID] = 0
+    nxt = (cols + 1) & (_GRID - 1)
     flo = np.concatenate([vals[r1, c1], dvals[r2, c2]])
     fhi = np.concatenate([vals[r1, nxt[:n1]], dvals[r2, nxt[n1:]]])
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -97,3 +97,12 @@ def test_one_wide_product_is_the_per_row_product_to_the_bit() -> None:
         a = rng.normal(size=(n, 3, 3)) * 10.0 ** rng.uniform(-3, 3, (n, 3, 3))
         wide = _p9_product(a.transpose(1, 0, 2).reshape(3, -1)).reshape(9, n, 3).transpose(1, 0, 2)
         np.testing.assert_array_equal(wide, _P9 @ a)
+
+
+def test_the_root_grid_wraps_by_a_mask() -> None:
+    # all_roots finds a cell's next node by (c + 1) & (_GRID - 1): right only for a power of 2
+    from solver.analytic_roots import _GRID
+
+    assert _GRID > 0 and _GRID & (_GRID - 1) == 0
+    cells = np.arange(_GRID)
+    np.testing.assert_array_equal((cells + 1) & (_GRID - 1), np.roll(cells, -1))
