@@ -46,15 +46,22 @@ _SETTLED = 0.0
 _FEW = 120
 
 
-def _basis_rec(phi: FloatArray) -> FloatArray:
-    """:func:`_fourier_basis` transposed, ``(9, n)``, by the angle-addition recurrence."""
-    out = np.empty((9, len(phi)))
-    out[0] = 1.0
-    c1, s1 = np.cos(phi), np.sin(phi)
-    c2, s2 = c1 * c1 - s1 * s1, 2.0 * s1 * c1
-    out[1], out[2], out[3], out[4] = c1, s1, c2, s2
-    out[5], out[6] = c2 * c1 - s2 * s1, s2 * c1 + c2 * s1
-    out[7], out[8] = c2 * c2 - s2 * s2, 2.0 * s2 * c2
+def _basis_rec(phi: FloatArray, out: FloatArray | None = None) -> FloatArray:
+    r""":func:`_fourier_basis` transposed, ``(9, n)``, by the angle-addition recurrence (written in place).
+
+    :math:`\cos 3\phi = \cos 2\phi\cos\phi - \sin 2\phi\sin\phi` and
+    :math:`\cos 4\phi = \cos 2\phi\cos 2\phi - \sin 2\phi\sin 2\phi` in one pass (rows 1, 3 and
+    2, 4 times those of order 2). ``out``: a ``(9, n)`` buffer whose row 0 is already 1.
+    """
+    if out is None:
+        out = np.empty((9, len(phi)))
+        out[0] = 1.0
+    c1, s1, c2, s2 = np.cos(phi, out=out[1]), np.sin(phi, out=out[2]), out[3], out[4]
+    np.subtract(c1 * c1, s1 * s1, out=c2)
+    np.multiply(2.0 * s1, c1, out=s2)
+    np.subtract(c2 * out[1:4:2], s2 * out[2:5:2], out=out[5:8:2])  # cos 3phi, cos 4phi
+    np.add(s2 * c1, c2 * s1, out=out[6])
+    np.multiply(2.0 * s2, c2, out=out[8])
     return out
 
 
@@ -90,8 +97,8 @@ def _brackets(values: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Row and grid cell of every sign change of ``values (N, grid)`` (cyclic)."""
     pos = values > 0
     change = np.empty_like(pos)
-    change[:, :-1] = pos[:, :-1] != pos[:, 1:]
-    change[:, -1] = pos[:, -1] != pos[:, 0]
+    np.not_equal(pos[:, :-1], pos[:, 1:], out=change[:, :-1])
+    np.not_equal(pos[:, -1], pos[:, 0], out=change[:, -1])
     rows, cols = np.nonzero(change)
     return rows, cols
 
@@ -133,8 +140,7 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     r1, c1 = _brackets(vals)
     r2, c2 = _brackets(dvals)
     h = 2 * np.pi / _GRID
-    nxt = c2 + 1
-    nxt[nxt == _GRID] = 0
+    nxt = (c2 + 1) & (_GRID - 1)  # the next grid node, cyclically (_GRID is a power of 2)
     fa, fb = vals[r2, c2], vals[r2, nxt]
     # A double root phi* in a cell [a, a + h] puts |F| <= tol + B d^2 / 2 at both ends, d their
     # distances to phi* (d_a + d_b = h) and B = sum k^2 |c_k| >= |F''|: cells where that cannot
@@ -156,35 +162,45 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     fd = np.ascontiguousarray(np.stack([fun.T, _derivative(fun.T)]))  # the function and its derivative
     lo = _PHI_GRID[cols]
     hi = lo + h
-    nxt = cols + 1
-    nxt[nxt == _GRID] = 0
+    nxt = (cols + 1) & (_GRID - 1)
     flo = np.concatenate([vals[r1, c1], dvals[r2, c2]])
     fhi = np.concatenate([vals[r1, nxt[:n1]], dvals[r2, nxt[n1:]]])
     with np.errstate(invalid="ignore", divide="ignore"):
         phi = lo - flo * h / (fhi - flo)
     phi = np.where((phi >= lo) & (phi <= hi), phi, lo + 0.5 * h)
     slack = 1e-9 * h  # a root on a grid node: Newton may land an ulp outside its cell
-    out = phi.copy()
+    # The sign of F at the low end never changes: an end moves only to a point of F's sign there.
+    plo = flo > 0
+    out = phi.copy() if big else phi
     act = np.arange(len(phi))  # the brackets still moving
-    for it in range(_NEWTON_STEPS):
-        f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi))
-        same = (f > 0) == (flo > 0)
-        lo, flo, hi = np.where(same, phi, lo), np.where(same, f, flo), np.where(same, hi, phi)
-        with np.errstate(invalid="ignore", divide="ignore"):
+    basis = np.empty((9, len(phi)))
+    basis[0] = 1.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for it in range(_NEWTON_STEPS):
+            if basis.shape[1] != len(phi):  # the brackets were trimmed: a contiguous buffer, as einsum had
+                basis = np.empty((9, len(phi)))
+                basis[0] = 1.0
+            f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi, basis))
+            same = (f > 0) == plo
+            lo, hi = np.where(same, phi, lo), np.where(same, hi, phi)
             step = phi - f / df
-        # A closed bracket: once Newton has converged the step lands on its own end (f = 0 there, or
-        # the end just moved to it), and an open one would throw the root away for a bisection.
-        new = np.where((step >= lo - slack) & (step <= hi + slack), step, 0.5 * (lo + hi))
-        out[act] = new
-        if it == _NEWTON_STEPS - 1 or not big:
-            phi = new
-            continue
-        moving = ~(np.abs(new - phi) <= _SETTLED)  # NaN keeps moving, as before
-        phi = new
-        if np.count_nonzero(moving) < 0.7 * len(moving):
-            act, phi, lo, hi, flo, fd = act[moving], phi[moving], lo[moving], hi[moving], flo[moving], fd[:, :, moving]
-            if len(act) == 0:
+            # A closed bracket: once Newton has converged the step lands on its own end (f = 0 there, or
+            # the end just moved to it), and an open one would throw the root away for a bisection.
+            new = np.where((step >= lo - slack) & (step <= hi + slack), step, 0.5 * (lo + hi))
+            if not big:  # every bracket runs every step: the last one's points are the roots
+                phi = new
+                continue
+            out[act] = new
+            if it == _NEWTON_STEPS - 1:
                 break
+            moving = ~(np.abs(new - phi) <= _SETTLED)  # NaN keeps moving, as before
+            phi = new
+            if np.count_nonzero(moving) < 0.7 * len(moving):
+                act, phi, lo, hi, plo, fd = act[moving], phi[moving], lo[moving], hi[moving], plo[moving], fd[:, :, moving]
+                if len(act) == 0:
+                    break
+    if not big:
+        out = phi
     val = np.einsum("ri,ir->r", coef[r2], _basis_rec(out[n1:]))
     keep = np.concatenate([np.ones(n1, bool), np.abs(val) <= tol2])
     return rows[keep], out[keep]

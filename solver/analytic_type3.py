@@ -10,10 +10,12 @@ the COM in closed form. Normalised frame and forces in weights, as in :mod:`solv
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.analytic_curves import TAU_TOL, Candidate, _cross
+from solver.analytic_curves import _C1, _C2, TAU_TOL, Candidate, _cross
 from solver.analytic_roots import FIT, all_roots, rows_matmul
 
 __all__ = ["Evaluated", "Type3Curve", "type3_candidates"]
@@ -35,6 +37,22 @@ def _trig_vec(phi: FloatArray) -> FloatArray:
 _P9 = _trig_vec(2 * np.pi * np.arange(9) / 9)
 
 
+#: Columns per matrix product in :func:`_p9_product`: 9 x 8000 x 3 stays below OpenBLAS's
+#: multithreading threshold (see :data:`solver.analytic_roots._ROWS`).
+_COLS = 8000
+
+
+def _p9_product(cols: FloatArray) -> FloatArray:
+    """``_P9 @ cols`` for ``cols (3, m)``, in blocks of :data:`_COLS` columns.
+
+    Each entry is the same 3-term product of the BLAS kernel as in the per-row stacked product
+    ``_P9 @ a`` (``a (N, 3, 3)``), which it replaces (one call instead of one per row).
+    """
+    if cols.shape[1] <= _COLS:
+        return np.asarray(_P9 @ cols)
+    return np.concatenate([_P9 @ cols[:, i:i + _COLS] for i in range(0, cols.shape[1], _COLS)], axis=1)
+
+
 def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDArray[np.intp], phi_a: FloatArray
                  ) -> tuple[FloatArray, NDArray[np.intp]]:
     r"""Curve points with :math:`\phi_a` fixed, for rows of curves ``tri`` and axes ``axis`` (:meth:`Type3Curve.sample`).
@@ -46,84 +64,151 @@ def _sample_rows(stack: tuple[FloatArray, ...], tri: NDArray[np.intp], axis: NDA
     if len(phi_a) == 0:
         return np.zeros((0, 3)), np.zeros(0, np.intp)
     k_mat, kb, kc, l_mat, ck, cl = stack
-    pa = _trig_vec(phi_a)
-    wa = (pa[:, None, :] * k_mat[tri, axis]).sum(axis=2)  # (N, 3): H_a u_a
-    va = (pa[:, None, :] * l_mat[tri, axis]).sum(axis=2)
+    which = tri * 3 + axis
+    kar, lar = k_mat.reshape(-1, 9)[which].T, l_mat.reshape(-1, 9)[which].T  # component rows (9, N): row 3 i + d
+    pc_, ps_ = np.cos(phi_a), np.sin(phi_a)
+    wa = (kar[0::3] * pc_ + kar[1::3] * ps_ + kar[2::3]).T.copy()  # (N, 3): H_a u_a = K_a P_a
+    va = (lar[0::3] * pc_ + lar[1::3] * ps_ + lar[2::3]).T.copy()  # L_a P_a
     # A[n, j, k] = det[wa, K_b[:, j], K_c[:, k]] (and B likewise)
     amat = np.einsum("nk,njk->nj", wa, ck[tri, axis]).reshape(-1, 3, 3)
     bmat = np.einsum("nk,njk->nj", va, cl[tri, axis]).reshape(-1, 3, 3)
-    q = _cross(_P9 @ amat, _P9 @ bmat)  # (N, 9, 3)
-    f = q[..., 0] ** 2 + q[..., 1] ** 2 - q[..., 2] ** 2
+    # A^T P_b and B^T P_b at the 9 sample angles, for every row at once: one matrix product (9, 3) x (3, 6N)
+    n = len(amat)
+    pab = _p9_product(np.concatenate([amat, bmat]).transpose(1, 0, 2).reshape(3, -1)).reshape(9, 2, n, 3)
+    pa, pb = pab[:, 0], pab[:, 1]  # (9, N, 3)
+    q0 = pa[..., 1] * pb[..., 2] - pa[..., 2] * pb[..., 1]  # q = (A^T P_b) x (B^T P_b)
+    q1 = pa[..., 2] * pb[..., 0] - pa[..., 0] * pb[..., 2]
+    q2 = pa[..., 0] * pb[..., 1] - pa[..., 1] * pb[..., 0]
+    f = (q0 ** 2 + q1 ** 2 - q2 ** 2).T.copy()  # (N, 9), C-ordered for the product below
     rows, phi_b = all_roots(rows_matmul(f, FIT))
     ar, tr = axis[rows], tri[rows]
-    pbv = _trig_vec(phi_b)
-    gb = (pbv[:, :, None] * bmat[rows]).sum(axis=1)  # G = gb . P_c
+    # Per root, component rows (9, R) of its curve's K_b, K_c and B (row-major 3 x 3).
+    which = which[rows]
+    kbr, kcr = kb.reshape(-1, 9)[which].T, kc.reshape(-1, 9)[which].T
+    br = bmat.reshape(-1, 9)[rows].T
+    pc_, ps_ = np.cos(phi_b), np.sin(phi_b)
+    gb = pc_ * br[0:3] + ps_ * br[3:6] + br[6:9]  # G = gb . P_c
     # (3) in closed form: alpha cos + beta sin + gamma = 0; keep the solutions of (7).
-    kbp = (kb[tr, ar] * pbv[:, None, :]).sum(axis=2)
-    abg = (_cross(wa[rows], kbp)[:, :, None] * kc[tr, ar]).sum(axis=1)
-    al, be, ga = abg[:, 0], abg[:, 1], abg[:, 2]
+    kbp = kbr[0::3] * pc_ + kbr[1::3] * ps_ + kbr[2::3]  # K_b P_b
+    war = wa[rows].T
+    cr = war[_C1] * kbp[_C2] - war[_C2] * kbp[_C1]  # K_a P_a x K_b P_b
+    al, be, ga = cr[0] * kcr[0:3] + cr[1] * kcr[3:6] + cr[2] * kcr[6:9]
     with np.errstate(invalid="ignore", divide="ignore"):
         d = np.arccos(-ga / np.hypot(al, be))
     base = np.arctan2(be, al)
-    cand = np.stack([base - d, base + d], axis=1)  # (n, 2)
-    gval = gb[:, 0, None] * np.cos(cand) + gb[:, 1, None] * np.sin(cand) + gb[:, 2, None]
-    ok2 = np.isfinite(cand) & (np.abs(gval) <= 1e-6 * np.sqrt((gb * gb).sum(axis=1))[:, None])
-    ok2[:, 1] &= d > 1e-9  # a double root once
-    ii, jj = np.nonzero(ok2)
+    cand = np.stack([base - d, base + d])  # (2, R)
+    gval = gb[0] * np.cos(cand) + gb[1] * np.sin(cand) + gb[2]
+    ok2 = np.isfinite(cand) & (np.abs(gval) <= 1e-6 * np.sqrt(gb[0] * gb[0] + gb[1] * gb[1] + gb[2] * gb[2]))
+    ok2[1] &= d > 1e-9  # a double root once
+    ii, jj = np.nonzero(ok2.T)  # root by root, as the points come
     a_i = ar[ii]
     out = np.empty((len(ii), 3))
     at = np.arange(len(ii))
     out[at, a_i] = phi_a[rows[ii]]
     out[at, (a_i + 1) % 3] = phi_b[ii]
-    out[at, (a_i + 2) % 3] = cand[ii, jj]
+    out[at, (a_i + 2) % 3] = cand[jj, ii]
     return out, tr[ii]
+
+
+#: Arrays of points are laid out "structure of arrays": ``(3, 3, n)`` is row *i* (a contact's
+#: vector), component *d*, point; two matrices (D's and G's) stack to ``(2, 3, 3, n)``. Every
+#: operation then runs along the points (a long inner loop) rather than over 3-vectors.
+#: Force components *a* and the positions :math:`x_{i,b}` they multiply in :func:`_moments` (contact-major rows).
+_FA, _XB = np.array([2, 2, 0, 1, 1, 0]), np.array([0, 1, 2, 2, 0, 1])
+_FROWS = (3 * np.arange(3)[:, None] + _FA).ravel()
+#: Gradient pairs (D, D), (D, G), (G, G) of the 2 x 2 normal matrix in :meth:`Type3Curve.project`.
+_GI, _GJ = np.array([0, 0, 1]), np.array([0, 1, 1])
+
+
+def _cofactor_index(blocks: int) -> tuple[NDArray[np.intp], ...]:
+    r"""Row indices for :func:`_cofactors` into flattened rows ``(9 blocks, n)``.
+
+    Of row *i*, component *c* of :math:`w_{i+1}\times w_{i+2}`, in each block of 9 rows (one 3 x 3
+    matrix per block).
+    """
+    i, c = np.divmod(np.arange(9), 3)
+    i1, i2, c1, c2 = (i + 1) % 3, (i + 2) % 3, (c + 1) % 3, (c + 2) % 3
+    off = 9 * np.repeat(np.arange(blocks), 9)
+    return tuple(np.tile(v, blocks) + off for v in (i1 * 3 + c1, i2 * 3 + c2, i1 * 3 + c2, i2 * 3 + c1))
+
+
+_COF = {9: _cofactor_index(1), 18: _cofactor_index(2)}
+
+
+def _cofactors(w: FloatArray) -> FloatArray:
+    r"""Rows :math:`w_{i+1}\times w_{i+2}` (the cofactors of 3 x 3 matrices' rows), ``(3, 3, n)`` or ``(2, 3, 3, n)``.
+
+    The same products and difference as :func:`~solver.analytic_curves._cross` of the cyclically
+    shifted rows, from four gathers of whole rows (along the first axis, where a gather is cheapest).
+    """
+    flat = w.reshape(math.prod(w.shape[:-1]), w.shape[-1])
+    i1, i2, i3, i4 = _COF[len(flat)]
+    return np.asarray(flat[i1] * flat[i2] - flat[i3] * flat[i4]).reshape(w.shape)
+
+
+def _sum3(a: FloatArray) -> FloatArray:
+    """Sum over axis 0 of length 3 in order, ``(a0 + a1) + a2``: numpy's order for a reduction of 3 terms."""
+    return np.asarray(a[0] + a[1] + a[2])
+
+
+def _moments(xf: FloatArray, forces: FloatArray) -> tuple[FloatArray, FloatArray]:
+    r"""COM :math:`(-\tau_y, \tau_x)` ``(2, n)`` and :math:`\tau_z` ``(n,)`` of forces (component rows ``(9, n)``).
+
+    :math:`-\tau_y = \sum_i (f_{iz}x_{ix} - f_{ix}x_{iz})`, :math:`\tau_x = \sum_i (f_{iz}x_{iy} - f_{iy}x_{iz})`,
+    :math:`\tau_z = \sum_i (x_{ix}f_{iy} - x_{iy}f_{ix})`: the six sums over the contacts from one product.
+    ``xf`` holds the positions :math:`x_{i,b}` the rows :data:`_FROWS` meet, ``(18, 1 or n)``.
+    """
+    m = _sum3((forces[_FROWS] * xf).reshape(3, 6, -1))
+    return m[:2] - m[2:4], m[4] - m[5]
 
 
 def _evaluate(x: FloatArray, u_cols: tuple[FloatArray, ...], kl_cols: tuple[FloatArray, ...], phi: FloatArray,
               tangents: bool) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray]:
     """:meth:`Type3Curve.evaluate` on one curve's matrices, or on each row's own (many curves at once).
 
-    ``x`` is ``(3, 3)`` or ``(n, 3, 3)``, the columns of :math:`U_i` likewise, those of
-    :math:`K_i, L_i` ``(2, 1 or n, 3, 3)``: every product below broadcasts over the rows.
+    ``x`` is ``(18, 1 or n)`` (the positions :func:`_moments` reads), the columns of :math:`U_i`
+    ``(9, 1 or n)`` (row ``3 i + d``: contact *i*, component *d*), those of :math:`K_i, L_i`
+    ``(18, 1 or n)`` (D's, then G's): every product below broadcasts along the points.
+
+    Arrays of points are laid out "structure of arrays": ``(3, 3, n)`` is row *i* (a contact's
+    vector), component *d*, point; two matrices (D's and G's) stack to ``(2, 3, 3, n)``. Every
+    operation then runs along the points (a long inner loop) rather than over 3-vectors, and the
+    sums over three terms are written out in numpy's order, ``(a0 + a1) + a2``, so that the
+    results are those of the per-point formulas to the bit.
     """
     n = len(phi)
     cs, sn = np.cos(phi), np.sin(phi)
-    u0, u1, u2 = u_cols
-    c3, s3 = cs[:, :, None], sn[:, :, None]
-    u = c3 * u0 + s3 * u1 + u2  # (n, contact, xyz)
-    xs = _cross(u[:, [1, 2, 0]], u[:, [2, 0, 1]])  # cofactor rows X_i
-    det = (u[:, 0] * xs[:, 0]).sum(axis=1)
+    cb, sb = cs.T[:, None, :], sn.T[:, None, :]  # (contact, 1, n)
+    u0, u1, u2 = (col.reshape(3, 3, -1) for col in u_cols)
+    u = cb * u0 + sb * u1 + u2  # (3, 3, n): u_i(phi_i)
+    xs = _cofactors(u)  # cofactor rows X_i
+    det = u[0, 0] * xs[0, 0] + u[0, 1] * xs[0, 1] + u[0, 2] * xs[0, 2]
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        c = xs[:, :, 2] / det[:, None]
-    keep = np.all(c > 0, axis=1) & np.all(np.isfinite(c), axis=1)
-    f = np.where(keep[:, None], c, 0.0)[:, :, None] * u
-    # D = 0 implies tau_z = 0 only if the rows (u_x), (u_y) are independent: check it.
-    tau_z = (x[..., 0] * f[..., 1]).sum(axis=1) - (x[..., 1] * f[..., 0]).sum(axis=1)
-    keep &= np.abs(tau_z) <= TAU_TOL
-    pts = _com(x, f)
-    if not tangents:
-        return pts, f, keep, np.full((n, 3), np.nan), np.full((n, 2), np.nan)
-    m0, m1, m2 = kl_cols
-    cw, sw = cs[None, :, :, None], sn[None, :, :, None]
-    w = m0 * cw + m1 * sw + m2
-    dw = m1 * cw - m0 * sw
-    wx = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])
-    grad = (dw * wx).sum(axis=3)  # (2, n, 3): dD/dphi_i and dG/dphi_i
-    tphi = _cross(grad[0], grad[1])  # (n, 3)
-    du = c3 * u1 - s3 * u0
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        rhs = ((tphi * c)[:, :, None] * du).sum(axis=1)
-        dc = -(xs * rhs[:, None, :]).sum(axis=2) / det[:, None]
-        df = dc[:, :, None] * u + (c * tphi)[:, :, None] * du
-    return pts, f, keep, tphi, _com(x, df)
-
-
-def _com(x: FloatArray, forces: FloatArray) -> FloatArray:
-    r""":func:`~solver.analytic_curves.com_of` with positions ``(3, 3)`` or per row ``(n, 3, 3)``: :math:`(-\tau_y, \tau_x)`."""
-    out = np.empty((*forces.shape[:-2], 2))
-    out[..., 0] = (forces[..., 2] * x[..., 0]).sum(axis=-1) - (forces[..., 0] * x[..., 2]).sum(axis=-1)
-    out[..., 1] = (forces[..., 2] * x[..., 1]).sum(axis=-1) - (forces[..., 1] * x[..., 2]).sum(axis=-1)
-    return out
+        c = xs[:, 2] / det  # (3, n)
+        pos = (c > 0) & (c < np.inf)  # every c_i > 0 and finite
+        keep = pos[0] & pos[1] & pos[2]
+        f = (np.where(keep, c, 0.0)[:, None, :] * u).reshape(9, n)
+        # D = 0 implies tau_z = 0 only if the rows (u_x), (u_y) are independent: check it.
+        pts, tau_z = _moments(x, f)
+        keep &= np.abs(tau_z) <= TAU_TOL
+        forces = np.ascontiguousarray(f.T).reshape(n, 3, 3)
+        if not tangents:
+            return pts.T.copy(), forces, keep, np.full((n, 3), np.nan), np.full((n, 2), np.nan)
+        m0, m1, m2 = (col.reshape(2, 3, 3, -1) for col in kl_cols)
+        cw, sw = cb[None], sb[None]
+        w = m0 * cw + m1 * sw + m2  # (2, 3, 3, n): K_i P_i and L_i P_i
+        dw = m1 * cw - m0 * sw
+        p = dw * _cofactors(w)
+        gd, gg = p[:, :, 0] + p[:, :, 1] + p[:, :, 2]  # (3, n) each: dD/dphi_i and dG/dphi_i
+        tphi = gd[_C1] * gg[_C2] - gd[_C2] * gg[_C1]  # (3, n)
+        du = cb * u1 - sb * u0
+        ctp = (tphi * c)[:, None, :]
+        q = ctp * du
+        rhs = q[0] + q[1] + q[2]  # (3, n)
+        r = xs * rhs
+        dc = -(r[:, 0] + r[:, 1] + r[:, 2]) / det
+        df = dc[:, None, :] * u + ctp * du
+    return pts.T.copy(), forces, keep, tphi.T.copy(), _moments(x, df.reshape(9, n))[0].T.copy()
 
 
 class Type3Curve:
@@ -148,18 +233,22 @@ class Type3Curve:
         # U[i] columns (mu s, mu t, n); M[i] columns (s, t, -mu n): the tangent-plane normal.
         self.x = np.asarray(x, float)
         self.u_mat = np.stack([mu3 * s, mu3 * t, n], axis=2)
-        self._u_cols = (mu3 * s, mu3 * t, np.array(n, float))  # the columns of u_mat, contiguous
-        m_mat = np.stack([s, t, -mu3 * n], axis=2)
+        # the columns of u_mat as component rows (9, 1), for _evaluate
+        u9 = self.u_mat.reshape(9, 3)
+        self._u_rows = (u9[:, 0:1], u9[:, 1:2], u9[:, 2:3])
         h = np.zeros((3, 3, 3))
         h[:, 0, 0] = h[:, 1, 1] = 1.0
         h[:, 2, 0], h[:, 2, 1] = -self.x[:, 1], self.x[:, 0]
         self.k_mat = h @ self.u_mat
         # E_i l = (l . s_o, l . t_o, l . (n_o x x_i)) and l = n_o x m.
-        e = np.stack([np.broadcast_to(so, (3, 3)), np.broadcast_to(to, (3, 3)), _cross(no, self.x)], axis=1)
-        ell = _cross(no, m_mat.transpose(0, 2, 1))  # (contact, column, xyz)
+        e = np.empty((3, 3, 3))
+        e[:, 0], e[:, 1], e[:, 2] = so, to, _cross(no, self.x)
+        ell = _cross(no, np.stack([s, t, -mu3 * n], axis=1))  # (contact, column, xyz)
         self.l_mat = e @ ell.transpose(0, 2, 1)
-        # columns j of K_i and L_i stacked (2, 1, contact, 3), for :meth:`project`
-        self._kl_cols = tuple(np.stack([self.k_mat[..., j], self.l_mat[..., j]])[:, None] for j in range(3))
+        # columns j of K_i and L_i as component rows (18, 1), D's then G's, for :meth:`project` and _evaluate
+        kl = np.concatenate([self.k_mat.reshape(9, 3), self.l_mat.reshape(9, 3)])
+        self._kl_rows = (kl[:, 0:1], kl[:, 1:2], kl[:, 2:3])
+        self._xf = self.x[:, _XB].reshape(18, 1)  # the positions _moments reads
         # For sampling (_sample_rows): K_a, K_b, K_c and the cross products of the columns of K_b, K_c.
         nb, nc = [1, 2, 0], [2, 0, 1]
         kb, kc, lb, lc = self.k_mat[nb], self.k_mat[nc], self.l_mat[nb], self.l_mat[nc]
@@ -198,30 +287,35 @@ class Type3Curve:
         Returns the points and a mask of those that converged.
         """
         phi = np.array(phi, float)
-        m0, m1, m2 = self._kl_cols
-        for it in range(iterations + 1):
-            cs, sn = np.cos(phi)[None, :, :, None], np.sin(phi)[None, :, :, None]
-            w = m0 * cs + m1 * sn + m2  # (2, n, contact, 3): K_i P_i and L_i P_i
-            dw = m1 * cs - m0 * sn
-            xs = _cross(w[:, :, [1, 2, 0]], w[:, :, [2, 0, 1]])  # w_{i+1} x w_{i+2}
-            res = (w[:, :, 0] * xs[:, :, 0]).sum(axis=2)  # (D, G)
-            grad = (dw * xs).sum(axis=3)  # (2, n, 3)
-            gd, gg = grad[0], grad[1]
-            m11, m12, m22 = (gd * gd).sum(axis=1), (gd * gg).sum(axis=1), (gg * gg).sum(axis=1)
-            with np.errstate(invalid="ignore", divide="ignore"):
+        m0, m1, m2 = (col.reshape(2, 3, 3, 1) for col in self._kl_rows)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for it in range(iterations + 1):
+                cw, sw = np.cos(phi).T[None, :, None, :], np.sin(phi).T[None, :, None, :]
+                w = m0 * cw + m1 * sw + m2  # (2, 3, 3, n): K_i P_i and L_i P_i (layout of _evaluate)
+                dw = m1 * cw - m0 * sw
+                xs = _cofactors(w)  # w_{i+1} x w_{i+2}
+                r0 = w[:, 0] * xs[:, 0]
+                res = r0[:, 0] + r0[:, 1] + r0[:, 2]  # (D, G)
+                p = dw * xs
+                grad = p[:, :, 0] + p[:, :, 1] + p[:, :, 2]  # (2, 3, n)
+                gd, gg = grad[0], grad[1]
+                mm = grad[_GI] * grad[_GJ]
+                m11, m12, m22 = mm[:, 0] + mm[:, 1] + mm[:, 2]  # gd.gd, gd.gg, gg.gg
                 det = m11 * m22 - m12 * m12
                 y1 = (res[1] * m12 - res[0] * m22) / det
                 y2 = (res[0] * m12 - res[1] * m11) / det
-            if it == iterations:
-                break
-            step = y1[:, None] * gd + y2[:, None] * gg
-            phi = phi + step
-            if not np.any(np.abs(step) > 1e-9):  # NaN rows stop too: they fail the test below
-                break
-        scale = np.prod(np.sqrt((w * w).sum(axis=3)), axis=2)
-        with np.errstate(invalid="ignore"):
+                if it == iterations:
+                    break
+                step = (y1 * gd + y2 * gg).T
+                phi = phi + step
+                if not (np.abs(step) > 1e-9).any():  # NaN rows stop too: they fail the test below
+                    break
+            ww = w * w
+            nrm = np.sqrt(ww[:, :, 0] + ww[:, :, 1] + ww[:, :, 2])  # (2, 3, n)
+            scale = nrm[:, 0] * nrm[:, 1] * nrm[:, 2]
             ok = ((np.abs(res[0]) <= 1e-12 * scale[0]) & (np.abs(res[1]) <= 1e-9 * scale[1])
-                  & np.all(np.isfinite(phi), axis=1))
+                  & np.isfinite(phi).all(axis=1))
+        phi = np.ascontiguousarray(phi)
         return phi, ok
 
     def forces(self, phi: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
@@ -256,7 +350,7 @@ class Type3Curve:
         cofactors), and the COM by the linear map :func:`~solver.analytic_curves.com_of` of :math:`df`: closed form, no
         finite differences. Forces are zero on infeasible rows; tangents are NaN when not asked.
         """
-        return _evaluate(self.x, self._u_cols, self._kl_cols, phi, tangents)
+        return _evaluate(self._xf, self._u_rows, self._kl_rows, phi, tangents)
 
     def lifted_angles(self, phi: FloatArray, lifted: int) -> FloatArray:
         r"""The angles :math:`\phi_l` at which the curve passes through a tipping segment's end ``phi`` (3,).
