@@ -3,7 +3,7 @@ r"""Many triplets' type-3 curves at once: sampling and evaluation in one vectori
 A *k* > 3 stance has up to :math:`\binom{k}{3}` triplets, each with its own curves (3) and (7);
 the work per triplet is a few dozen small array operations, so doing them one triplet at a time
 costs mostly interpreter overhead. Here each row carries its curve's index and the per-curve
-matrices are gathered by row (:func:`solver.analytic_type3._sample_rows`, ``_evaluate``): the
+matrices are gathered by row (:func:`solver.analytic_type3._sample_rows`, :func:`solver.analytic_rows._evaluate`): the
 same arithmetic, one pass for all.
 """
 
@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.analytic_type3 import Evaluated, Type3Curve, _evaluate, _sample_rows
+from solver.analytic_rows import _evaluate
+from solver.analytic_type3 import Evaluated, Type3Curve, _sample_rows
 
 __all__ = ["evaluate_many", "sample_many"]
 

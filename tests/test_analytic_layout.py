@@ -16,7 +16,8 @@ import numpy as np
 from solver.analytic_batch import evaluate_many
 from solver.analytic_pieces import curve_of
 from solver.analytic_roots import _basis_rec, _fourier_basis
-from solver.analytic_type3 import _P9, _cofactors, _moments, _p9_product
+from solver.analytic_rows import _cofactors, _moments
+from solver.analytic_type3 import _P9, _p9_product
 from tests.test_analytic import random_tame
 
 
