@@ -256,6 +256,13 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> t
             prove, new = True, []
             continue
         pieces += new
+        # An uncertified edge (an end with no supporting normal) is a sample just past where a
+        # bridge between two curves touches one of them (a bitangent), or on a tight turn: only a
+        # point at the tangency to ~EPS / length rad would give it a normal, and each round's
+        # points land closer but past it again (uneven4: five rounds). The next hull drops such
+        # vertices at once: the neighbours' lines, checked against them, certify the edge that
+        # skips them (the stalled refinement's own fallback, here a round earlier).
+        prove = prove or not bool(np.all(np.isfinite(hull.edge_gap)))
     if hull is not None and not prove and np.any((hull.edge_gap > target) & ~hull.edge_exact):
         hull = hull_ring(st, flat, True, triplets)  # the budget ran out with open edges
     flat = _extend(flat, new, st.k)

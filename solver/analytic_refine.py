@@ -17,8 +17,9 @@ from numpy.typing import NDArray
 
 from solver.analytic_hull import Hull, pair
 from solver.analytic_pieces import Curves, Piece, type3_piece
+from solver.analytic_type3 import Type3Curve
 
-__all__ = ["MAX_SPLIT", "arc_pieces", "refine"]
+__all__ = ["MAX_SPLIT", "arc_pieces", "projected", "refine"]
 
 FloatArray = NDArray[np.float64]
 #: Most pieces one arc is split into per round.
@@ -135,14 +136,30 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
         cur, idx = curves[t]
         parts = []
         if t in guesses:
-            new_phi, ok = cur.project(np.concatenate(guesses[t]))
-            parts.append(new_phi[ok])
+            parts.append(projected(cur, np.concatenate(guesses[t])))
         if t in values:
             parts.append(cur.sample_at([np.concatenate(v) if v else np.zeros(0) for v in values[t]]))
         piece = type3_piece(cur, np.concatenate(parts), idx, k, t)
         if piece is not None:
             out.append(piece)
     return out
+
+
+def projected(cur: Type3Curve, guesses: FloatArray) -> FloatArray:
+    r"""The curve points that guesses ``(n, 3)`` project onto (:meth:`Type3Curve.project`), those that converged.
+
+    :meth:`~Type3Curve.project` stops once a Newton step is below 1e-9 but judges convergence on
+    the residual from *before* that step: a guess a few 1e-4 rad off the curve converges
+    quadratically (steps 7e-4, 4e-7, 3e-13) and is refused, its residual 3e-12 of scale one step
+    earlier. Such rows (finite, refused) are projected once more from where they stopped: the
+    residual is then judged where the point is. The same pass gives a guess far off the curve
+    (a tight turn the interpolation cuts across) its three more steps.
+    """
+    phi, ok = cur.project(guesses)
+    again = np.flatnonzero(~ok & np.all(np.isfinite(phi), axis=1))
+    if len(again):
+        phi[again], ok[again] = cur.project(phi[again])
+    return phi[ok]
 
 
 def _lifted(flat: dict[str, Any], curves: Curves, row: int, other: int, phi: FloatArray) -> FloatArray:

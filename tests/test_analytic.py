@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solver.analytic import analytic_region
+from solver.analytic import FLOOR, analytic_region
 from solver.analytic_type3 import Type3Curve
 from solver.boundary import boundary_type
 from solver.polygon import support, support_difference
@@ -185,13 +185,22 @@ def test_exact_segments_are_faces_of_the_socp() -> None:
     assert seen >= 10
 
 
-@pytest.mark.parametrize("tolerance", [1e-9, 1e-12, 1e-300])
+@pytest.mark.parametrize("tolerance", [1e-10, 1e-12, 1e-300])
 def test_tolerance_below_the_floor_says_so(tolerance: float) -> None:
+    # The floor here is 2 FLOOR scale = 1.9e-10 m: each of these tolerances lies below it.
     r = analytic_region(paper(0.26), tolerance=tolerance)
     assert r.status == "bounded" and not r.converged and r.warnings
     assert any(w in r.warnings[0] for w in ("below what this method can certify", "stopped at the budget"))
     assert f"the bound reached is {r.hausdorff_bound:.3g} m" in r.warnings[0]
     assert np.isfinite(r.hausdorff_bound) and r.hausdorff_bound < 1e-7
+
+
+def test_a_tolerance_just_above_the_floor_is_reached() -> None:
+    # 1e-9 m is five times the floor: the refinement reaches it within the point budget (its
+    # projections kept once converged, analytic_refine.projected), and says so honestly.
+    r = analytic_region(paper(0.26), tolerance=1e-9)
+    assert r.status == "bounded" and r.converged and not r.warnings
+    assert 2 * FLOOR * r.scale < r.hausdorff_bound <= 1e-9
 
 
 def test_k4_inner_bound() -> None:
