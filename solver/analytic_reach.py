@@ -33,7 +33,7 @@ from scipy.spatial import ConvexHull, QhullError
 from solver.analytic_batch import evaluate_many, sample_many
 from solver.analytic_outer import TripletOuter, clip_lines, curve_lines
 from solver.analytic_pieces import Curves, Piece, frame, type3_piece
-from solver.analytic_refine import arc_pieces
+from solver.analytic_refine import arc_pieces, projected
 from solver.stance import Stance
 
 __all__ = ["Reach", "triplet_reach"]
@@ -130,7 +130,7 @@ def triplet_reach(st: Stance, polygon: FloatArray, bound: float, outers: list[Tr
     if not todo:
         return out
     level = max(bound, 0.5 * target)
-    trips = [_start(st, rec, curves, flat, samples) for rec in todo]
+    trips = _start(st, todo, curves, flat, samples)
     for _ in range(_ROUNDS):
         guesses: list[list[FloatArray]] = [[] for _ in trips]
         for u, tr in enumerate(trips):
@@ -144,6 +144,9 @@ def triplet_reach(st: Stance, polygon: FloatArray, bound: float, outers: list[Tr
             dist = _distance(verts, edges)
             tr.reach = float(np.max(dist))
             bad = np.flatnonzero(dist > level)
+            if not len(bad):
+                tr.done = True
+                continue
             # The arc to split is the one between the two known points of the region nearest the
             # vertex (an edge of their hull). Where those points lie beyond the polygon too, the
             # region itself reaches out (the polygon must take them in): refine only what lies
@@ -203,34 +206,49 @@ def _depths(tr: _Triplet, edges: tuple[FloatArray, FloatArray, FloatArray, Float
     return tr.depth
 
 
-def _start(st: Stance, rec: TripletOuter, curves: Curves, flat: dict[str, FloatArray], samples: int) -> _Triplet:
-    """A triplet's curve points: its samples, the main rows on its curve, its segments' ends on the curve."""
-    sel = list(rec.idx)
-    x = (st.positions[sel] - st.centroid) / st.scale
-    cur = curves[rec.curve][0]
-    phi, pts = rec.phi, rec.points
-    if rec.unsampled:  # a curve the main pass left alone (its outer polygon was inside the hull then)
-        phi = np.concatenate([sample_many([cur], samples)[0], rec.phi])
-        ev = cur.evaluate(phi, tangents=False)
-        phi, pts = phi[ev[2]], ev[0][ev[2]]
-        rec.unsampled = False
-    mine = flat["triplet"] == rec.curve
-    rows = flat["phi"][mine & np.all(np.isfinite(flat["phi"]), axis=1)]  # type-3 rows, type-2 junctions
-    ends = []
-    for row in np.concatenate([rec.tips, flat["phi"][mine & (flat["kind"] == 1)]]):
-        lost = np.flatnonzero(np.isnan(row))
-        if len(lost) == 1:
-            for root in cur.lifted_angles(row, int(lost[0])).tolist():
-                ends.append(np.where(np.isnan(row), root, row))
-    if ends:
-        rows = np.concatenate([rows, np.array(ends)])
-    if len(rows):
-        ev = cur.evaluate(rows, tangents=False)
-        phi, pts = np.concatenate([phi, rows[ev[2]]]), np.concatenate([pts, ev[0][ev[2]]])
-    tr = _Triplet(rec, x, st.normals[sel], st.tangents[0][sel], st.tangents[1][sel], st.mu[sel], frame(x)[2],
-                  phi, pts, np.zeros((0, 3)))
-    _add_lines([tr], [len(phi)])
-    return tr
+def _start(st: Stance, recs: list[TripletOuter], curves: Curves, flat: dict[str, FloatArray],
+           samples: int) -> list[_Triplet]:
+    """The triplets' curve points: samples, the main rows on each curve, its segments' ends on the curve.
+
+    All triplets at once: one sampling pass for the curves the main pass left unsampled, one
+    evaluation of every triplet's rows (:func:`~solver.analytic_batch.evaluate_many`, the same
+    arithmetic as one curve at a time), one pass for the twist lines.
+    """
+    cur = [curves[rec.curve][0] for rec in recs]
+    phi = [rec.phi for rec in recs]
+    pts = [rec.points for rec in recs]
+    lazy = [u for u, rec in enumerate(recs) if rec.unsampled]  # curves the main pass left alone
+    if lazy:
+        coarse = [np.concatenate([ph, recs[u].phi]) for u, ph in zip(lazy, sample_many([cur[u] for u in lazy], samples),
+                                                                     strict=True)]
+        for u, ph, ev in zip(lazy, coarse, evaluate_many([cur[u] for u in lazy], coarse, tangents=False), strict=True):
+            phi[u], pts[u] = ph[ev[2]], ev[0][ev[2]]
+            recs[u].unsampled = False
+    finite = np.all(np.isfinite(flat["phi"]), axis=1)
+    tipping = flat["kind"] == 1
+    rows_of = []
+    for u, rec in enumerate(recs):
+        mine = flat["triplet"] == rec.curve
+        rows = flat["phi"][mine & finite]  # type-3 rows, type-2 junctions
+        ends = []
+        for row in np.concatenate([rec.tips, flat["phi"][mine & tipping]]):
+            lost = np.flatnonzero(np.isnan(row))
+            if len(lost) == 1:
+                for root in cur[u].lifted_angles(row, int(lost[0])).tolist():
+                    ends.append(np.where(np.isnan(row), root, row))
+        rows_of.append(np.concatenate([rows, np.array(ends)]) if ends else rows)
+    more = [u for u, rows in enumerate(rows_of) if len(rows)]
+    for u, ev in zip(more, evaluate_many([cur[u] for u in more], [rows_of[u] for u in more], tangents=False),
+                     strict=True):
+        phi[u], pts[u] = np.concatenate([phi[u], rows_of[u][ev[2]]]), np.concatenate([pts[u], ev[0][ev[2]]])
+    trips = []
+    for rec, ph, p in zip(recs, phi, pts, strict=True):
+        sel = list(rec.idx)
+        x = (st.positions[sel] - st.centroid) / st.scale
+        trips.append(_Triplet(rec, x, st.normals[sel], st.tangents[0][sel], st.tangents[1][sel], st.mu[sel],
+                              frame(x)[2], ph, p, np.zeros((0, 3))))
+    _add_lines(trips, [len(tr.phi) for tr in trips])
+    return trips
 
 
 def _add_lines(trips: list[_Triplet], counts: list[int]) -> None:
@@ -373,7 +391,6 @@ def _project(trips: list[_Triplet], active: list[int], guesses: list[list[FloatA
     phis = []
     for u in active:
         cur = curves[trips[u].rec.curve][0]
-        phi, ok = cur.project(np.concatenate(guesses[u]))
-        phis.append(phi[ok])
+        phis.append(projected(cur, np.concatenate(guesses[u])))
     evs = evaluate_many([curves[trips[u].rec.curve][0] for u in active], phis, tangents=False)
     return [(phi[ev[2]], ev[0][ev[2]]) for phi, ev in zip(phis, evs, strict=True)]
