@@ -26,6 +26,8 @@ FloatArray = NDArray[np.float64]
 MAX_SPLIT = 24
 #: Tries at one edge (even split, then guesses crowded towards the ends).
 _ATTEMPTS = 3
+#: Gap over chord past which a two-piece split takes three (see :func:`refine`).
+_TIGHT = 0.01
 #: Offsets (rad) from a segment end's angles at which a bridge looks for its triplet's curve.
 _NEAR = np.concatenate([-0.5 ** np.arange(1, 14), 0.5 ** np.arange(1, 14)])
 
@@ -91,6 +93,12 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
         # An edge with no certificate (an end without a supporting normal: a tight turn of the curve
         # the samples stepped over) gets the most pieces: its arc's length in angles is unknown.
         pieces = MAX_SPLIT if not math.isfinite(gap) else arc_pieces(gap, target)
+        if pieces == 2 and gap > _TIGHT * math.hypot(*(flat["points"][rb] - flat["points"][ra]).tolist()):
+            # Two pieces put one guess at the arc's middle in angles. Where the arc turns tightly
+            # (a gap over 1% of its chord: a circular arc turning 0.08 rad) that guess lies farthest from
+            # the curve and its projection fails (uneven6), and the edge waits a round for its
+            # retry; three put two guesses nearer the ends (and leave a ninth of the gap).
+            pieces = 3
         # A retry means the split did not follow the arc: even steps in an angle are uneven along an
         # arc the angle parametrises badly (the bulge past the chord may sit in a small range of it).
         pieces = min(MAX_SPLIT, max(pieces, 4 << attempt)) if attempt else pieces
