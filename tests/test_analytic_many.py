@@ -333,3 +333,59 @@ def test_points_beyond_the_polygon_join_it(monkeypatch) -> None:
     short = analytic_region(st)
     assert not short.converged and any("reaches" in w for w in short.warnings)
     assert _triplet_hull_excess(st, short, dirs) <= short.hausdorff_bound + 1e-7 * st.scale
+
+
+def test_a_bridge_between_two_curves_converges_in_two_hulls(monkeypatch) -> None:
+    # examples/uneven4.json: the hull bridges two triplets' type-3 curves (a bitangent). A sample
+    # just past where the bridge touches a curve is a hull vertex with no supporting line (its
+    # tangent cuts the bridge's other end): each round's points landed closer, but past it again
+    # (six hulls). The hull after such a round drops those vertices, the neighbours' lines certify
+    # the edge that skips them: two hulls. The bound still covers the hull of every tame triplet's
+    # region (by SOCP, 96 directions); refusing the drop (the old rounds) costs hulls, not truth.
+    import json
+    from pathlib import Path
+
+    import solver.analytic as analytic
+    from solver.stance import Stance
+    from tests.test_analytic_convergence import _triplet_hull_excess
+
+    st = Stance.from_dict(json.loads((Path(__file__).parents[1] / "examples" / "uneven4.json").read_text()))
+    hulls: list[bool] = []
+    real = analytic.hull_ring
+
+    def counted(*args, **kwargs):
+        hulls.append(bool(args[2] if len(args) > 2 else kwargs.get("prove", False)))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(analytic, "hull_ring", counted)
+    r = analytic_region(st)
+    assert r.converged and r.hausdorff_bound <= r.tolerance
+    assert hulls == [False, True]
+    dirs = np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 96, endpoint=False)), np.sin(a)], axis=1)
+    assert _triplet_hull_excess(st, r, dirs) <= r.hausdorff_bound + 1e-7 * st.scale
+
+
+def test_projected_keeps_a_guess_that_converged_on_its_last_step() -> None:
+    # Type3Curve.project judges a guess on the residual before its last Newton step: a guess
+    # 1e-4 rad off converges (steps ~1e-4, ~1e-8, < 1e-9: stop) and may be refused. projected()
+    # keeps it, and only where it lies on the curve to project's own accuracy.
+    from solver.analytic_pieces import curve_of
+    from solver.analytic_refine import projected
+
+    rng = np.random.default_rng(3)
+    kept = refused = 0
+    for _ in range(6):
+        st = random_tame(rng, 3)
+        cur = curve_of(st, (0, 1, 2))
+        on = cur.sample(24)
+        if not len(on):
+            continue
+        guesses = on + rng.normal(scale=3e-4, size=on.shape)
+        phi, ok = cur.project(guesses)
+        got = projected(cur, guesses)
+        refused += int(np.count_nonzero(~ok))
+        again, ok2 = cur.project(got)
+        assert np.all(ok2) and np.allclose(again, got, atol=1e-9)  # on the curve: one more pass stays put
+        assert len(got) >= np.count_nonzero(ok)
+        kept += len(got) - int(np.count_nonzero(ok))
+    assert refused > 0 and kept > 0  # the case arises, and is recovered
