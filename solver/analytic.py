@@ -216,7 +216,13 @@ def _own_reach(st: Stance, idx: tuple[int, int, int], tol: float, poly: FloatArr
 
 
 def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> tuple[AnalyticRegion, dict[str, Any]]:
-    """Hull, ring and certificate of the candidates, refining type-3 arcs until the bound is met; the final rows."""
+    """Hull, ring and certificate of the candidates, refining type-3 arcs until the bound is met; the final rows.
+
+    Each round aims straight at the target level. After a round whose hull had edges without a
+    certificate (a vertex with no supporting normal: a sample just past where a bridge touches a
+    curve), the hulls drop such vertices (``hull_ring(..., prove=True)``), as they do once the
+    refinement stalls: the lines of the neighbours certify the edge that skips them.
+    """
     scale = st.scale
     target = max(tol, 2 * FLOOR * scale) / scale
     tried: dict[tuple[int, int], int] = {}
