@@ -216,7 +216,13 @@ def _own_reach(st: Stance, idx: tuple[int, int, int], tol: float, poly: FloatArr
 
 
 def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> tuple[AnalyticRegion, dict[str, Any]]:
-    """Hull, ring and certificate of the candidates, refining type-3 arcs until the bound is met; the final rows."""
+    """Hull, ring and certificate of the candidates, refining type-3 arcs until the bound is met; the final rows.
+
+    Each round aims straight at the target level. After a round whose hull had edges without a
+    certificate (a vertex with no supporting normal: a sample just past where a bridge touches a
+    curve), the hulls drop such vertices (``hull_ring(..., prove=True)``), as they do once the
+    refinement stalls: the lines of the neighbours certify the edge that skips them.
+    """
     scale = st.scale
     target = max(tol, 2 * FLOOR * scale) / scale
     tried: dict[tuple[int, int], int] = {}
@@ -256,6 +262,13 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> t
             prove, new = True, []
             continue
         pieces += new
+        # An uncertified edge (an end with no supporting normal) is a sample just past where a
+        # bridge between two curves touches one of them (a bitangent), or on a tight turn: only a
+        # point at the tangency to ~EPS / length rad would give it a normal, and each round's
+        # points land closer but past it again (uneven4: five rounds). The next hull drops such
+        # vertices at once: the neighbours' lines, checked against them, certify the edge that
+        # skips them (the stalled refinement's own fallback, here a round earlier).
+        prove = prove or not bool(np.all(np.isfinite(hull.edge_gap)))
     if hull is not None and not prove and np.any((hull.edge_gap > target) & ~hull.edge_exact):
         hull = hull_ring(st, flat, True, triplets)  # the budget ran out with open edges
     flat = _extend(flat, new, st.k)
