@@ -30,12 +30,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
-from solver.analytic_batch import evaluate_many, sample_many
-from solver.analytic_curves import _cross
-from solver.analytic_outer import TripletOuter, clip_lines, curve_lines
-from solver.analytic_pieces import Curves, Piece, frame, type3_piece
+from solver.analytic_batch import evaluate_many
+from solver.analytic_outer import TripletOuter, clip_lines
+from solver.analytic_pieces import Curves, Piece, type3_piece
+from solver.analytic_reach_start import _add_lines, _start, _Triplet
 from solver.analytic_refine import arc_pieces, projected
-from solver.analytic_type3 import Type3Curve
 from solver.stance import Stance
 
 __all__ = ["Reach", "triplet_reach"]
@@ -47,11 +46,6 @@ _ROUNDS = 14
 _ATTEMPTS = 3
 #: Most pieces one arc is split into per try.
 _MAX_SPLIT = 16
-#: A line within this of its own point (relative to its size) is kept. Lines tight at boundary points
-#: pass through them to ~1e-12, but a point projected onto the curve to 1e-9 rad near a corner can be
-#: off by more (a threshold of 1e-9 left seed 11 #54 at 78 tolerances); the lines of points inside the
-#: region pass at 0.1-0.5 of their size.
-_TIGHT = 1e-3
 #: Most curve points of one triplet.
 _MAX_ROWS = 3000
 
@@ -63,24 +57,6 @@ class Reach:
     reach: dict[tuple[int, int, int], float] = field(default_factory=dict)  # normalised, of the triplets checked
     escapes: list[Piece] = field(default_factory=list)  # curve points found beyond the polygon
     failed: list[tuple[int, int, int]] = field(default_factory=list)  # triplets this could not bound (reach inf)
-
-
-@dataclass
-class _Triplet:
-    rec: TripletOuter
-    x: FloatArray  # (3, 3) normalised contacts
-    n: FloatArray
-    s: FloatArray
-    t: FloatArray
-    mu: FloatArray
-    n_o: FloatArray
-    phi: FloatArray  # (r, 3) curve points (angles) ...
-    points: FloatArray  # (r, 2) ... their COM points ...
-    lines: FloatArray  # (r, 3) ... and their twists' half-planes
-    depth: FloatArray = field(default_factory=lambda: np.zeros(0))  # (r,) each point's distance beyond the polygon
-    tried: dict[tuple[int, int], int] = field(default_factory=dict)
-    reach: float = math.inf
-    done: bool = False
 
 
 def _edges(poly: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -206,110 +182,6 @@ def _depths(tr: _Triplet, edges: tuple[FloatArray, FloatArray, FloatArray, Float
     if len(tr.depth) < len(tr.points):
         tr.depth = np.concatenate([tr.depth, _distance(tr.points[len(tr.depth):], edges)])
     return tr.depth
-
-
-def _start(st: Stance, recs: list[TripletOuter], curves: Curves, flat: dict[str, FloatArray],
-           samples: int) -> list[_Triplet]:
-    """The triplets' curve points: samples, the main rows on each curve, its segments' ends on the curve.
-
-    All triplets at once: one sampling pass for the curves the main pass left unsampled, one
-    evaluation of every triplet's rows (:func:`~solver.analytic_batch.evaluate_many`, the same
-    arithmetic as one curve at a time), one pass for the twist lines.
-    """
-    cur = [curves[rec.curve][0] for rec in recs]
-    phi = [rec.phi for rec in recs]
-    pts = [rec.points for rec in recs]
-    lazy = [u for u, rec in enumerate(recs) if rec.unsampled]  # curves the main pass left alone
-    if lazy:
-        coarse = [np.concatenate([ph, recs[u].phi]) for u, ph in zip(lazy, sample_many([cur[u] for u in lazy], samples),
-                                                                     strict=True)]
-        for u, ph, ev in zip(lazy, coarse, evaluate_many([cur[u] for u in lazy], coarse, tangents=False), strict=True):
-            phi[u], pts[u] = ph[ev[2]], ev[0][ev[2]]
-            recs[u].unsampled = False
-    finite = np.all(np.isfinite(flat["phi"]), axis=1)
-    tipping = flat["kind"] == 1
-    rows_of = []
-    for u, rec in enumerate(recs):
-        mine = flat["triplet"] == rec.curve
-        rows = flat["phi"][mine & finite]  # type-3 rows, type-2 junctions
-        ends = _tip_ends(cur[u], np.concatenate([rec.tips, flat["phi"][mine & tipping]]))
-        rows_of.append(np.concatenate([rows, ends]) if len(ends) else rows)
-    more = [u for u, rows in enumerate(rows_of) if len(rows)]
-    for u, ev in zip(more, evaluate_many([cur[u] for u in more], [rows_of[u] for u in more], tangents=False),
-                     strict=True):
-        phi[u], pts[u] = np.concatenate([phi[u], rows_of[u][ev[2]]]), np.concatenate([pts[u], ev[0][ev[2]]])
-    trips = []
-    for rec, ph, p in zip(recs, phi, pts, strict=True):
-        sel = list(rec.idx)
-        x = (st.positions[sel] - st.centroid) / st.scale
-        trips.append(_Triplet(rec, x, st.normals[sel], st.tangents[0][sel], st.tangents[1][sel], st.mu[sel],
-                              frame(x)[2], ph, p, np.zeros((0, 3))))
-    _add_lines(trips, [len(tr.phi) for tr in trips])
-    return trips
-
-
-def _tip_ends(cur: Type3Curve, tips: FloatArray) -> FloatArray:
-    r"""The curve's points at tipping segments' ends ``tips (m, 3)`` (NaN: the lifted contact), all at once.
-
-    :meth:`Type3Curve.lifted_angles` row by row, in one pass: at an end the curve passes where
-    :math:`G = g\cdot P_l = 0`, :math:`g = L_l^T (L_iP_i \times L_jP_j)`, i.e. at
-    :math:`\phi_l = \operatorname{atan2}(g_2, g_1) \mp \arccos(-g_3/\|(g_1, g_2)\|)` where
-    :math:`\|(g_1, g_2)\| > |g_3|`; the same operations, each row's two roots in turn.
-    """
-    lost_mask = np.isnan(tips)
-    tips = tips[lost_mask.sum(axis=1) == 1]
-    if not len(tips):
-        return np.zeros((0, 3))
-    lost = np.argmax(np.isnan(tips), axis=1)
-    i, j = (lost + 1) % 3, (lost + 2) % 3
-    at = np.arange(len(tips))
-
-    def column(c: NDArray[np.intp]) -> FloatArray:
-        ang = tips[at, c]
-        vec = np.stack([np.cos(ang), np.sin(ang), np.ones(len(ang))], axis=1)
-        return np.asarray((cur.l_mat[c] @ vec[:, :, None])[:, :, 0])
-
-    g = (cur.l_mat[lost].transpose(0, 2, 1) @ _cross(column(i), column(j))[:, :, None])[:, :, 0]
-    r = np.hypot(g[:, 0], g[:, 1])
-    has = np.flatnonzero(r > np.abs(g[:, 2]))
-    base, d = np.arctan2(g[has, 1], g[has, 0]), np.arccos(-g[has, 2] / r[has])
-    out = np.repeat(tips[has], 2, axis=0)
-    out[np.arange(len(out)), np.repeat(lost[has], 2)] = np.stack([base - d, base + d], axis=1).ravel()
-    return out
-
-
-def _add_lines(trips: list[_Triplet], counts: list[int]) -> None:
-    r"""The twist lines of each triplet's last ``counts`` curve points, all triplets in one pass.
-
-    Only lines tight at their own point are kept (to :data:`_TIGHT` of their size): there the
-    point is a boundary point of the region and the line its supporting line. The others (most
-    of a curve's points are not on the region's boundary: :math:`\kappa` of mixed signs) are
-    valid too, but far from the region's boundary: leaving them out only widens the polygon.
-    """
-    if not sum(counts):
-        return
-    tri = np.repeat(np.arange(len(trips)), counts)
-
-    def stack(name: str) -> FloatArray:
-        return np.stack([getattr(tr, name) for tr in trips])[tri]
-
-    phi = np.concatenate([tr.phi[len(tr.phi) - c:] for tr, c in zip(trips, counts, strict=True)])
-    pts = np.concatenate([tr.points[len(tr.points) - c:] for tr, c in zip(trips, counts, strict=True)])
-    x = stack("x")
-    lines = curve_lines(x, stack("n"), stack("s"), stack("t"), stack("mu"), stack("n_o"), phi)
-    # The barycentric coordinates of each point in its triangle, then the line's value there.
-    a, b = x[:, 1, :2] - x[:, 0, :2], x[:, 2, :2] - x[:, 0, :2]
-    d = pts - x[:, 0, :2]
-    det = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    l1 = (d[:, 0] * b[:, 1] - d[:, 1] * b[:, 0]) / det
-    l2 = (a[:, 0] * d[:, 1] - a[:, 1] * d[:, 0]) / det
-    value = lines[:, 0] * (1 - l1 - l2) + lines[:, 1] * l1 + lines[:, 2] * l2
-    tight = value <= _TIGHT * np.max(np.abs(lines), axis=1)
-    start = 0
-    for tr, c in zip(trips, counts, strict=True):
-        keep = tight[start:start + c]
-        tr.lines = np.concatenate([tr.lines, lines[start:start + c][keep]])
-        start += c
 
 
 def _clip(tr: _Triplet) -> tuple[FloatArray, NDArray[np.intp]] | None:
