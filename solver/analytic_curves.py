@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -85,7 +86,8 @@ def _wedge_angles(n: list[float], mu: float, h: list[float]) -> tuple[float, flo
 
 def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int = 0,
                      s: FloatArray | None = None, t: FloatArray | None = None,
-                     only: tuple[int, ...] = (0, 1, 2)) -> list[Candidate]:
+                     only: tuple[int, ...] = (0, 1, 2), idx: tuple[int, int, int] | None = None,
+                     memo: dict[tuple[int, int], Any] | None = None) -> list[Candidate]:
     r"""Type-1 (tipping) segments: one force zero, Lemma IV.1.2 and Corollary IV.3.1.
 
     For the pair (i, j) with the third contact lifted, :math:`f_i + f_j = e` and
@@ -101,7 +103,9 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
     segment's exact end points. With tangents ``s``, ``t`` the candidates carry the force
     angles ``phi`` (NaN for the lifted contact), starting points for type-3 refinement.
     ``only`` lists the pairs wanted, as positions in ((0, 1), (1, 2), (2, 0)); pair *p* gets
-    curve id ``curve0 + p``.
+    curve id ``curve0 + p``. With ``idx`` (the contacts' indices in a larger stance) and ``memo``
+    (one dict per stance), each ordered pair's segment is computed once and reused by every
+    triplet that holds it in that order: it depends on the two contacts only.
     """
     xl, nl, mul = x.tolist(), n.tolist(), [float(m) for m in mu]
     sl = s.tolist() if s is not None else None
@@ -111,41 +115,17 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
         if curve - curve0 not in only:
             continue
         lifted = 3 - i - j
-        r = [xl[j][d] - xl[i][d] for d in range(3)]
-        rho = math.hypot(r[0], r[1])
-        if rho <= 1e-12:
+        key = None if idx is None or memo is None else (idx[i], idx[j])
+        ends = memo.get(key) if key is not None and memo is not None else None
+        if ends is None:
+            ends = _pair_ends(xl[i], xl[j], nl[i], nl[j], mul[i], mul[j])
+            if key is not None and memo is not None:
+                memo[key] = ends
+        if not ends:
             continue
-        h = [r[0] / rho, r[1] / rho, 0.0]
-        wi = _wedge_angles(nl[i], mul[i], h)
-        wj = _wedge_angles(nl[j], mul[j], h)
-        if wi is None or wj is None:
-            continue
-        cands = [(0.0, 0.0), (0.0, 1.0)]
-        for ta in wj:
-            a0, a1 = math.cos(ta), math.sin(ta)
-            for tb in wi:
-                b0, b1 = math.cos(tb), math.sin(tb)
-                # s a = (0, 1) - t b  ->  [a, b] (s, t) = (0, 1)
-                det = a0 * b1 - b0 * a1
-                if abs(det) < 1e-14:
-                    continue
-                sa, tb_ = -b0 / det, a0 / det
-                if sa >= -1e-12 and tb_ >= -1e-12:
-                    cands.append((max(sa, 0.0) * a0, max(sa, 0.0) * a1))
-        feas = []
-        for p, q in cands:
-            fj = [p * h[0], p * h[1], q]
-            fi = [-fj[0], -fj[1], 1.0 - q]
-            if _in_cone_l(fj, nl[j], mul[j]) and _in_cone_l(fi, nl[i], mul[i]):
-                sigma = (rho * q - r[2] * p) / rho
-                feas.append((sigma, fi, fj))
-        if not feas:
-            continue
-        feas.sort(key=lambda v: v[0])
-        ends = [feas[0], feas[-1]]
         fl: list[list[list[float]]] = []
         phl: list[list[float]] = []
-        for _, fi, fj in ends:
+        for fi, fj in ends:
             row = [[0.0, 0.0, 0.0] for _ in range(3)]
             row[i], row[j] = fi, fj
             fl.append(row)
@@ -159,6 +139,43 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
         out.append(Candidate(1, curve, _com_rows(xl, fl), np.array(fl), (states[0], states[1], states[2]),
                              np.array(phl) if s is not None else None))
     return out
+
+
+def _pair_ends(xi: list[float], xj: list[float], ni: list[float], nj: list[float], mui: float, muj: float
+           ) -> list[tuple[list[float], list[float]]]:
+    """The forces ``(f_i, f_j)`` at the two ends of the tipping segment of the pair (i, j); [] if it has none."""
+    r = [xj[d] - xi[d] for d in range(3)]
+    rho = math.hypot(r[0], r[1])
+    if rho <= 1e-12:
+        return []
+    h = [r[0] / rho, r[1] / rho, 0.0]
+    wi = _wedge_angles(ni, mui, h)
+    wj = _wedge_angles(nj, muj, h)
+    if wi is None or wj is None:
+        return []
+    cands = [(0.0, 0.0), (0.0, 1.0)]
+    for ta in wj:
+        a0, a1 = math.cos(ta), math.sin(ta)
+        for tb in wi:
+            b0, b1 = math.cos(tb), math.sin(tb)
+            # s a = (0, 1) - t b  ->  [a, b] (s, t) = (0, 1)
+            det = a0 * b1 - b0 * a1
+            if abs(det) < 1e-14:
+                continue
+            sa, tb_ = -b0 / det, a0 / det
+            if sa >= -1e-12 and tb_ >= -1e-12:
+                cands.append((max(sa, 0.0) * a0, max(sa, 0.0) * a1))
+    feas = []
+    for p, q in cands:
+        fj = [p * h[0], p * h[1], q]
+        fi = [-fj[0], -fj[1], 1.0 - q]
+        if _in_cone_l(fj, nj, muj) and _in_cone_l(fi, ni, mui):
+            sigma = (rho * q - r[2] * p) / rho
+            feas.append((sigma, fi, fj))
+    if not feas:
+        return []
+    feas.sort(key=lambda v: v[0])
+    return [(feas[0][1], feas[0][2]), (feas[-1][1], feas[-1][2])]
 
 
 def _com_rows(xl: list[list[float]], fl: list[list[list[float]]]) -> FloatArray:

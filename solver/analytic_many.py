@@ -26,6 +26,7 @@ unsampled lies within :data:`_REACH` of the hull: its points could not move it b
 from __future__ import annotations
 
 import itertools
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -115,6 +116,7 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
     full: list[tuple[int, tuple[int, int, int], list[Candidate]]] = []  # (place in pieces, triplet, its straight candidates)
     skipped: list[tuple[int, int, int]] = []
     done_pairs: set[tuple[int, int]] = set()
+    pair_ends: dict[tuple[int, int], Any] = {}  # each ordered pair's tipping segment, computed once
     hull_pts = np.zeros((0, 2))  # the hull's vertices so far (the hull of them is the hull of all)
     pending: list[FloatArray] = [p[flat]]  # points added since the depths were computed: the quasi-flat points first
     depth: FloatArray | None = None  # each contact's depth outside the hull (negative inside)
@@ -150,13 +152,14 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
             todo = tuple(p_ for p_, key in enumerate(keys) if key not in done_pairs)
             done_pairs.update(keys)
             new = [segment_piece(c, idx, st.k, -1) for c in type1_candidates(
-                x_all[list(idx)], st.normals[list(idx)], st.mu[list(idx)], 1000 * order, only=todo)] if todo else []
+                x_all[list(idx)], st.normals[list(idx)], st.mu[list(idx)], 1000 * order, only=todo, idx=idx,
+                memo=pair_ends)] if todo else []
             pieces += new
             pending += [q.points for q in new]
         else:  # its type-3 curve is sampled below if it can reach beyond the hull
             sel_ = list(idx)
             cands = type1_candidates(x_all[sel_], st.normals[sel_], st.mu[sel_], 1000 * order, s_all[sel_],
-                                     t_all[sel_]) + type2[t]
+                                     t_all[sel_], idx=idx, memo=pair_ends) + type2[t]
             full.append((len(pieces), idx, cands))  # its pieces wait for its curve's index
             pending += [c.points for c in cands]
     if pending:
