@@ -19,14 +19,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Candidate", "com_of", "in_cone", "type1_candidates", "type2_candidates"]
+__all__ = ["Candidate", "PairEnds", "com_of", "in_cone", "type1_candidates", "type2_candidates"]
 
 FloatArray = NDArray[np.float64]
+#: The forces ``(f_i, f_j)`` at the two ends of a pair's tipping segment (empty: no segment).
+PairEnds = list[tuple[list[float], list[float]]]
 #: Relative tolerance of the cone-membership test on candidate forces.
 CONE_TOL = 1e-9
 #: Largest vertical moment (normalised frame, w = 1) of a kept type-3 candidate.
@@ -87,7 +88,7 @@ def _wedge_angles(n: list[float], mu: float, h: list[float]) -> tuple[float, flo
 def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int = 0,
                      s: FloatArray | None = None, t: FloatArray | None = None,
                      only: tuple[int, ...] = (0, 1, 2), idx: tuple[int, int, int] | None = None,
-                     memo: dict[tuple[int, int], Any] | None = None) -> list[Candidate]:
+                     memo: dict[tuple[int, int], PairEnds] | None = None) -> list[Candidate]:
     r"""Type-1 (tipping) segments: one force zero, Lemma IV.1.2 and Corollary IV.3.1.
 
     For the pair (i, j) with the third contact lifted, :math:`f_i + f_j = e` and
@@ -115,12 +116,10 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
         if curve - curve0 not in only:
             continue
         lifted = 3 - i - j
-        key = None if idx is None or memo is None else (idx[i], idx[j])
-        ends = memo.get(key) if key is not None and memo is not None else None
-        if ends is None:
-            ends = _pair_ends(xl[i], xl[j], nl[i], nl[j], mul[i], mul[j])
-            if key is not None and memo is not None:
-                memo[key] = ends
+        known = None if memo is None or idx is None else memo.get((idx[i], idx[j]))
+        ends = _pair_ends(xl[i], xl[j], nl[i], nl[j], mul[i], mul[j]) if known is None else known
+        if known is None and memo is not None and idx is not None:
+            memo[idx[i], idx[j]] = ends
         if not ends:
             continue
         fl: list[list[list[float]]] = []
@@ -142,7 +141,7 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
 
 
 def _pair_ends(xi: list[float], xj: list[float], ni: list[float], nj: list[float], mui: float, muj: float
-           ) -> list[tuple[list[float], list[float]]]:
+               ) -> PairEnds:
     """The forces ``(f_i, f_j)`` at the two ends of the tipping segment of the pair (i, j); [] if it has none."""
     r = [xj[d] - xi[d] for d in range(3)]
     rho = math.hypot(r[0], r[1])

@@ -26,14 +26,13 @@ unsampled lies within :data:`_REACH` of the hull: its points could not move it b
 from __future__ import annotations
 
 import itertools
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from solver.analytic_batch import evaluate_many, sample_many
-from solver.analytic_curves import Candidate, type1_candidates
+from solver.analytic_curves import Candidate, PairEnds, type1_candidates
 from solver.analytic_outer import TripletOuter, many_twist_lines, outer_polygon
 from solver.analytic_pieces import (
     Curves,
@@ -116,7 +115,7 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
     full: list[tuple[int, tuple[int, int, int], list[Candidate]]] = []  # (place in pieces, triplet, its straight candidates)
     skipped: list[tuple[int, int, int]] = []
     done_pairs: set[tuple[int, int]] = set()
-    pair_ends: dict[tuple[int, int], Any] = {}  # each ordered pair's tipping segment, computed once
+    pair_ends: dict[tuple[int, int], PairEnds] = {}  # each ordered pair's tipping segment, computed once
     hull_pts = np.zeros((0, 2))  # the hull's vertices so far (the hull of them is the hull of all)
     pending: list[FloatArray] = [p[flat]]  # points added since the depths were computed: the quasi-flat points first
     depth: FloatArray | None = None  # each contact's depth outside the hull (negative inside)
