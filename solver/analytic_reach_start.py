@@ -15,10 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.analytic_batch import evaluate_many, sample_many
-from solver.analytic_curves import _cross
 from solver.analytic_outer import TripletOuter, curve_lines
 from solver.analytic_pieces import Curves, frame
-from solver.analytic_type3 import Type3Curve
 from solver.stance import Stance
 
 __all__: list[str] = []  # the state of solver.analytic_reach
@@ -73,7 +71,7 @@ def _start(st: Stance, recs: list[TripletOuter], curves: Curves, flat: dict[str,
     for u, rec in enumerate(recs):
         mine = flat["triplet"] == rec.curve
         rows = flat["phi"][mine & finite]  # type-3 rows, type-2 junctions
-        ends = _tip_ends(cur[u], np.concatenate([rec.tips, flat["phi"][mine & tipping]]))
+        ends = cur[u].tip_ends(np.concatenate([rec.tips, flat["phi"][mine & tipping]]))
         rows_of.append(np.concatenate([rows, ends]) if len(ends) else rows)
     more = [u for u, rows in enumerate(rows_of) if len(rows)]
     for u, ev in zip(more, evaluate_many([cur[u] for u in more], [rows_of[u] for u in more], tangents=False),
@@ -87,36 +85,6 @@ def _start(st: Stance, recs: list[TripletOuter], curves: Curves, flat: dict[str,
                               frame(x)[2], ph, p, np.zeros((0, 3))))
     _add_lines(trips, [len(tr.phi) for tr in trips])
     return trips
-
-
-def _tip_ends(cur: Type3Curve, tips: FloatArray) -> FloatArray:
-    r"""The curve's points at tipping segments' ends ``tips (m, 3)`` (NaN: the lifted contact), all at once.
-
-    :meth:`Type3Curve.lifted_angles` row by row, in one pass: at an end the curve passes where
-    :math:`G = g\cdot P_l = 0`, :math:`g = L_l^T (L_iP_i \times L_jP_j)`, i.e. at
-    :math:`\phi_l = \operatorname{atan2}(g_2, g_1) \mp \arccos(-g_3/\|(g_1, g_2)\|)` where
-    :math:`\|(g_1, g_2)\| > |g_3|`; the same operations, each row's two roots in turn.
-    """
-    lost_mask = np.isnan(tips)
-    tips = tips[lost_mask.sum(axis=1) == 1]
-    if not len(tips):
-        return np.zeros((0, 3))
-    lost = np.argmax(np.isnan(tips), axis=1)
-    i, j = (lost + 1) % 3, (lost + 2) % 3
-    at = np.arange(len(tips))
-
-    def column(c: NDArray[np.intp]) -> FloatArray:
-        ang = tips[at, c]
-        vec = np.stack([np.cos(ang), np.sin(ang), np.ones(len(ang))], axis=1)
-        return np.asarray((cur.l_mat[c] @ vec[:, :, None])[:, :, 0])
-
-    g = (cur.l_mat[lost].transpose(0, 2, 1) @ _cross(column(i), column(j))[:, :, None])[:, :, 0]
-    r = np.hypot(g[:, 0], g[:, 1])
-    has = np.flatnonzero(r > np.abs(g[:, 2]))
-    base, d = np.arctan2(g[has, 1], g[has, 0]), np.arccos(-g[has, 2] / r[has])
-    out = np.repeat(tips[has], 2, axis=0)
-    out[np.arange(len(out)), np.repeat(lost[has], 2)] = np.stack([base - d, base + d], axis=1).ravel()
-    return out
 
 
 def _add_lines(trips: list[_Triplet], counts: list[int]) -> None:

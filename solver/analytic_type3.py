@@ -264,15 +264,38 @@ class Type3Curve:
         :math:`P_l`: the curve meets the end at the (at most two) roots of
         :math:`g_1\cos\phi_l + g_2\sin\phi_l + g_3 = 0`, in closed form. Returns them (possibly none).
         """
-        i, j = (lifted + 1) % 3, (lifted + 2) % 3
-        col_i = self.l_mat[i] @ np.array([np.cos(phi[i]), np.sin(phi[i]), 1.0])
-        col_j = self.l_mat[j] @ np.array([np.cos(phi[j]), np.sin(phi[j]), 1.0])
-        g = self.l_mat[lifted].T @ _cross(col_i, col_j)  # det[c_l, c_i, c_j] = c_l . (c_i x c_j), cyclic
-        r = float(np.hypot(g[0], g[1]))
-        if not r > abs(float(g[2])):
-            return np.zeros(0)
-        base, d = float(np.arctan2(g[1], g[0])), float(np.arccos(-float(g[2]) / r))
-        return np.array([base - d, base + d])
+        end = np.array(phi, float)
+        end[lifted] = np.nan
+        return np.asarray(self.tip_ends(end[None])[:, lifted])
+
+    def tip_ends(self, tips: FloatArray) -> FloatArray:
+        r"""The curve's points at tipping segments' ends ``tips (m, 3)`` (NaN: the lifted contact), all at once.
+
+        :meth:`lifted_angles` of every row in one pass: the curve passes where
+        :math:`G = g\cdot P_l = 0`, :math:`g = L_l^T (L_iP_i \times L_jP_j)`, i.e. at
+        :math:`\phi_l = \operatorname{atan2}(g_2, g_1) \mp \arccos(-g_3/\|(g_1, g_2)\|)` where
+        :math:`\|(g_1, g_2)\| > |g_3|`. Rows with other than one NaN have no such points; each row's
+        two roots come in turn.
+        """
+        tips = tips[np.isnan(tips).sum(axis=1) == 1]
+        if not len(tips):
+            return np.zeros((0, 3))
+        lost = np.argmax(np.isnan(tips), axis=1)
+        i, j = (lost + 1) % 3, (lost + 2) % 3
+        at = np.arange(len(tips))
+
+        def column(c: NDArray[np.intp]) -> FloatArray:
+            ang = tips[at, c]
+            vec = np.stack([np.cos(ang), np.sin(ang), np.ones(len(ang))], axis=1)
+            return np.asarray((self.l_mat[c] @ vec[:, :, None])[:, :, 0])
+
+        g = (self.l_mat[lost].transpose(0, 2, 1) @ _cross(column(i), column(j))[:, :, None])[:, :, 0]
+        r = np.hypot(g[:, 0], g[:, 1])
+        has = np.flatnonzero(r > np.abs(g[:, 2]))
+        base, d = np.arctan2(g[has, 1], g[has, 0]), np.arccos(-g[has, 2] / r[has])
+        out = np.repeat(tips[has], 2, axis=0)
+        out[np.arange(len(out)), np.repeat(lost[has], 2)] = np.stack([base - d, base + d], axis=1).ravel()
+        return out
 
     def candidate(self, phi: FloatArray) -> Candidate | None:
         """The feasible curve points of ``phi`` as a type-3 :class:`Candidate` (None if none)."""
