@@ -56,6 +56,9 @@ class Crosscheck:
     analytic_excess
         :math:`\max_d (h_{analytic} - h_{socp})` (m): how far the analytic polygon reaches
         outside the SOCP one (for *k* > 3 the triplet hull must stay inside).
+    area_relative_difference
+        :math:`|A_{socp} - A_{analytic}| / A_{socp}`; 0 when both areas are 0, undefined (null in
+        JSON) when only the SOCP's is.
     labels_agree, label_mismatches, labels_compared
         Whether the boundary types agree where both are known, the first disagreements, and the
         number of points compared.
@@ -86,9 +89,9 @@ class Crosscheck:
             out.update(
                 hausdorff=round12(self.hausdorff),
                 direction=round_fixed(self.direction),
-                allowed=round12(self.allowed),
+                allowed=_number(self.allowed),
                 analytic_excess=round12(self.analytic_excess),
-                area_relative_difference=round12(self.area_relative_difference),
+                area_relative_difference=_number(self.area_relative_difference),
                 labels_agree=self.labels_agree,
                 labels_compared=self.labels_compared,
                 label_mismatches=self.label_mismatches,
@@ -96,6 +99,16 @@ class Crosscheck:
         if self.inner_bound_only:
             out["inner_bound_only"] = True
         return out
+
+
+def _number(v: float) -> float | None:
+    """A JSON number, or ``None`` (null) where it is undefined or infinite.
+
+    The area's relative difference has no value when the SOCP region has no area (a degenerate
+    point or segment) and the analytic one has some; a bound that is not finite makes ``allowed``
+    infinite. JSON has no infinity: null says "no number" in both cases.
+    """
+    return round12(v) if math.isfinite(v) else None
 
 
 #: Labels are resolved no better than this (stance scales) near a junction: a contact state is read to

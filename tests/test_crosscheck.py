@@ -359,6 +359,26 @@ def test_the_crosscheck_never_raises_on_odd_bounds(bound):
                  (reg.socp, dataclasses.replace(reg.analytic, hausdorff_bound=bound))):
         c = crosscheck(s, a)
         assert c.status == "compared" and isinstance(c.agree, bool) and c.to_dict()["status"] == "compared"
+        json.dumps(c.to_dict(), allow_nan=False)  # JSON has no infinity: an infinite bound is a null
+
+
+def test_a_degenerate_socp_region_beside_an_analytic_area_is_valid_json():
+    # Found by bench/fuzz.py (seed 8): a stance 1e-6 m across whose three uniform queries make a
+    # degenerate SOCP region (no area) while the analytic region has one. The area's relative
+    # difference is then undefined, and the JSON said Infinity, which is not JSON.
+    req = {"contacts": [
+        {"position": [1.0000002216279662, 1.000000715751668, 1.000000062030405],
+         "normal": [9.932329901644005e-05, 2.952818677638459e-05, 0.000994616995862322]},
+        {"position": [0.9999998291456708, 0.9999994807551028, 1.0000001866470107],
+         "normal": [0.00016551149495297286, 6.0703185779547173e-05, 0.0009843378831857715]},
+        {"position": [1.0000001703263885, 0.9999995987139886, 0.9999999807694226],
+         "normal": [0.0006489500822844893, -1.0235316907681662e-05, 0.0007607621369329272]}],
+        "mu": 1.0, "weight": 700.0, "method": "both", "tolerance": 1e-06, "directions": 3}
+    reg = compute_region(req)
+    assert reg.socp.status == "degenerate" and reg.analytic.area > 0
+    out = json.loads(json.dumps(reg.to_dict(), allow_nan=False))
+    assert out["crosscheck"]["area_relative_difference"] is None
+    assert out["crosscheck"]["agree"] is False  # a point or a segment is not a region with an area
 
 
 @pytest.mark.parametrize("name", ["flat_curve_a", "flat_curve_b"])

@@ -551,7 +551,7 @@ function summarise() {
   delete verdict.dataset.agree;
   if (cc && typeof cc.agree === "boolean") {
     verdict.dataset.agree = String(cc.agree);
-    verdict.textContent = `${cc.agree ? "agree" : "DISAGREE"} \u00b7 Hausdorff ${fmt(cc.hausdorff, 3)} m \u00b7 area difference ${fmt(100 * (cc.area_relative_difference || 0), 3)} % \u00b7 labels ${cc.labels_agree ? "agree" : "differ"}`;
+    verdict.textContent = `${cc.agree ? "agree" : "DISAGREE"} \u00b7 Hausdorff ${fmt(cc.hausdorff, 3)} m \u00b7 area difference ${cc.area_relative_difference == null ? "undefined" : `${fmt(100 * cc.area_relative_difference, 3)} %`} \u00b7 labels ${cc.labels_agree ? "agree" : "differ"}`;
   } else if (ana && ana.status === "not_applicable") {
     verdict.textContent = `no cross-check: analytic method not applicable (${ana.reason || "no reason given"})`;
   } else if (ana && ana.status) {
