@@ -93,14 +93,24 @@ def ring_polygon(points: FloatArray, eps: float) -> FloatArray:
         return canonical_polygon(p) if len(p) else p
     e2 = eps * eps
     seq = np.concatenate((p, p[:2]))  # wrap round so the first points are judged against the last
+    copies = 2
     ring = None
     if len(seq) >= _WHOLE and np.all(np.isfinite(p)):
         bits = seq.view(np.int64)
-        seq = seq[np.append(True, np.any(bits[1:] != bits[:-1], axis=1))]
+        keep = np.append(True, np.any(bits[1:] != bits[:-1], axis=1))
+        seq, copies = seq[keep], int(keep[-2:].sum())
         ring = _one_lap(seq, eps)
     if ring is None:
-        ring = _walk(seq.tolist(), eps)
-        first = ring[0]  # the wrap-around appended copies of the first corners: keep one lap
+        pts = seq.tolist()
+        ring = _walk(pts, eps)
+        # The wrap-around's copies of the first two points judge the last ones; they are pushed last,
+        # so they sit at the end of the stack. Drop them: a copy that was itself popped (the first
+        # point lies between the last corner and the second point) leaves no copy to cut at below,
+        # and the second point's copy would come back after the last corner, folding the ring.
+        tail = pts[len(pts) - copies :]
+        while ring and any(ring[-1] is c for c in tail):
+            ring.pop()
+        first = ring[0]  # keep one lap: up to a later corner that repeats the first
         for i in range(1, len(ring)):
             if (ring[i][0] - first[0]) ** 2 + (ring[i][1] - first[1]) ** 2 <= e2:
                 ring = ring[:i]

@@ -481,7 +481,10 @@ def _walk_polygon(p: np.ndarray, eps: float) -> np.ndarray:
     from solver import polygon
 
     pts = p.tolist()
-    ring = polygon._walk(pts + pts[:2], eps)
+    seq = pts + pts[:2]
+    ring = polygon._walk(seq, eps)
+    while ring and (ring[-1] is seq[-2] or ring[-1] is seq[-1]):  # the wrap-around's copies
+        ring.pop()
     for i in range(1, len(ring)):
         if (ring[i][0] - ring[0][0]) ** 2 + (ring[i][1] - ring[0][1]) ** 2 <= eps * eps:
             ring = ring[:i]
@@ -489,6 +492,32 @@ def _walk_polygon(p: np.ndarray, eps: float) -> np.ndarray:
     while len(ring) >= 3 and polygon._between(ring[-1], ring[0], ring[1], eps):
         ring = ring[1:]
     return polygon.start_lexicographic(np.array(ring), eps) if len(ring) >= 3 else polygon.canonical_polygon(p)
+
+
+def test_ring_polygon_does_not_fold_where_the_first_point_repeats_the_last_corner() -> None:
+    # Found on a random 6-contact stance: support points at one corner from two directions a
+    # quarter turn apart, 2e-7 apart (interior-point noise along a nearly straight face), the
+    # first of them within eps of the segment from the last corner to the second point. The
+    # wrap-around's copy of the first point was popped, the ring was not cut, and the copy of the
+    # second point came back after the last corner: the polygon folded back on itself.
+    from solver.polygon import ring_polygon
+
+    first = [1 + 5e-8, 2e-7]  # the corner (1, 0) again, seen from direction 0
+    square = ring_polygon(np.array([first, [1, 0.5], [1, 1], [0, 1], [0, 0], [1, 0]]), 1e-7)
+    assert square.tolist() == [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+    rng = np.random.default_rng(3)
+    for _ in range(300):  # random convex rings, the first point a noisy repeat of the last
+        k = int(rng.integers(3, 12))
+        z = np.exp(1j * np.sort(rng.uniform(0, 2 * np.pi, k)))
+        mid = z[0] + rng.uniform(0.2, 0.8) * (z[1] - z[0])  # a point on the first edge
+        eps = 10 ** rng.uniform(-9, -6)
+        noisy = z[0] + eps * rng.uniform(1.0, 2.0) * np.exp(1j * rng.uniform(0, 2 * np.pi))
+        ring = np.concatenate(([noisy, mid], z[1:], z[:1]))
+        got = ring_polygon(np.stack([ring.real, ring.imag], axis=1), eps)
+        e = np.diff(np.concatenate((got, got[:1])), axis=0)
+        turn = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
+        longer = np.maximum(np.hypot(e[:, 0], e[:, 1]), np.roll(np.hypot(e[:, 0], e[:, 1]), -1))
+        assert np.all(turn >= -4 * eps * longer), (ring.tolist(), eps)  # no fold, only noise within eps
 
 
 def test_ring_polygon_keeps_the_corners_of_the_stack_walk(monkeypatch: pytest.MonkeyPatch) -> None:
