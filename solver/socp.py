@@ -189,7 +189,7 @@ class SupportSolver(SupportProblem):
             py = self._oy + self.scale * z[-1]
             dual = sol.z
             dual.append(0.0)  # what a frictionless contact's missing cone reads (index -1)
-            return status, [dx, dy, dx * px + dy * py, px, py, *z, *map(dual.__getitem__, self._dual_rows)], None
+            return status, [dx, dy, dx * px + dy * py, px, py, *z, *[dual[j] * c for j, c in self._dual_pairs]], None
         if status is SupportStatus.UNBOUNDED:
             rx, ry = sol.x[-2], sol.x[-1]
             norm = math.hypot(rx, ry)
@@ -206,7 +206,7 @@ class SupportSolver(SupportProblem):
             px = self._ox + self.scale * z[-2]
             py = self._oy + self.scale * z[-1]
             value = dx * px + dy * py if (dx or dy) else math.nan
-            dual = np.append(sol.z, 0.0)[self._dual_rows]  # index -1: a frictionless contact's 0
+            dual = np.append(sol.z, 0.0)[self._dual_rows] * self.dual_scale  # index -1: a frictionless contact's 0
             return SupportResult(d, status, float(value), np.array((px, py)), self.stance, z, None, iters, dual)
         if status is SupportStatus.UNBOUNDED:
             ray = np.array(sol.x[-2:])

@@ -32,12 +32,15 @@ from numpy.typing import NDArray
 
 from solver.stance import Stance
 
-__all__ = ["FRICTIONLESS_MU", "SupportProblem"]
+__all__ = ["FRICTIONLESS_MU", "SCALED_CONE_MU", "SupportProblem"]
 
 FloatArray = NDArray[np.float64]
 
 #: Friction coefficients below this are treated as frictionless (the cone is the normal ray).
 FRICTIONLESS_MU = 1e-9
+#: Below this friction coefficient a contact's cone rows are scaled by ``SCALED_CONE_MU / mu``, so that
+#: the solver's residual lets the contact pull by at most ``1 / SCALED_CONE_MU`` times that residual.
+SCALED_CONE_MU = 0.1
 
 
 class CscArrays(NamedTuple):
@@ -94,7 +97,14 @@ class SupportProblem:
     Variables ``z = (f_1, ..., f_k, X, Y)`` in the normalised frame. Rows: the force balance
     and the moment balance (zero cone), the tangential rows of frictionless contacts (zero
     cone), their normal rows and the clip box (non-negative cone), and one second-order cone
-    :math:`(\mu\, n_i\cdot f_i,\ s_i\cdot f_i,\ t_i\cdot f_i)` per frictional contact.
+    :math:`c_i\,(\mu\, n_i\cdot f_i,\ s_i\cdot f_i,\ t_i\cdot f_i)` per frictional contact,
+    :math:`c_i = \max(1, \mu_0/\mu_i)` (:data:`SCALED_CONE_MU`). The factor leaves the cone as it
+    is but not what the solver's residual :math:`\epsilon` allows: in :math:`\mu\, n\cdot f \ge
+    \|f_t\|` a contact may pull with :math:`\epsilon/\mu` (1e-6 of the weight at
+    :math:`\mu = 10^{-3}`), scaled with at most :math:`\epsilon/\mu_0`. Above :math:`\mu_0` the
+    rows stay as they are, which keeps the solver's iterations (scaling every contact's by
+    :math:`1/\min(\mu_i, 1)` costs 1-7% more iterations on the examples). The cone's dual scales
+    by :math:`1/c_i`: :attr:`dual_scale` brings the multipliers back to the unscaled cone.
 
     Examples
     --------
@@ -161,13 +171,18 @@ class SupportProblem:
             cones.append(clarabel.NonnegativeConeT(n_nonneg))
         if nfr:  # one cone (mu n.f, s.f, t.f) per frictional contact
             rows = n_zero + n_nonneg + 3 * np.arange(nfr)[:, None, None] + xyz[:, None]
-            block = np.stack((-st.mu[fr, None] * n[fr], -s[fr], -t[fr]), axis=1)
+            c = np.maximum(1.0, SCALED_CONE_MU / st.mu[fr])
+            block = np.stack(((-st.mu[fr] * c)[:, None] * n[fr], -c[:, None] * s[fr], -c[:, None] * t[fr]), axis=1)
             dense[rows, 3 * fr[:, None, None] + xyz] = block
             cones += [clarabel.SecondOrderConeT(3) for _ in range(nfr)]
-        # Where each contact's cone starts in Clarabel's dual z (-1: frictionless, no cone).
+        # Where each contact's cone starts in Clarabel's dual z (-1: frictionless, no cone), and
+        # the factor that turns its first entry into the unscaled cone's multiplier.
         self._dual_rows = [-1] * k
+        self.dual_scale = [1.0] * k
         for j, i in enumerate(fr.tolist()):
             self._dual_rows[i] = n_zero + n_nonneg + 3 * j
+            self.dual_scale[i] = float(c[j])
+        self._dual_pairs = list(zip(self._dual_rows, self.dual_scale, strict=True))
         return _zero_csc(nv), _dense_to_csc(dense), b, cones
 
     @property

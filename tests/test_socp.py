@@ -164,3 +164,43 @@ def test_row_states_on_plain_floats_are_state_codes_to_the_bit():
         assert row_states(chunk, n, mu, 1) == want
         want = [tuple(r) for r in state_codes(a[:, 1 : 1 + 3 * k].reshape(-1, k, 3), n, mu, a[:, 1 + 3 * k :]).tolist()]
         assert row_states(chunk, n, mu, 1, duals=1 + 3 * k) == want
+
+
+#: Found by bench/fuzz.py (seed 9): eight contacts, mu = 1e-3, a weight of 1e9 N.
+LOW_FRICTION = {
+    "contacts": [
+        {"position": [23.643249400513433, 900.9273926518706, 0.0], "normal": [15.779262482722288, -116.17590633762474, 993.1033046275361]},
+        {"position": [-711.6807745607325, 897.2988942744877, 0.0], "normal": [-297.07543846750167, -97.71667826945807, 949.8408470092896]},
+        {"position": [-376.3370959790291, -153.3471020548487, 0.0], "normal": [3.237243255242397, -109.57674597063698, 993.9730665358056]},
+        {"position": [655.4051876408835, -181.60172726167744, 0.0], "normal": [432.84580225069436, 336.7348573195845, 836.2141755195927]},
+        {"position": [99.18737534611898, -944.8817735138632, 0.0], "normal": [-654.3135525913215, -455.89557153084456, 603.3514753059683]},
+        {"position": [507.02621734961315, 76.28662643855644, 0.0], "normal": [-68.7696005631715, -166.1241541729848, 983.7039734791623]},
+        {"position": [-340.5365670018157, 576.8574068568087, 0.0], "normal": [84.82926103292584, 86.29002134746962, 992.6520179239354]},
+        {"position": [-393.61034141671, -93.00422103869698, 0.0], "normal": [612.0862161383694, -321.3901810420009, 722.5363766227989]},
+    ],
+    "mu": 0.001, "weight": 1e9,
+}
+
+
+@pytest.mark.parametrize("scaled", [True, False])
+def test_a_low_friction_contact_does_not_pull_by_the_residual_over_mu(scaled, monkeypatch):
+    # In the cone row mu n.f >= |f_t| the solver's residual eps lets n.f reach -eps / mu: at
+    # mu = 1e-3, -1.1e-6 of the weight here. The scaled rows keep it within eps / SCALED_CONE_MU;
+    # without them (the planted error) the pull must be seen.
+    import solver.support_problem as sp
+    from solver import compute_region
+    from tests.contract import check_vertices
+
+    if not scaled:
+        monkeypatch.setattr(sp, "SCALED_CONE_MU", 0.0)
+    reg = compute_region({**LOW_FRICTION, "method": "socp", "tolerance": 0.25, "directions": 40})
+    d = reg.to_dict()
+    assert d["status"] == "bounded"
+    st = reg.stance
+    f = np.array([v["forces"] for v in d["socp"]["vertices"]])  # (points, k, 3), N
+    pull = -float(np.einsum("pkj,kj->pk", f, st.normals).min()) / st.weight
+    if scaled:
+        assert pull < 1e-7, pull
+        check_vertices(st, d)
+    else:
+        assert pull > 1e-6, pull
