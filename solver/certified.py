@@ -34,7 +34,7 @@ from solver.contact_state import (
 )
 from solver.contact_state import SLIDE_ABS as SLIDE_ABS
 from solver.contact_state import SLIDE_TOL as SLIDE_TOL
-from solver.polygon import area, ring_polygon
+from solver.polygon import area, convex_within, halfplane_polygon, ring_polygon
 from solver.util import round12, round_fixed
 
 __all__ = [
@@ -355,6 +355,26 @@ def _collinear(e1: Any, e2: Any) -> bool:
     return bool(abs(ux * vy - uy * vx) <= 1e-6 * math.hypot(ux, uy) * math.hypot(vx, vy))
 
 
+def _intersect(region: CertifiedRegion, eps: float) -> None:
+    """Make the outer polygon the intersection of the ring's half-planes where the crossings are not.
+
+    The crossings of consecutive supporting lines are its vertices when each lies inside every
+    other half-plane and they turn left: each edge then lies on its own line. Two nearly parallel
+    lines cross far away (their values' noise over the angle between them, up to centimetres), and
+    a line that noise moves past its neighbours' crossing folds the ring; the gaps are capped in
+    both cases, the polygon was not. Then the half-planes' own intersection (qhull), around the
+    inner polygon's centroid.
+    """
+    assert region.ring is not None
+    outer, n, h = region.outer_polygon, region.ring.normals, region.ring.values
+    if len(outer) >= 3 and float((outer @ n.T - h).max()) <= eps and convex_within(outer, eps):
+        return
+    try:
+        region.outer_polygon = halfplane_polygon(n, h, region.polygon.mean(axis=0))
+    except (ValueError, RuntimeError):  # qhull: the centroid on a line within rounding; keep the crossings
+        pass
+
+
 def finish(region: CertifiedRegion, gaps: FloatArray, outer: FloatArray, floor: float, eps: float,
            limit: str = "") -> None:
     """Set the polygons, the bound, ``converged`` and the warnings of a region from its ring's gaps.
@@ -367,6 +387,8 @@ def finish(region: CertifiedRegion, gaps: FloatArray, outer: FloatArray, floor: 
     assert region.ring is not None
     region.polygon = ring_polygon(region.ring.points, eps)
     region.outer_polygon = ring_polygon(outer, eps) if len(outer) else outer.reshape(-1, 2)
+    if len(region.polygon) >= 3 and np.all(np.isfinite(gaps)):
+        _intersect(region, eps)
     region.hausdorff_bound = float(np.max(gaps, initial=0.0)) + eps
     region.converged = region.hausdorff_bound <= region.tolerance
     if region.converged:

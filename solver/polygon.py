@@ -17,6 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "convex_within",
+    "halfplane_polygon",
     "area",
     "canonical_polygon",
     "hausdorff",
@@ -121,6 +123,30 @@ def ring_polygon(points: FloatArray, eps: float) -> FloatArray:
     if len(out) < 3:
         return canonical_polygon(p)
     return start_lexicographic(out, eps)
+
+
+def convex_within(poly: FloatArray, eps: float) -> bool:
+    """Whether a CCW polygon turns left at every vertex, up to points ``eps`` off its neighbours' edges."""
+    if len(poly) < 3:
+        return True
+    e = np.concatenate((poly[1:], poly[:1])) - poly
+    f = np.concatenate((e[1:], e[:1]))
+    length = np.hypot(e[:, 0], e[:, 1])
+    longer = np.maximum(length, np.concatenate((length[1:], length[:1])))
+    return bool(np.all(e[:, 0] * f[:, 1] - e[:, 1] * f[:, 0] >= -eps * longer))
+
+
+def halfplane_polygon(normals: FloatArray, values: FloatArray, inside: FloatArray) -> FloatArray:
+    r"""The polygon :math:`\{x : n_i \cdot x \le h_i\}` (qhull), for ``inside`` strictly within it.
+
+    The crossings of consecutive supporting lines are its vertices only where no line is
+    redundant; a line that solver noise moves past its neighbours' crossing reverses its edge,
+    and the ring of crossings folds. Counter-clockwise from the lexicographically smallest vertex.
+    """
+    from scipy.spatial import HalfspaceIntersection
+
+    hs = np.column_stack((normals, -np.asarray(values, dtype=np.float64)))
+    return canonical_polygon(HalfspaceIntersection(hs, np.asarray(inside, dtype=np.float64)).intersections)
 
 
 def _between(a: list[float], m: list[float], c: list[float], eps: float) -> bool:

@@ -3,6 +3,7 @@
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -546,3 +547,37 @@ def test_ring_polygon_keeps_the_corners_of_the_stack_walk(monkeypatch: pytest.Mo
         eps = 10 ** rng.uniform(-12, -9)
         got, want = ring_polygon(p, eps), _walk_polygon(p, eps)
         assert got.shape == want.shape and np.array_equal(got, want), (p.tolist(), eps)
+
+
+def test_the_outer_polygon_is_convex_and_inside_the_halfplanes(monkeypatch: pytest.MonkeyPatch) -> None:
+    # tests/cases/folded_outer.json (5 contacts): one supporting line, moved by solver noise past
+    # its neighbours' crossing, reversed its edge of the ring of crossings, which folded inwards
+    # by 4.7e-6 m. far_crossing.json (6 contacts): two lines 4e-6 rad apart crossed 2 mm beyond the
+    # others (bound 9e-5 m). The half-planes' own intersection replaces such a ring.
+    import solver.certified as certified
+    from solver.polygon import convex_within, support, support_difference
+
+    def check(reg: Any) -> bool:
+        r = reg.socp
+        eps = 1e-7 * r.scale
+        o, n, h = r.outer_polygon, r.ring.normals, r.ring.values
+        assert float((o @ n.T - h).max()) <= 1e-7 * r.scale  # inside every half-plane
+        u = np.exp(1j * np.linspace(0, 2 * np.pi, 720, endpoint=False))
+        u = np.stack((u.real, u.imag), axis=1)
+        assert np.all(support(o, u) >= support(r.polygon, u) - eps)  # around the inner polygon
+        assert support_difference(o, r.polygon)[0] <= r.hausdorff_bound  # and within the bound of it
+        return convex_within(o, eps)
+
+    folded, far = (json.loads((Path(__file__).parent / "cases" / f"{name}.json").read_text())
+                   for name in ("folded_outer", "far_crossing"))
+    assert check(compute_region(folded, method="socp")) and check(compute_region(far, method="socp"))
+    rng = np.random.default_rng(21)
+    for _ in range(30):
+        assert check(compute_region(random_stance(rng, k=int(rng.integers(3, 7))), method="socp"))
+    monkeypatch.setattr(certified, "_intersect", lambda region, eps: None)  # the planted error: keep the crossings
+    for data in (folded, far):
+        try:
+            ok = check(compute_region(data, method="socp"))
+        except AssertionError:
+            ok = False
+        assert not ok
