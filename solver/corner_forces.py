@@ -77,8 +77,9 @@ class CornerForces:
 
     corners: FloatArray
     forces: FloatArray
-    # read by at(): corners less the first and forces flat as plain floats, then normals, mu and the weight
-    _w: tuple[list[float], list[float], list[list[float]], FloatArray, FloatArray, float]
+    # read by at(): corners less the first and forces flat as plain floats, then normals, mu, the weight
+    # and the stance's scale
+    _w: tuple[list[float], list[float], list[list[float]], FloatArray, FloatArray, float, float]
 
     @classmethod
     def of(cls, region: CertifiedRegion, stance: Stance) -> CornerForces | None:
@@ -99,7 +100,7 @@ class CornerForces:
             return None
         flat = forces.reshape(len(poly), -1).tolist()
         wx, wy = (poly[1:] - poly[0]).T.tolist()
-        return cls(poly.copy(), forces.copy(), (wx, wy, flat, stance.normals, stance.mu, stance.weight))
+        return cls(poly.copy(), forces.copy(), (wx, wy, flat, stance.normals, stance.mu, stance.weight, stance.scale))
 
     @property
     def nbytes(self) -> int:
@@ -115,7 +116,7 @@ class CornerForces:
         :func:`~solver.contact_state.row_states` of them (plain floats for one row, as
         :func:`~solver.contact_state.contact_states` would give them).
         """
-        wx, wy, flat, normals, mu, weight = self._w
+        wx, wy, flat, normals, mu, weight, scale = self._w
         cx, cy = x - float(self.corners[0, 0]), y - float(self.corners[0, 1])
         lo, hi = 0, len(wx) - 1  # the point lies between fan edges lo and hi: cross(w_lo, c) >= 0 >= cross(w_hi, c)
         if wx[lo] * cy - wy[lo] * cx < 0 or wx[hi] * cy - wy[hi] * cx > 0:
@@ -137,6 +138,10 @@ class CornerForces:
             return None
         a, b, c = max(a, 0.0), max(b, 0.0), max(c, 0.0)
         s = a + b + c
+        # The blend holds the body at the blend of the corners, which is (x, y) only when the weights
+        # are accurate: in a sliver of a fan (det near zero) rounding moves it along the sliver.
+        if math.hypot((a * ax + b * bx) / s - cx, (a * ay + b * by) / s - cy) > CHECK_TOL * scale:
+            return None
         f0, fa, fb = flat[0], flat[lo + 1], flat[hi + 1]
         mix = [(c * u + a * v + b * t) / s for u, v, t in zip(f0, fa, fb, strict=True)]
         codes = row_states([[v / weight for v in mix]], normals, mu, 0)[0]

@@ -99,3 +99,34 @@ def test_no_table_without_interior():
     st = Stance([[0, 0, 0], [1, 0, 0]], [[0, 0, 1]] * 2, 0.5)  # two contacts: a segment
     reg = compute_region(st, method="socp")
     assert reg.status == "degenerate" and CornerForces.of(reg.socp, st) is None
+
+
+#: Found by bench/fuzz.py (seed 11, over HTTP): two contacts 1.7 km apart, mu = 1e-3. The region is a
+#: sliver 3e-7 m wide, and the barycentric weights of its fan's triangles are rounding: the blend
+#: held the body 1.4 m from the COM asked for, and /v1/equilibrium answered with those forces.
+SLIVER = {"contacts": [{"position": [594.0172305944149, 705.5995608889089, 29.529888468991295], "normal": [0.0, 0.0, 0.001]},
+                       {"position": [-100.09855568455272, -806.6269745455544, 651.3369653242386], "normal": [0.0, 0.0, 0.001]}],
+          "mu": 0.001, "weight": 0.001}
+
+
+@pytest.mark.parametrize("planted", [False, True])
+def test_a_sliver_blend_holds_at_the_com_or_is_refused(planted, monkeypatch):
+    import solver.corner_forces as cf
+
+    reg = compute_region({**SLIVER, "tolerance": 4.4e-52}, method="socp")  # as the request had it
+    st = reg.stance
+    if planted:  # accept every blend: the check that refuses inaccurate weights is gone
+        monkeypatch.setattr(cf, "CHECK_TOL", 1e300)
+    table = CornerForces.of(reg.socp, st)
+    assert table is not None
+    rng = np.random.default_rng(5)
+    pts = np.vstack((st.centroid[:2], _inside(reg.socp.polygon, rng, 40)))
+    wrong = 0
+    for x, y in pts.tolist():
+        held = table.at(x, y)
+        if held is not None:
+            try:
+                check_certificate(st, [x, y], held[0], tol=1e-6)
+            except AssertionError:
+                wrong += 1
+    assert (wrong > 0) == planted, wrong
