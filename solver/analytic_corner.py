@@ -85,61 +85,79 @@ def dual_support(x: FloatArray, normals: FloatArray, mu: FloatArray, forces: Flo
     True
     """
     nx, ny = float(n[0]), float(n[1])
-    w = np.stack([-nx * x[:, 2], -ny * x[:, 2], nx * x[:, 0] + ny * x[:, 1]], axis=1)
-    a = np.stack([-x[:, 1], x[:, 0], np.zeros(len(x))], axis=1)
-    mag = np.sqrt((forces * forces).sum(axis=1))
-    fn = (forces * normals).sum(axis=1)
-    ft = forces - fn[:, None] * normals
-    ftn = np.sqrt((ft * ft).sum(axis=1))
-    lifted = mag <= _LIFTED
-    sliding = ~lifted & (mu * fn - ftn <= _SLIDING * mag) & (ftn > 0)
-    loaded = np.flatnonzero(~lifted).tolist()
-    slide = np.flatnonzero(sliding).tolist()
-    if not loaded:
+    # Few contacts (3 to 8): the per-contact terms in Python floats, each the same IEEE operations
+    # as the whole-array form (sums of three left to right, as numpy's), so the same bits.
+    xs, ns, mus = x.tolist(), normals.tolist(), mu.tolist()
+    w_l = [[-nx * xk[2], -ny * xk[2], nx * xk[0] + ny * xk[1]] for xk in xs]
+    mat_l: list[list[float]] = []
+    rhs_l: list[float] = []
+    slide_cols: list[tuple[int, list[float]]] = []  # (first equation row, -m_k) of each sliding contact
+    lifted: list[int] = []
+    for k, (f, nk) in enumerate(zip(forces.tolist(), ns, strict=True)):
+        mag = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+        if mag <= _LIFTED:
+            lifted.append(k)
+            continue
+        fn = f[0] * nk[0] + f[1] * nk[1] + f[2] * nk[2]
+        ft = [f[0] - fn * nk[0], f[1] - fn * nk[1], f[2] - fn * nk[2]]
+        ftn = math.sqrt(ft[0] * ft[0] + ft[1] * ft[1] + ft[2] * ft[2])
+        if mus[k] * fn - ftn <= _SLIDING * mag and ftn > 0:
+            slide_cols.append((len(mat_l), [-(mus[k] * nk[i] - ft[i] / ftn) for i in range(3)]))
+        ak = (-xs[k][1], xs[k][0], 0.0)
+        mat_l += [[1.0, 0.0, 0.0, ak[0]], [0.0, 1.0, 0.0, ak[1]], [0.0, 0.0, 1.0, ak[2]]]
+        rhs_l += w_l[k]
+    if not mat_l:
         return math.nan
     # Unknowns (lambda, nu, s_j for each sliding j): lambda + nu a_k - s_k m_k = w_k for each loaded k.
-    cols = 4 + len(slide)
-    mat = np.zeros((3 * len(loaded), cols))
-    rhs = np.zeros(3 * len(loaded))
-    for row, k in enumerate(loaded):
-        block = slice(3 * row, 3 * row + 3)
-        mat[block, :3] = np.eye(3)
-        mat[block, 3] = a[k]
-        if k in slide:
-            m_k = mu[k] * normals[k] - ft[k] / ftn[k]
-            mat[block, 4 + slide.index(k)] = -m_k
-        rhs[block] = w[k]
+    n_slide = len(slide_cols)
+    for row in mat_l:
+        row += [0.0] * n_slide
+    for j, (r, m_k) in enumerate(slide_cols):
+        for i in range(3):
+            mat_l[r + i][4 + j] = m_k[i]
+    mat, rhs = np.array(mat_l), np.array(rhs_l)
     u, sv, vt = np.linalg.svd(mat)
     scale = max(float(sv[0]), 1.0)
     rank = int(np.count_nonzero(sv > _RANK * scale))
     z0 = vt[:rank].T @ ((u[:, :rank].T @ rhs) / sv[:rank])
-    if float(np.abs(mat @ z0 - rhs).max()) > 1e-9 * max(1.0, float(np.abs(rhs).max())):
+    if float(np.abs(mat @ z0 - rhs).max()) > 1e-9 * max(1.0, max(abs(v) for v in rhs_l)):
         return math.nan  # the equations have no solution: the direction is not in the cone
     null = vt[rank:]
     if len(null) > 1:
         return math.nan  # more than one free parameter: not a case the analytic pieces produce
-    z1 = null[0] if len(null) else np.zeros(cols)
     # Each inequality g(z0 + t z1) >= 0 as a function of t: linear for s_j, a cone for lifted contacts.
-    size = max(1.0, float(np.abs(w).max()))
-
-    def margins(t: float) -> float:
+    size = max(1.0, max(abs(v) for wk in w_l for v in wk))
+    if not len(null):
         # Every contact's residual in its dual cone, recomputed from (lambda, nu) alone: the
         # certificate's validity does not rest on how the equations were solved.
+        z = z0.tolist()
+        worst = math.inf
+        for xk, wk, nk, mk in zip(xs, w_l, ns, mus, strict=True):
+            y = [(z[0] + z[3] * -xk[1]) - wk[0], (z[1] + z[3] * xk[0]) - wk[1], (z[2] + z[3] * 0.0) - wk[2]]
+            yn = y[0] * nk[0] + y[1] * nk[1] + y[2] * nk[2]
+            yt = [y[0] - yn * nk[0], y[1] - yn * nk[1], y[2] - yn * nk[2]]
+            worst = min(worst, yn - mk * math.sqrt(yt[0] * yt[0] + yt[1] * yt[1] + yt[2] * yt[2]))
+        return float(z0[2]) if worst >= -_INSIDE * size else math.nan
+    z1 = null[0]
+    w = np.array(w_l)
+    a = np.zeros((len(xs), 3))
+    a[:, 0] = -x[:, 1]
+    a[:, 1] = x[:, 0]
+
+    def margins(t: float) -> float:
         z = z0 + t * z1
         y = z[:3] + z[3] * a - w
         yn = (y * normals).sum(axis=1)
         yt = y - yn[:, None] * normals
         return float(np.min(yn - mu * np.sqrt((yt * yt).sum(axis=1))))
 
-    if not len(null):
-        return float(z0[2]) if margins(0.0) >= -_INSIDE * size else math.nan
     # One free parameter: the feasible t form an interval (a convex set on a line); its ends are
     # among the roots of s_j(t) = 0, y_n(t) = 0 and y_n^2 = mu^2 |y_t|^2. Try the midpoints.
     breaks: list[float] = []
-    for j in range(len(slide)):
+    for j in range(n_slide):
         if abs(z1[4 + j]) > 1e-15:
             breaks.append(-float(z0[4 + j]) / float(z1[4 + j]))
-    for k in np.flatnonzero(lifted).tolist():
+    for k in lifted:
         b = z0[:3] + z0[3] * a[k] - w[k]
         d = z1[:3] + z1[3] * a[k]
         bn, dn = float(b @ normals[k]), float(d @ normals[k])
@@ -181,8 +199,9 @@ class CornerProver:
         The stance and the candidates (:func:`solver.analytic_hull.flatten`).
     vp
         ``(m, 2)`` the hull's vertices.
-    at_vertex
-        For each vertex, the candidate rows that coincide with it and their oriented normals.
+    pairs
+        The candidate rows that coincide with each vertex: ``(vertex, row, oriented normal)`` as
+        arrays ``(p,)``, ``(p,)``, ``(p, 2)``, sorted by vertex then row.
     triplets
         The contacts of each triplet's curve (``flat["triplet"]`` indexes it).
     eps
@@ -193,25 +212,39 @@ class CornerProver:
     RADIUS = 1e-6
 
     def __init__(self, st: Stance, flat: dict[str, Any], vp: FloatArray,
-                 at_vertex: list[list[tuple[int, FloatArray]]], triplets: list[tuple[int, ...]], eps: float) -> None:
+                 pairs: tuple[NDArray[np.intp], NDArray[np.intp], FloatArray], triplets: list[tuple[int, ...]],
+                 eps: float) -> None:
         from solver.analytic_hull import near_pairs  # the hull module imports this one
 
         self.x = (st.positions - st.centroid) / st.scale
         self.normals, self.mu, self.k = st.normals, st.mu, st.k
-        self.flat, self.vp, self.at_vertex, self.triplets, self.eps = flat, vp, at_vertex, triplets, eps
-        corner_rows = np.flatnonzero(flat["kind"] <= 2)
+        self.flat, self.vp, self.triplets, self.eps = flat, vp, triplets, eps
         m = len(vp)
+        self._pairs = pairs
+        self._at = np.searchsorted(pairs[0], np.arange(m + 1))  # vertex a's pairs: _at[a]:_at[a + 1]
+        corner_rows = np.flatnonzero(flat["kind"] <= 2)
         both = np.concatenate([vp, flat["points"][corner_rows]])
         vi, ci = near_pairs(both, np.arange(m), self.RADIUS)
-        self.near: list[list[int]] = [[] for _ in range(m)]
-        for a, c in zip(vi.tolist(), ci.tolist(), strict=True):
-            if c >= m:
-                self.near[a].append(int(corner_rows[c - m]))
+        sel = ci >= m
+        self._near_rows = corner_rows[ci[sel] - m]
+        self._near_at = np.searchsorted(vi[sel], np.arange(m + 1))
+        #: Whether each vertex is a corner (see :meth:`corner`).
+        self.corners = np.diff(self._near_at) > 0
         self._cache: dict[tuple[int, float, float], float] = {}
 
     def corner(self, a: int) -> bool:
         """Whether vertex ``a`` has a straight piece's end or a contact's point within :data:`RADIUS`."""
-        return bool(self.near[a])
+        return bool(self.corners[a])
+
+    def near(self, a: int) -> list[int]:
+        """The rows of kind 0, 1 or 2 within :data:`RADIUS` of vertex ``a``, ascending."""
+        return self._near_rows[self._near_at[a]:self._near_at[a + 1]].tolist()  # type: ignore[no-any-return]
+
+    def at_vertex(self, a: int) -> list[tuple[int, FloatArray]]:
+        """The candidate rows that coincide with vertex ``a`` and their oriented normals."""
+        lo, hi = int(self._at[a]), int(self._at[a + 1])
+        nrm = self._pairs[2]
+        return [(c, nrm[r]) for r, c in zip(range(lo, hi), self._pairs[1][lo:hi].tolist(), strict=True)]
 
     def slack(self, a: int, n: FloatArray) -> float:
         """How far the proved line along unit ``n`` lies past vertex ``a`` (within ``eps``), NaN when not proved."""
@@ -243,7 +276,7 @@ class CornerProver:
 
     def _prove(self, a: int, n: FloatArray) -> float:
         v = self.vp[a]
-        rows = self.near[a]
+        rows = self.near(a)
         if not rows:
             return math.nan
         full = self._line(rows, None, v, n)
@@ -256,14 +289,15 @@ class CornerProver:
         worst = max(clear, 0.0)
         kind, trip, curve, pts = self.flat["kind"], self.flat["triplet"], self.flat["curve"], self.flat["points"]
         done: set[int] = set()
-        for r, _ in self.at_vertex[a]:
+        here = self.at_vertex(a)
+        for r, _ in here:
             t = int(trip[r])
             if t >= 0:
                 if t in done:
                     continue
                 done.add(t)
                 if any(int(trip[q]) == t and math.isfinite(float(nq[0])) and float(nq @ n) >= 1 - 1e-12
-                       for q, nq in self.at_vertex[a]):
+                       for q, nq in here):
                     continue  # the triplet's own normal at v: trusted as everywhere on the ring
                 off = self._line([q for q in rows if int(trip[q]) == t], list(self.triplets[t]), v, n)
                 if math.isnan(off):

@@ -147,10 +147,7 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
     if prove:
         # Corners (a segment's end, a contact's point) prove the hull edges' own normals by duality
         # (solver.analytic_corner): a vertex with no supporting normal of its own may have them.
-        at_vertex: list[list[tuple[int, FloatArray]]] = [[] for _ in range(m)]
-        for r, (a, c) in enumerate(zip(vi.tolist(), ci.tolist(), strict=True)):
-            at_vertex[a].append((c, nrm[r]))
-        prover = CornerProver(st, flat, vp, at_vertex, triplets or [], EPS)
+        prover = CornerProver(st, flat, vp, (vi, ci, nrm), triplets or [], EPS)
         e0 = np.roll(vp, -1, axis=0) - vp
         own = np.stack([e0[:, 1], -e0[:, 0]], axis=1) / np.hypot(e0[:, 0], e0[:, 1])[:, None]
         for a in np.flatnonzero(~has).tolist():
@@ -249,10 +246,12 @@ def _proved(prover: CornerProver, orig: NDArray[np.intp], base: list[float], pic
     have their piece's normal keep it.
     """
     m = len(base)
-    for a in range(m):
+    corner = prover.corners[orig]
+    # Only an edge with a corner at an end has a slot to prove, or a proved normal to reorder.
+    for a in np.flatnonzero(corner | np.roll(corner, -1)).tolist():
         b = a + 1 if a + 1 < m else 0
         for slot, end, other in ((2 * a, a, a - 1), (2 * a + 1, b, b)):
-            if (exact[2 * a] and pick[slot] >= 0) or not prover.corner(int(orig[end])):
+            if (exact[2 * a] and pick[slot] >= 0) or not corner[end]:
                 continue
             for theta in (base[a],) if pick[slot] >= 0 else (base[a], base[other]):
                 off = prover.slack(int(orig[end]), np.array([math.cos(theta), math.sin(theta)]))
