@@ -156,12 +156,9 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
 def projected(cur: Type3Curve, guesses: FloatArray) -> FloatArray:
     r"""The curve points that guesses ``(n, 3)`` project onto (:meth:`Type3Curve.project`), those that converged.
 
-    :meth:`~Type3Curve.project` stops once a Newton step is below 1e-9 but judges convergence on
-    the residual from *before* that step: a guess a few 1e-4 rad off the curve converges
-    quadratically (steps 7e-4, 4e-7, 3e-13) and is refused, its residual 3e-12 of scale one step
-    earlier. Such rows (finite, refused) are projected once more from where they stopped: the
-    residual is then judged where the point is. The same pass gives a guess far off the curve
-    (a tight turn the interpolation cuts across) its three more steps.
+    A guess far off the curve (a tight turn the interpolation cuts across, uneven6) may still be
+    stepping when :meth:`~Type3Curve.project`'s three steps run out, and is refused: such rows
+    (finite, refused) are projected once more from where they stopped, three more steps.
     """
     phi, ok = cur.project(guesses)
     again = np.flatnonzero(~ok & np.all(np.isfinite(phi), axis=1))

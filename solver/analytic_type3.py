@@ -184,20 +184,24 @@ class Type3Curve:
         r"""Nearest curve points to guesses ``phi (n, 3)``: minimum-norm Newton on (D, G) = 0.
 
         Each step solves :math:`J\delta = -(D, G)` with :math:`\delta = J^T (J J^T)^{-1}(\dots)`
-        (2 x 2 by hand), until the step is below 1e-9 (quadratic convergence: the next one would
-        be ~1e-18; at most ``iterations`` steps).
+        (2 x 2 by hand), until every step is below 1e-9 (quadratic convergence: the next one would
+        be ~1e-18; at most ``iterations`` steps). A point converged where its residuals
+        :math:`(D, G)`, evaluated at the point returned (after the last step), are at rounding level.
         Returns the points and a mask of those that converged.
         """
         phi = np.array(phi, float)
         m0, m1, m2 = (col.reshape(2, 3, 3, 1) for col in self._kl_rows)
         with np.errstate(invalid="ignore", divide="ignore"):
-            for it in range(iterations + 1):
+            last = iterations <= 0
+            while True:
                 cw, sw = np.cos(phi).T[None, :, None, :], np.sin(phi).T[None, :, None, :]
                 w = m0 * cw + m1 * sw + m2  # (2, 3, 3, n): K_i P_i and L_i P_i (layout of _evaluate)
-                dw = m1 * cw - m0 * sw
                 xs = _cofactors(w)  # w_{i+1} x w_{i+2}
                 r0 = w[:, 0] * xs[:, 0]
-                res = r0[:, 0] + r0[:, 1] + r0[:, 2]  # (D, G)
+                res = r0[:, 0] + r0[:, 1] + r0[:, 2]  # (D, G) at phi
+                if last:
+                    break  # the residuals judged are those of the points returned
+                dw = m1 * cw - m0 * sw
                 p = dw * xs
                 grad = p[:, :, 0] + p[:, :, 1] + p[:, :, 2]  # (2, 3, n)
                 gd, gg = grad[0], grad[1]
@@ -206,12 +210,12 @@ class Type3Curve:
                 det = m11 * m22 - m12 * m12
                 y1 = (res[1] * m12 - res[0] * m22) / det
                 y2 = (res[0] * m12 - res[1] * m11) / det
-                if it == iterations:
-                    break
                 step = (y1 * gd + y2 * gg).T
                 phi = phi + step
-                if not (np.abs(step) > 1e-9).any():  # NaN rows stop too: they fail the test below
-                    break
+                iterations -= 1
+                # Every step below 1e-9 (NaN rows stop too: they fail the test below), or the steps
+                # spent: the residuals at the new points, then stop.
+                last = iterations <= 0 or not (np.abs(step) > 1e-9).any()
             ww = w * w
             nrm = np.sqrt(ww[:, :, 0] + ww[:, :, 1] + ww[:, :, 2])  # (2, 3, n)
             scale = nrm[:, 0] * nrm[:, 1] * nrm[:, 2]

@@ -365,15 +365,16 @@ def test_a_bridge_between_two_curves_converges_in_two_hulls(monkeypatch) -> None
     assert _triplet_hull_excess(st, r, dirs) <= r.hausdorff_bound + 1e-7 * st.scale
 
 
-def test_projected_keeps_a_guess_that_converged_on_its_last_step() -> None:
-    # Type3Curve.project judges a guess on the residual before its last Newton step: a guess
-    # 1e-4 rad off converges (steps ~1e-4, ~1e-8, < 1e-9: stop) and may be refused. projected()
-    # keeps it, and only where it lies on the curve to project's own accuracy.
+def test_project_judges_the_residual_where_the_point_ends() -> None:
+    # A guess a few 1e-4 rad off converges quadratically (steps ~1e-4, ~1e-8, < 1e-9: stop).
+    # Type3Curve.project accepts a point exactly when (D, G) at the point it returns is at
+    # rounding level, whichever step it stopped on; projected() keeps those and gives the guesses
+    # whose steps ran out three more.
     from solver.analytic_pieces import curve_of
     from solver.analytic_refine import projected
 
     rng = np.random.default_rng(3)
-    kept = refused = 0
+    last_step = 0
     for _ in range(6):
         st = random_tame(rng, 3)
         cur = curve_of(st, (0, 1, 2))
@@ -382,10 +383,16 @@ def test_projected_keeps_a_guess_that_converged_on_its_last_step() -> None:
             continue
         guesses = on + rng.normal(scale=3e-4, size=on.shape)
         phi, ok = cur.project(guesses)
+        _, at_end = cur.project(phi, iterations=0)  # the residuals at the returned points themselves
+        assert np.array_equal(ok, at_end)
+        two, ok2 = cur.project(guesses, iterations=2)
+        _, at_two = cur.project(two, iterations=0)
+        assert np.array_equal(ok2, at_two)
+        # Accepted after a third step while refused after two: judged on the residual before its
+        # last step (as project once did), such a guess was refused.
+        last_step += int(np.count_nonzero(ok & ~ok2))
         got = projected(cur, guesses)
-        refused += int(np.count_nonzero(~ok))
-        again, ok2 = cur.project(got)
-        assert np.all(ok2) and np.allclose(again, got, atol=1e-9)  # on the curve: one more pass stays put
         assert len(got) >= np.count_nonzero(ok)
-        kept += len(got) - int(np.count_nonzero(ok))
-    assert refused > 0 and kept > 0  # the case arises, and is recovered
+        again, ok3 = cur.project(got)
+        assert np.all(ok3) and np.allclose(again, got, atol=1e-9)  # on the curve: one more pass stays put
+    assert last_step > 0  # the case arises
