@@ -48,6 +48,10 @@ _ATTEMPTS = 3
 _MAX_SPLIT = 16
 #: Most curve points of one triplet.
 _MAX_ROWS = 3000
+#: Far above what rounding moves a point's distance from the polygon by (normalised; a few 1e-16).
+_ROUNDING = 1e-12
+#: Far above how far a curve point may lie outside its triplet's outer polygon (normalised; ~1e-12).
+_ON_CURVE = 1e-9
 
 
 @dataclass
@@ -104,7 +108,7 @@ def triplet_reach(st: Stance, polygon: FloatArray, bound: float, outers: list[Tr
     """
     edges = _edges(polygon)
     out = Reach()
-    todo = [rec for rec in outers if len(rec.polygon) and float(np.max(_distance(rec.polygon, edges))) > bound]
+    todo = _beyond_bound(outers, edges, bound)
     if not todo:
         return out
     level = max(bound, 0.5 * target)
@@ -156,10 +160,32 @@ def triplet_reach(st: Stance, polygon: FloatArray, bound: float, outers: list[Tr
             out.failed.append(tr.rec.idx)
         out.reach[tr.rec.idx] = tr.reach
         tr.rec.phi, tr.rec.points = tr.phi, tr.points  # a second pass starts from what was found
+        # The triplet's curve points lie in its outer polygon (to the curves' accuracy, ~1e-12), so
+        # none is farther beyond the polygon than the outer polygon's vertices are.
+        if tr.reach + _ON_CURVE < 0.1 * level:
+            continue
         piece = _beyond(st, tr, curves, polygon, edges, level)
         if piece is not None:
             out.escapes.append(piece)
     return out
+
+
+def _beyond_bound(outers: list[TripletOuter], edges: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+                  bound: float) -> list[TripletOuter]:
+    """The triplets whose first outer polygon reaches beyond ``bound``: ``max _distance(rec.polygon) > bound``.
+
+    All polygons are measured in one pass; only where that lies within :data:`_ROUNDING` of the
+    bound (the one pass's products may round differently from one polygon's) is the polygon
+    measured alone, so the choice is each polygon's own, to the bit.
+    """
+    recs = [rec for rec in outers if len(rec.polygon)]
+    if not recs:
+        return []
+    sizes = [len(rec.polygon) for rec in recs]
+    dist = _distance(np.concatenate([rec.polygon for rec in recs]), edges)
+    far = np.maximum.reduceat(dist, np.cumsum([0, *sizes[:-1]])).tolist()
+    return [rec for rec, d in zip(recs, far, strict=True)
+            if d > bound + _ROUNDING or (d >= bound - _ROUNDING and float(np.max(_distance(rec.polygon, edges))) > bound)]
 
 
 def _beyond(st: Stance, tr: _Triplet, curves: Curves, polygon: FloatArray,
