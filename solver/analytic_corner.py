@@ -29,6 +29,7 @@ forces prove a line for that triplet's region only (:mod:`solver.analytic_hull` 
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
@@ -49,7 +50,8 @@ _RANK = 1e-10
 _INSIDE = 1e-12
 
 
-def dual_support(x: FloatArray, normals: FloatArray, mu: FloatArray, forces: FloatArray, n: FloatArray) -> float:
+def dual_support(x: FloatArray, normals: FloatArray, mu: FloatArray, forces: FloatArray, n: FloatArray,
+                 memo: dict[tuple[tuple[float, ...], ...], tuple[Any, ...]] | None = None) -> float:
     r"""The support value :math:`\lambda_z` of a dual certificate for direction ``n`` at forces ``forces``, or NaN.
 
     Parameters
@@ -60,6 +62,10 @@ def dual_support(x: FloatArray, normals: FloatArray, mu: FloatArray, forces: Flo
         ``(c, 3)`` forces (weights) of a candidate point: complementarity is taken from them.
     n
         ``(2,)`` unit direction.
+    memo
+        Optional cache of the equations' SVDs: the matrix depends on the loaded contacts' forces
+        only (the direction enters the right-hand side), so the same row tried along several
+        directions, or with the whole stance and then its triplet, factors once.
 
     Returns
     -------
@@ -115,18 +121,25 @@ def dual_support(x: FloatArray, normals: FloatArray, mu: FloatArray, forces: Flo
     for j, (r, m_k) in enumerate(slide_cols):
         for i in range(3):
             mat_l[r + i][4 + j] = m_k[i]
-    mat, rhs = np.array(mat_l), np.array(rhs_l)
-    u, sv, vt = np.linalg.svd(mat)
-    scale = max(float(sv[0]), 1.0)
-    rank = int(np.count_nonzero(sv > _RANK * scale))
+    key = tuple(tuple(row) for row in mat_l)
+    known = None if memo is None else memo.get(key)
+    if known is None:
+        mat = np.array(mat_l)
+        u, sv, vt = np.linalg.svd(mat)
+        scale = max(float(sv[0]), 1.0)
+        known = (mat, u, sv, vt, int(np.count_nonzero(sv > _RANK * scale)))
+        if memo is not None:
+            memo[key] = known
+    mat, u, sv, vt, rank = known
+    rhs = np.array(rhs_l)
     z0 = vt[:rank].T @ ((u[:, :rank].T @ rhs) / sv[:rank])
-    if float(np.abs(mat @ z0 - rhs).max()) > 1e-9 * max(1.0, max(abs(v) for v in rhs_l)):
+    if float(np.abs(mat @ z0 - rhs).max()) > 1e-9 * max(1.0, max(map(abs, rhs_l))):
         return math.nan  # the equations have no solution: the direction is not in the cone
     null = vt[rank:]
     if len(null) > 1:
         return math.nan  # more than one free parameter: not a case the analytic pieces produce
     # Each inequality g(z0 + t z1) >= 0 as a function of t: linear for s_j, a cone for lifted contacts.
-    size = max(1.0, max(abs(v) for wk in w_l for v in wk))
+    size = max(1.0, max(map(abs, itertools.chain.from_iterable(w_l))))
     if not len(null):
         # Every contact's residual in its dual cone, recomputed from (lambda, nu) alone: the
         # certificate's validity does not rest on how the equations were solved.
@@ -231,6 +244,7 @@ class CornerProver:
         #: Whether each vertex is a corner (see :meth:`corner`).
         self.corners = np.diff(self._near_at) > 0
         self._cache: dict[tuple[int, float, float], float] = {}
+        self._svd: dict[tuple[tuple[float, ...], ...], tuple[Any, ...]] = {}
 
     def corner(self, a: int) -> bool:
         """Whether vertex ``a`` has a straight piece's end or a contact's point within :data:`RADIUS`."""
@@ -268,7 +282,7 @@ class CornerProver:
             if key in seen:
                 continue
             seen.add(key)
-            h = dual_support(x, nrm, mu, f, n)
+            h = dual_support(x, nrm, mu, f, n, self._svd)
             off = h - float(n @ v)
             if off <= self.eps and (below or off >= -self.eps):  # one below v cannot support a piece through v
                 return max(off, 0.0)
