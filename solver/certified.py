@@ -34,7 +34,8 @@ from solver.contact_state import (
 )
 from solver.contact_state import SLIDE_ABS as SLIDE_ABS
 from solver.contact_state import SLIDE_TOL as SLIDE_TOL
-from solver.polygon import area, convex_within, halfplane_polygon, ring_polygon
+from solver.polygon import area, convex_within, halfplane_polygon
+from solver.polygon_ring import ring_polygon
 from solver.util import round12, round_fixed
 
 __all__ = [

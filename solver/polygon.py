@@ -1,4 +1,4 @@
-r"""Small convex-polygon geometry over numpy arrays: hulls, ring clean-up, widths, support functions.
+r"""Small convex-polygon geometry over numpy arrays: hulls, half-plane intersections, widths, support functions.
 
 A convex polygon is an ``(m, 2)`` array of vertices, counter-clockwise; a point (``m = 1``) and a
 segment (``m = 2``) are polygons too. The support function of a compact convex set *A* is
@@ -22,7 +22,6 @@ __all__ = [
     "area",
     "canonical_polygon",
     "hausdorff",
-    "ring_polygon",
     "start_lexicographic",
     "support",
     "support_difference",
@@ -31,11 +30,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-#: Rings this long (with the wrap-around) or longer try the whole-array path: shorter, the walk costs less
-#: than the tests (about 12k instructions a point against 0.2-0.4 M for the tests).
-_WHOLE = 64
-
-
 def start_lexicographic(p: FloatArray, eps: float) -> FloatArray:
     """Rotate a ring to start at its lexicographically smallest vertex (x ties within ``eps``)."""
     key_x = np.round(p[:, 0] / eps) if eps > 0 else p[:, 0]
@@ -73,58 +67,6 @@ def canonical_polygon(points: FloatArray) -> FloatArray:
     return np.asarray(ends[np.lexsort((ends[:, 1], ends[:, 0]))])
 
 
-def ring_polygon(points: FloatArray, eps: float) -> FloatArray:
-    """The polygon of a convex CCW ring of points: repeats and collinear points dropped.
-
-    Boundary points in direction order already form a convex CCW ring, so a stack walk that
-    pops any point lying on the segment from its predecessor to its successor keeps exactly
-    the corners. Fewer than three corners: :func:`canonical_polygon` (a point or a segment).
-
-    The walk is sequential (a chain of dropped points is judged from the last corner kept), but a
-    point equal to the one before it (bit for bit) changes no state of it, and once those are gone
-    on most long rings of the analytic method no two points in a row are dropped: :func:`_one_lap`
-    decides those with whole-array tests, the walk runs on short rings and the others.
-
-    Examples
-    --------
-    >>> ring_polygon(np.array([[0, 0], [1, 0], [2, 0], [2, 2], [2, 2], [0, 2.0]]), 1e-9).tolist()
-    [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]
-    """
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if len(p) < 3:
-        return canonical_polygon(p) if len(p) else p
-    e2 = eps * eps
-    seq = np.concatenate((p, p[:2]))  # wrap round so the first points are judged against the last
-    copies = 2
-    ring = None
-    if len(seq) >= _WHOLE and np.all(np.isfinite(p)):
-        bits = seq.view(np.int64)
-        keep = np.append(True, np.any(bits[1:] != bits[:-1], axis=1))
-        seq, copies = seq[keep], int(keep[-2:].sum())
-        ring = _one_lap(seq, eps)
-    if ring is None:
-        pts = seq.tolist()
-        ring = _walk(pts, eps)
-        # The wrap-around's copies of the first two points judge the last ones; they are pushed last,
-        # so they sit at the end of the stack. Drop them: a copy that was itself popped (the first
-        # point lies between the last corner and the second point) leaves no copy to cut at below,
-        # and the second point's copy would come back after the last corner, folding the ring.
-        tail = pts[len(pts) - copies :]
-        while ring and any(ring[-1] is c for c in tail):
-            ring.pop()
-        first = ring[0]  # keep one lap: up to a later corner that repeats the first
-        for i in range(1, len(ring)):
-            if (ring[i][0] - first[0]) ** 2 + (ring[i][1] - first[1]) ** 2 <= e2:
-                ring = ring[:i]
-                break
-    while len(ring) >= 3 and _between(ring[-1], ring[0], ring[1], eps):  # the walk's start is judged last
-        ring = ring[1:]
-    out = np.array(ring, dtype=np.float64)
-    if len(out) < 3:
-        return canonical_polygon(p)
-    return start_lexicographic(out, eps)
-
-
 def convex_within(poly: FloatArray, eps: float) -> bool:
     """Whether a CCW polygon turns left at every vertex, up to points ``eps`` off its neighbours' edges."""
     if len(poly) < 3:
@@ -147,84 +89,6 @@ def halfplane_polygon(normals: FloatArray, values: FloatArray, inside: FloatArra
 
     hs = np.column_stack((normals, -np.asarray(values, dtype=np.float64)))
     return canonical_polygon(HalfspaceIntersection(hs, np.asarray(inside, dtype=np.float64)).intersections)
-
-
-def _between(a: list[float], m: list[float], c: list[float], eps: float) -> bool:
-    """``m`` is a repeat of ``a`` or lies within ``eps`` of the segment ``a c``."""
-    ex, ey = c[0] - a[0], c[1] - a[1]
-    rx, ry = m[0] - a[0], m[1] - a[1]
-    ee = ex * ex + ey * ey
-    if rx * rx + ry * ry <= eps * eps:  # a repeat of a
-        return True
-    along = rx * ex + ry * ey
-    return abs(ex * ry - ey * rx) <= eps * math.sqrt(ee) and 0 <= along <= ee
-
-
-def _walk(pts: list[list[float]], eps: float) -> list[list[float]]:
-    """The stack walk: each point pops the points before it that lie between it and the corner before them."""
-    e2 = eps * eps
-    stack: list[list[float]] = []
-    for q in pts:
-        qx, qy = q
-        while len(stack) >= 2:  # _between(stack[-2], stack[-1], q), written out (the walk's inner loop)
-            (ax, ay), (mx, my) = stack[-2], stack[-1]
-            ex, ey, rx, ry = qx - ax, qy - ay, mx - ax, my - ay
-            ee = ex * ex + ey * ey
-            if not (rx * rx + ry * ry <= e2 or (abs(ex * ry - ey * rx) <= eps * math.sqrt(ee)
-                                                and 0 <= rx * ex + ry * ey <= ee)):
-                break
-            stack.pop()
-        if stack and (stack[-1][0] - qx) ** 2 + (stack[-1][1] - qy) ** 2 <= e2:
-            continue
-        stack.append(q)
-    return stack
-
-
-def _on(a: FloatArray, m: FloatArray, c: FloatArray, eps: float) -> NDArray[np.bool_]:
-    """:func:`_between` of rows ``a[i], m[i], c[i]``: the same float operations, vectorised."""
-    ex, ey = c[:, 0] - a[:, 0], c[:, 1] - a[:, 1]
-    rx, ry = m[:, 0] - a[:, 0], m[:, 1] - a[:, 1]
-    ee = ex * ex + ey * ey
-    along = rx * ex + ry * ey
-    on = (np.abs(ex * ry - ey * rx) <= eps * np.sqrt(ee)) & (along >= 0) & (along <= ee)
-    return np.asarray(on | (rx * rx + ry * ry <= eps * eps))
-
-
-def _one_lap(seq: FloatArray, eps: float) -> list[list[float]] | None:
-    """One lap of the walk's stack over ``seq``, decided with whole-array tests, or ``None``.
-
-    Let *D* be the points between their neighbours and *R* the rest. When no two points of *D*
-    are neighbours, the walk pops exactly *D* if no point of *D* pops the corner *a* before it on
-    arrival (is not on the segment from the corner before *a*: it is pushed, or skipped as a
-    repeat, and popped by the next point) and, in *R*, no point is between its neighbours and no
-    two neighbours repeat: those are all the tests the walk makes. A run of *D* (judged from the
-    corner before it) goes to the walk, as does a near tie: squared distances against
-    ``eps**2`` (``**`` in the walk) must pass by a margin.
-    """
-    e2 = eps * eps
-    t = np.flatnonzero(_on(seq[:-2], seq[1:-1], seq[2:], eps)) + 1
-    if len(t) > 1 and np.any(t[1:] == t[:-1] + 1):
-        return None  # a run: the walk judges it from the corner before it (cheaper than rounds of tests here)
-    keep = np.ones(len(seq), bool)
-    keep[t] = False
-    r = seq[keep]
-    d = np.diff(r, axis=0)
-    if len(r) < 3 or np.any(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= e2 * 1.0001) \
-            or np.any(_on(r[:-2], r[1:-1], r[2:], eps)):
-        return None
-    if len(t):
-        j = (np.cumsum(keep) - 1)[t - 1]  # the corner before each dropped point, as an index of r
-        j, dt = j[j >= 1], t[j >= 1]
-        if np.any(_on(r[j - 1], seq[dt - 1], seq[dt], eps)):
-            return None
-    # One lap: up to the first later corner within eps of the first (the walk's copy of it).
-    v = r[1:] - r[0]
-    back = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]
-    close = np.flatnonzero(back <= e2 * 1.0001)
-    if len(close) == 0 or back[close[0]] > e2 / 1.0001:
-        return None
-    out: list[list[float]] = r[:close[0] + 1].tolist()
-    return out
 
 
 def area(poly: FloatArray) -> float:

@@ -479,19 +479,21 @@ def test_a_smooth_junction_on_a_straight_stretch_of_curve_is_placed_from_the_fac
 
 def _walk_polygon(p: np.ndarray, eps: float) -> np.ndarray:
     """ring_polygon as the plain stack walk over every point (the reference of its whole-array path)."""
-    from solver import polygon
+    from solver import polygon_ring as polygon
 
     pts = p.tolist()
     seq = pts + pts[:2]
-    ring = polygon._walk(seq, eps)
+    ring, slack = polygon._walk(seq, eps)
     while ring and (ring[-1] is seq[-2] or ring[-1] is seq[-1]):  # the wrap-around's copies
         ring.pop()
+        slack.pop()
     for i in range(1, len(ring)):
         if (ring[i][0] - ring[0][0]) ** 2 + (ring[i][1] - ring[0][1]) ** 2 <= eps * eps:
-            ring = ring[:i]
+            ring, slack = ring[:i], slack[:i]
             break
-    while len(ring) >= 3 and polygon._between(ring[-1], ring[0], ring[1], eps):
-        ring = ring[1:]
+    while len(ring) >= 3 and polygon._between(ring[-1], ring[0], ring[1], eps) \
+            and max(slack[0], slack[1]) + polygon._distance(ring[-1], ring[0], ring[1]) <= eps:
+        ring, slack = ring[1:], slack[1:]
     return polygon.start_lexicographic(np.array(ring), eps) if len(ring) >= 3 else polygon.canonical_polygon(p)
 
 
@@ -501,7 +503,7 @@ def test_ring_polygon_does_not_fold_where_the_first_point_repeats_the_last_corne
     # first of them within eps of the segment from the last corner to the second point. The
     # wrap-around's copy of the first point was popped, the ring was not cut, and the copy of the
     # second point came back after the last corner: the polygon folded back on itself.
-    from solver.polygon import ring_polygon
+    from solver.polygon_ring import ring_polygon
 
     first = [1 + 5e-8, 2e-7]  # the corner (1, 0) again, seen from direction 0
     square = ring_polygon(np.array([first, [1, 0.5], [1, 1], [0, 1], [0, 0], [1, 0]]), 1e-7)
@@ -521,12 +523,36 @@ def test_ring_polygon_does_not_fold_where_the_first_point_repeats_the_last_corne
         assert np.all(turn >= -4 * eps * longer), (ring.tolist(), eps)  # no fold, only noise within eps
 
 
+def test_ring_polygon_lies_within_eps_of_every_point_it_drops() -> None:
+    # The bound adds eps for the points the polygon drops. A chain of drops, each within eps of the
+    # segment from the last corner to the next point, carried earlier points up to 2.5 eps away on
+    # random SOCP rings (a corner seen from several directions, its points spread by noise);
+    # here dense noisy rings, whose chains are long.
+    from solver.polygon_ring import ring_polygon
+
+    rng = np.random.default_rng(13)
+    worst = 0.0
+    for _ in range(200):
+        k = int(rng.integers(3, 8))
+        v = np.exp(1j * np.sort(rng.uniform(0, 2 * np.pi, k)))
+        eps = 10 ** rng.uniform(-9, -6)
+        z = []
+        for i in range(k):  # many points along each edge and at each corner, each within eps of its place
+            a, b = v[i], v[(i + 1) % k]
+            z += list(a + np.sort(rng.uniform(0, 1, int(rng.integers(0, 30)))) * (b - a))
+            z += [b] * int(rng.integers(1, 6))
+        z = np.array(z) + eps * rng.uniform(0, 1, len(z)) * np.exp(2j * np.pi * rng.uniform(size=len(z)))
+        poly = Polygon(ring_polygon(np.stack((z.real, z.imag), axis=1), eps))
+        worst = max(worst, max(poly.distance(Point(p.real, p.imag)) for p in z) / eps)
+    assert worst <= 1.0 + 1e-6, worst
+
+
 def test_ring_polygon_keeps_the_corners_of_the_stack_walk(monkeypatch: pytest.MonkeyPatch) -> None:
     # Convex rings with points on the edges (runs of them), exact and near repeats and rounding
     # noise near eps: the whole-array path (here for rings of any length) must give the walk's
     # corners to the last bit.
-    from solver import polygon
-    from solver.polygon import ring_polygon
+    from solver import polygon_ring as polygon
+    from solver.polygon_ring import ring_polygon
 
     monkeypatch.setattr(polygon, "_WHOLE", 3)
 
