@@ -23,11 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Candidate", "PairEnds", "com_of", "in_cone", "type1_candidates", "type2_candidates"]
+__all__ = ["Candidate", "PairEnds", "PairSegment", "com_of", "in_cone", "type1_candidates", "type2_candidates"]
 
 FloatArray = NDArray[np.float64]
-#: The forces ``(f_i, f_j)`` at the two ends of a pair's tipping segment (empty: no segment).
-PairEnds = list[tuple[list[float], list[float]]]
 #: Relative tolerance of the cone-membership test on candidate forces.
 CONE_TOL = 1e-9
 #: Largest vertical moment (normalised frame, w = 1) of a kept type-3 candidate.
@@ -85,10 +83,55 @@ def _wedge_angles(n: list[float], mu: float, h: list[float]) -> tuple[float, flo
     return theta - delta, theta + delta
 
 
+@dataclass
+class PairSegment:
+    """One ordered pair's tipping segment (contacts *i*, *j*; the third lifted), shared by every triplet holding it.
+
+    ``ends`` are the forces ``(f_i, f_j)`` at its two ends, ``points`` ``(2, 2)`` the COM there,
+    ``fi, fj`` ``(2, 3)`` the same forces as arrays, ``phi`` the angles of :math:`f_i, f_j` in their
+    contacts' tangent bases (:func:`_angle`), once asked for. All read-only: every triplet's
+    candidate holds the same arrays.
+    """
+
+    ends: list[tuple[list[float], list[float]]]
+    points: FloatArray
+    fi: FloatArray
+    fj: FloatArray
+    phi: list[tuple[float, float]] | None = None
+
+
+#: The forces ``(f_i, f_j)`` at the two ends of a pair's tipping segment (empty: no segment).
+PairEnds = list[tuple[list[float], list[float]]]
+
+
+def _read_only(a: FloatArray) -> FloatArray:
+    a.flags.writeable = False
+    return a
+
+
+def _segment(xi: list[float], xj: list[float], ni: list[float], nj: list[float], mui: float, muj: float
+             ) -> PairSegment | None:
+    r"""The tipping segment of the ordered pair (i, j) as a :class:`PairSegment` (None: it has none).
+
+    The COM at an end is :func:`_com_rows` of the three contacts' forces with the lifted one's zero:
+    written ``0.0 + a + b`` (*a*, *b* the pair's moments in order) it is that sum to the bit whatever
+    the lifted contact and the pair's places in the triplet: its term is a signed zero, a partial sum
+    that starts at +0.0 is never -0.0 under rounding to nearest, and adding a zero to it changes nothing.
+    """
+    ends = _pair_ends(xi, xj, ni, nj, mui, muj)
+    if not ends:
+        return None
+    (x0, y0, z0), (x1, y1, z1) = xi, xj
+    pts = np.array([[0.0 + (fi[2] * x0 - fi[0] * z0) + (fj[2] * x1 - fj[0] * z1),
+                     0.0 + (fi[2] * y0 - fi[1] * z0) + (fj[2] * y1 - fj[1] * z1)] for fi, fj in ends])
+    return PairSegment(ends, _read_only(pts), _read_only(np.array([fi for fi, _ in ends])),
+                       _read_only(np.array([fj for _, fj in ends])))
+
+
 def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int = 0,
                      s: FloatArray | None = None, t: FloatArray | None = None,
                      only: tuple[int, ...] = (0, 1, 2), idx: tuple[int, int, int] | None = None,
-                     memo: dict[tuple[int, int], PairEnds] | None = None) -> list[Candidate]:
+                     memo: dict[tuple[int, int], PairSegment | None] | None = None) -> list[Candidate]:
     r"""Type-1 (tipping) segments: one force zero, Lemma IV.1.2 and Corollary IV.3.1.
 
     For the pair (i, j) with the third contact lifted, :math:`f_i + f_j = e` and
@@ -105,38 +148,38 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
     angles ``phi`` (NaN for the lifted contact), starting points for type-3 refinement.
     ``only`` lists the pairs wanted, as positions in ((0, 1), (1, 2), (2, 0)); pair *p* gets
     curve id ``curve0 + p``. With ``idx`` (the contacts' indices in a larger stance) and ``memo``
-    (one dict per stance), each ordered pair's segment is computed once and reused by every
-    triplet that holds it in that order: it depends on the two contacts only.
+    (one dict per stance), each ordered pair's segment (:class:`PairSegment`) is computed once and
+    reused by every triplet that holds it in that order: it depends on the two contacts only.
+    The candidates' ``points`` are then the memo's (read-only) arrays.
     """
-    xl, nl, mul = x.tolist(), n.tolist(), [float(m) for m in mu]
-    sl = s.tolist() if s is not None else None
-    tl = t.tolist() if t is not None else None
+    xl = x.tolist()
     out: list[Candidate] = []
     for curve, (i, j) in enumerate(((0, 1), (1, 2), (2, 0)), start=curve0):
         if curve - curve0 not in only:
             continue
-        lifted = 3 - i - j
-        known = None if memo is None or idx is None else memo.get((idx[i], idx[j]))
-        ends = _pair_ends(xl[i], xl[j], nl[i], nl[j], mul[i], mul[j]) if known is None else known
-        if known is None and memo is not None and idx is not None:
-            memo[idx[i], idx[j]] = ends
-        if not ends:
+        key = None if memo is None or idx is None else (idx[i], idx[j])
+        if key is not None and memo is not None and key in memo:
+            seg = memo[key]
+        else:
+            seg = _segment(xl[i], xl[j], n[i].tolist(), n[j].tolist(), float(mu[i]), float(mu[j]))
+            if key is not None and memo is not None:
+                memo[key] = seg
+        if seg is None:
             continue
-        fl: list[list[list[float]]] = []
-        phl: list[list[float]] = []
-        for fi, fj in ends:
-            row = [[0.0, 0.0, 0.0] for _ in range(3)]
-            row[i], row[j] = fi, fj
-            fl.append(row)
-            ph = [math.nan] * 3
-            if sl is not None and tl is not None:
-                ph[i] = _angle(fi, sl[i], tl[i])
-                ph[j] = _angle(fj, sl[j], tl[j])
-            phl.append(ph)
+        lifted = 3 - i - j
+        forces = np.zeros((len(seg.ends), 3, 3))
+        forces[:, i], forces[:, j] = seg.fi, seg.fj
+        phi = None
+        if s is not None:
+            phi = np.full((len(seg.ends), 3), math.nan)
+            if t is not None:
+                if seg.phi is None or key is None:
+                    si, ti, sj, tj = s[i].tolist(), t[i].tolist(), s[j].tolist(), t[j].tolist()
+                    seg.phi = [(_angle(fi, si, ti), _angle(fj, sj, tj)) for fi, fj in seg.ends]
+                phi[:, i], phi[:, j] = [a for a, _ in seg.phi], [b for _, b in seg.phi]
         states = ["sticking"] * 3
         states[lifted] = "lifted"
-        out.append(Candidate(1, curve, _com_rows(xl, fl), np.array(fl), (states[0], states[1], states[2]),
-                             np.array(phl) if s is not None else None))
+        out.append(Candidate(1, curve, seg.points, forces, (states[0], states[1], states[2]), phi))
     return out
 
 

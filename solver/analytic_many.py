@@ -32,13 +32,13 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from solver.analytic_batch import evaluate_many, sample_many
-from solver.analytic_curves import Candidate, PairEnds, type1_candidates
+from solver.analytic_curves import Candidate, PairSegment, type1_candidates
 from solver.analytic_outer import TripletOuter, many_twist_lines, outer_polygon
 from solver.analytic_pieces import (
     Curves,
+    LazyCurve,
     Piece,
     curve_ends_of,
-    curve_of,
     frame,
     segment_piece,
     type3_piece,
@@ -52,6 +52,8 @@ __all__ = ["many_pieces", "tame_triplets"]
 FloatArray = NDArray[np.float64]
 #: How far (stance scales) a triplet's outer polygon may reach beyond the hull with its curve unsampled.
 _REACH = 1e-10
+#: Depth (stance scales) beyond a facet that shows a contact outside the grown hull (:class:`_Facets`).
+_BEYOND = 2e-12
 
 
 def tame_triplets(st: Stance, trips: NDArray[np.intp]) -> NDArray[np.bool_]:
@@ -115,12 +117,14 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
     full: list[tuple[int, tuple[int, int, int], list[Candidate]]] = []  # (place in pieces, triplet, its straight candidates)
     skipped: list[tuple[int, int, int]] = []
     done_pairs: set[tuple[int, int]] = set()
-    pair_ends: dict[tuple[int, int], PairEnds] = {}  # each ordered pair's tipping segment, computed once
+    pair_ends: dict[tuple[int, int], PairSegment | None] = {}  # each ordered pair's tipping segment, computed once
+    shared: dict[tuple[int, int], tuple[FloatArray, FloatArray]] = {}  # ... and its piece's forces and normals
     hull_pts = np.zeros((0, 2))  # the hull's vertices so far (the hull of them is the hull of all)
     pending: list[FloatArray] = [p[flat]]  # points added since the depths were computed: the quasi-flat points first
     depth: FloatArray | None = None  # each contact's depth outside the hull (negative inside)
     depth_l: list[float] = []  # the same as floats: read three at a time per triplet
     eq: FloatArray | None = None  # the hull's facets
+    facets: _Facets | None = None  # ... and which contacts lie beyond them (_Facets.beyond)
     order_of = np.argsort(-area, kind="stable").tolist()
     # Every tame triplet's type-2 segments in one pass (the few later found inside the hull cost little there).
     maybe = [t for t in order_of if tame[t] and not all_flat[t]]
@@ -133,11 +137,19 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
         idx = (int(trips[t, 0]), int(trips[t, 1]), int(trips[t, 2]))
         segments_only = not tame[t]
         if tame[t]:
-            if pending:
-                hull_pts, depth, eq = _grow(hull_pts, pending, p, eq, depth)
+            beyond = bool(pending) and facets is not None and facets.beyond(idx, pending)
+            if pending and not beyond:
+                hull_pts, depth, eq_new = _grow(hull_pts, pending, p, eq, depth)
+                if eq_new is not eq:
+                    eq = eq_new
+                    facets = None if eq is None else _Facets(p, eq)
                 depth_l = [] if depth is None else depth.tolist()
                 pending = []
-            if depth is not None:
+                if facets is not None:
+                    facets.restart()
+            if beyond:
+                segments_only = False  # a contact beyond a facet that the new points left in place
+            elif depth is not None:
                 d0, d1, d2 = depth_l[idx[0]], depth_l[idx[1]], depth_l[idx[2]]
                 if d0 < -1e-9 and d1 < -1e-9 and d2 < -1e-9:
                     continue  # Theorem 1: a tame triplet's region lies in its triangle, already inside
@@ -150,7 +162,7 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
             keys = [(min(idx[i], idx[j]), max(idx[i], idx[j])) for i, j in ((0, 1), (1, 2), (2, 0))]
             todo = tuple(p_ for p_, key in enumerate(keys) if key not in done_pairs)
             done_pairs.update(keys)
-            new = [segment_piece(c, idx, st.k, -1) for c in type1_candidates(
+            new = [segment_piece(c, idx, st.k, -1, shared) for c in type1_candidates(
                 x_all[list(idx)], st.normals[list(idx)], st.mu[list(idx)], 1000 * order, only=todo, idx=idx,
                 memo=pair_ends)] if todo else []
             pieces += new
@@ -163,12 +175,13 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
             pending += [c.points for c in cands]
     if pending:
         hull_pts = np.concatenate([hull_pts, *pending])
-    return _with_curves(st, pieces, full, hull_pts, samples, curves, outers), sorted(skipped)
+    return _with_curves(st, pieces, full, hull_pts, samples, curves, outers, shared), sorted(skipped)
 
 
 def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[int, int, int], list[Candidate]]],
                  points: FloatArray, samples: int, curves: Curves,
-                 outers: list[TripletOuter] | None = None) -> list[Piece]:
+                 outers: list[TripletOuter] | None = None,
+                 shared: dict[tuple[int, int], tuple[FloatArray, FloatArray]] | None = None) -> list[Piece]:
     """The pieces, with the type-3 curves of the full triplets whose outer polygon reaches beyond the hull.
 
     A full triplet's region lies in its :func:`~solver.analytic_outer.outer_polygon`; where that
@@ -181,11 +194,12 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
     x_all = (st.positions - st.centroid) / st.scale
     s_all, t_all = st.tangents
     sel = np.array([idx for _, idx, _ in full], dtype=np.intp).reshape(-1, 3)
-    x = x_all[sel]
+    x, nrm, s_, t_, mu_ = x_all[sel], st.normals[sel], s_all[sel], t_all[sel], st.mu[sel]
+    frames = [frame(xt) for xt in x]
     tips = [[(i, j, f) for c in cands if c.kind == 1 for i, j in [[m for m in range(3) if c.states[m] != "lifted"]]
              for f in c.forces] for _, _, cands in full]
-    n_o = np.array([frame(xt)[2] for xt in x]).reshape(-1, 3)
-    lines = many_twist_lines(x, st.normals[sel], s_all[sel], t_all[sel], st.mu[sel], n_o, tips) if full else []
+    n_o = np.array([f[2] for f in frames]).reshape(-1, 3)
+    lines = many_twist_lines(x, nrm, s_, t_, mu_, n_o, tips) if full else []
     outer = [outer_polygon(xt[:, :2], ln) for xt, ln in zip(x, lines, strict=True)]
     sampled: dict[int, tuple[Type3Curve, FloatArray, Evaluated]] = {}  # by position in ``full``
     todo = list(range(len(full)))
@@ -197,7 +211,8 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
         cut = 0.5 * top if top > 0 else -np.inf  # this round: the farthest, and all within half of it
         batch = [u for u, r in zip(todo, reach.tolist(), strict=True) if r >= cut]
         todo = [u for u, r in zip(todo, reach.tolist(), strict=True) if _REACH < r < cut]
-        curs = [curve_of(st, full[u][1]) for u in batch]
+        # each triplet's rows of the stance's normalised arrays: the curve_of(st, idx) of each, to the bit
+        curs = [Type3Curve(x[u], nrm[u], s_[u], t_[u], mu_[u], frames[u]) for u in batch]
         ends = [curve_ends_of(full[u][2]) for u in batch]
         phis = [np.concatenate([phi, e]) for phi, e in zip(sample_many(curs, samples), ends, strict=True)]
         for u, cur, phi, ev in zip(batch, curs, phis, evaluate_many(curs, phis, tangents=False), strict=True):
@@ -215,7 +230,7 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
                 type3.append(piece)
             known, at = phi[ev[2]], ev[0][ev[2]]
         else:
-            cur = curve_of(st, idx, lazy=True)
+            cur = LazyCurve(x[u], nrm[u], s_[u], t_[u], mu_[u], frames[u])
             known, at = curve_ends_of(cands), np.zeros((0, 2))
         curves.append((cur, idx))
         if outers is not None:
@@ -223,7 +238,7 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
             outers.append(TripletOuter(idx, m, lines[u], outer[u], known, at, u not in sampled,
                                        np.concatenate(tip_phi) if tip_phi else np.zeros((0, 3)),
                                        np.concatenate([c.points for c in cands]) if cands else np.zeros((0, 2))))
-        out += pieces[start:place] + [segment_piece(c, idx, st.k, m) for c in cands]
+        out += pieces[start:place] + [segment_piece(c, idx, st.k, m, shared) for c in cands]
         start = place
     return sorted(out + pieces[start:] + type3, key=lambda q: q.kind)
 
@@ -235,6 +250,42 @@ def _reach(points: FloatArray, polys: list[FloatArray]) -> FloatArray:
     except (QhullError, ValueError):
         return np.full(len(polys), np.inf)
     return np.array([float(np.max(q @ eq[:, :2].T + eq[:, 2])) if len(q) else -np.inf for q in polys])
+
+
+class _Facets:
+    r"""The hull's facets ``eq``, to show a triplet full without growing the hull by the points since.
+
+    A facet line that every new point lies on the inner side of (the test of :func:`_grow`) still
+    supports the grown hull along the same edge (its two vertices stay extreme), so it is a facet of
+    that hull too: a contact beyond it by more than :data:`_BEYOND` is beyond the grown hull by as
+    much, and its triplet is full (neither inside nor touching it) without the grown hull being
+    built. The margin, twice the touching level of :func:`many_pieces`, is far above the rounding of
+    a facet recomputed from the same vertices. The new points' largest value on each facet is kept
+    as they come (``restart`` when the hull has taken them in).
+    """
+
+    def __init__(self, p: FloatArray, eq: FloatArray) -> None:
+        self.eq = eq
+        far = (p @ eq[:, :2].T + eq[:, 2] > _BEYOND).tolist()  # (k, F): contact beyond facet
+        self.far = [[f for f, v in enumerate(row) if v] for row in far]
+        self.restart()
+
+    def restart(self) -> None:
+        self.top: FloatArray | None = None  # each facet's largest value at the points since
+        self.seen = 0  # how many of the pending arrays ``top`` holds
+
+    def beyond(self, idx: tuple[int, int, int], pending: list[FloatArray]) -> bool:
+        """Whether a contact of the triplet ``idx`` lies beyond a facet that every pending point is inside."""
+        cand = self.far[idx[0]] + self.far[idx[1]] + self.far[idx[2]]
+        if not cand:
+            return False
+        if self.seen < len(pending):
+            new = pending[self.seen] if self.seen == len(pending) - 1 else np.concatenate(pending[self.seen:])
+            top = np.max(new @ self.eq[:, :2].T + self.eq[:, 2], axis=0)
+            self.top = top if self.top is None else np.maximum(self.top, top)
+            self.top_l = self.top.tolist()
+            self.seen = len(pending)
+        return any(self.top_l[f] <= 0.0 for f in cand)
 
 
 def _grow(hull_pts: FloatArray, pending: list[FloatArray], p: FloatArray, eq: FloatArray | None,

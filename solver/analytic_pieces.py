@@ -99,24 +99,31 @@ def curve_of(st: Stance, idx: tuple[int, int, int], lazy: bool = False) -> Type3
 
 
 class LazyCurve(Type3Curve):
-    """A :class:`Type3Curve` whose matrices are computed when first read (most unsampled curves never are)."""
+    """A :class:`Type3Curve` whose matrices are computed when first read (most unsampled curves never are).
 
-    def __init__(self, x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray) -> None:
-        self._args = (x, n, s, t, mu)
+    ``base`` is :func:`frame` of ``x`` when already known.
+    """
+
+    def __init__(self, x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray,
+                 base: tuple[FloatArray, FloatArray, FloatArray] | None = None) -> None:
+        self._args = (x, n, s, t, mu, base)
 
     def __getattr__(self, name: str) -> Any:
         # Only attributes not set yet come here: build them all once, then answer.
         if name == "_args" or "_args" not in self.__dict__:
             raise AttributeError(name)
-        x, n, s, t, mu = self.__dict__.pop("_args")
-        Type3Curve.__init__(self, x, n, s, t, mu, frame(x))
+        x, n, s, t, mu, base = self.__dict__.pop("_args")
+        Type3Curve.__init__(self, x, n, s, t, mu, frame(x) if base is None else base)
         return getattr(self, name)
 
 
 def curve_ends_of(cands: list[Candidate]) -> FloatArray:
-    """:func:`curve_ends` of straight candidates."""
-    rows = [c.phi[np.all(np.isfinite(c.phi), axis=1)] for c in cands if c.kind == 2 and c.phi is not None]
-    return np.concatenate(rows) if rows else np.zeros((0, 3))
+    """:func:`curve_ends` of straight candidates (their rows stacked first: one mask for all)."""
+    rows = [c.phi for c in cands if c.kind == 2 and c.phi is not None]
+    if not rows:
+        return np.zeros((0, 3))
+    phi = np.concatenate(rows)
+    return np.asarray(phi[np.isfinite(phi).all(axis=1)])
 
 
 def curve_ends(pieces: list[Piece]) -> FloatArray:
@@ -131,10 +138,26 @@ def curve_ends(pieces: list[Piece]) -> FloatArray:
     return np.concatenate(rows) if rows else np.zeros((0, 3))
 
 
-def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
-    """A straight (type-1 or type-2) candidate as a piece: both end points carry the segment's normal."""
+def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int,
+                  shared: dict[tuple[int, int], tuple[FloatArray, FloatArray]] | None = None) -> Piece:
+    """A straight (type-1 or type-2) candidate as a piece: both end points carry the segment's normal.
+
+    ``shared`` (one dict per stance, for type-1 candidates of :func:`~solver.analytic_curves.type1_candidates`'
+    memo): a tipping segment's forces in the stance's layout and its normals depend on its ordered
+    pair of contacts only (the lifted one's force is zero), so every triplet holding the pair gets the
+    same read-only arrays.
+    """
     n = len(c.points)
     states = np.zeros(k, np.int8)
+    key = None
+    if shared is not None and c.kind == 1:
+        lifted = c.states.index("lifted")
+        key = (idx[(lifted + 1) % 3], idx[(lifted + 2) % 3])
+        known = shared.get(key)
+        if known is not None:
+            for local, g in enumerate(idx):
+                states[g] = _CODE[c.states[local]]
+            return Piece(c.kind, c.curve, m, c.points, known[0], states, c.phi, known[1])
     if k == 3 and idx == (0, 1, 2):  # the whole stance: the forces as they are
         forces = c.forces.copy()
         for g in idx:
@@ -147,7 +170,11 @@ def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int) -> Piece:
     (x0, y0), (x1, y1) = c.points[0].tolist(), c.points[-1].tolist()
     length = math.hypot(x1 - x0, y1 - y0)  # the normal (dy, -dx) / length, NaN for a point
     row = [math.nan, math.nan] if length == 0 else [(y1 - y0) / length, -(x1 - x0) / length]
-    return Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, np.array([row] * n))
+    normals = np.array([row] * n)
+    if key is not None and shared is not None:
+        forces.flags.writeable = normals.flags.writeable = False
+        shared[key] = (forces, normals)
+    return Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, normals)
 
 
 def type3_piece(cur: Type3Curve, phi: FloatArray, idx: tuple[int, ...], k: int, m: int,
