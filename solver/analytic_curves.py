@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Candidate", "PairEnds", "PairSegment", "com_of", "in_cone", "type1_candidates", "type2_candidates"]
+__all__ = ["Candidate", "PairEnds", "PairSegment", "com_of", "in_cone", "type1_candidates", "type1_of", "type2_candidates"]
 
 FloatArray = NDArray[np.float64]
 #: Relative tolerance of the cone-membership test on candidate forces.
@@ -180,6 +180,52 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
         states = ["sticking"] * 3
         states[lifted] = "lifted"
         out.append(Candidate(1, curve, seg.points, forces, (states[0], states[1], states[2]), phi))
+    return out
+
+
+#: A tipping segment's candidate arrays in a triplet's layout: forces, angles (None: not asked) and states.
+Layout = tuple[FloatArray, FloatArray | None, tuple[str, str, str]]
+
+
+def type1_of(x: FloatArray, n: FloatArray, mu: FloatArray, s: FloatArray, t: FloatArray, idx: tuple[int, int, int],
+             curve0: int, memo: dict[tuple[int, int], PairSegment | None],
+             layouts: dict[tuple[int, int, int, bool], Layout], only: tuple[int, ...] = (0, 1, 2),
+             angles: bool = True) -> list[Candidate]:
+    """:func:`type1_candidates` of the triplet ``idx`` of a larger stance, from the stance's arrays ``x, n, mu, s, t``.
+
+    The same candidates (the memo's :class:`PairSegment`), with the triplet's rows read only where a
+    pair's segment is new, and each segment's arrays in the triplet's layout (the pair's places, with
+    or without ``angles``) built once per stance in ``layouts``: read-only, shared by the triplets
+    that hold the pair in the same places.
+    """
+    out: list[Candidate] = []
+    for p, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
+        if p not in only:
+            continue
+        gi, gj = idx[i], idx[j]
+        if (gi, gj) in memo:
+            seg = memo[gi, gj]
+        else:
+            seg = memo[gi, gj] = _segment(x[gi].tolist(), x[gj].tolist(), n[gi].tolist(), n[gj].tolist(),
+                                          float(mu[gi]), float(mu[gj]))
+        if seg is None:
+            continue
+        lay = layouts.get((gi, gj, i, angles))
+        if lay is None:
+            forces = np.zeros((len(seg.ends), 3, 3))
+            forces[:, i], forces[:, j] = seg.fi, seg.fj
+            phi = None
+            if angles:
+                if seg.phi is None:
+                    si, ti, sj, tj = s[gi].tolist(), t[gi].tolist(), s[gj].tolist(), t[gj].tolist()
+                    seg.phi = [(_angle(fi, si, ti), _angle(fj, sj, tj)) for fi, fj in seg.ends]
+                phi = np.full((len(seg.ends), 3), math.nan)
+                phi[:, i], phi[:, j] = [a for a, _ in seg.phi], [b for _, b in seg.phi]
+                phi = _read_only(phi)
+            states = ["sticking"] * 3
+            states[3 - i - j] = "lifted"
+            lay = layouts[gi, gj, i, angles] = (_read_only(forces), phi, (states[0], states[1], states[2]))
+        out.append(Candidate(1, curve0 + p, seg.points, lay[0], lay[2], lay[1]))
     return out
 
 

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from solver.analytic_batch import evaluate_many, sample_many
-from solver.analytic_curves import Candidate, PairSegment, type1_candidates
+from solver.analytic_curves import Candidate, Layout, PairSegment, type1_of
 from solver.analytic_outer import TripletOuter, many_twist_lines, outer_polygon
 from solver.analytic_pieces import (
     Curves,
@@ -41,6 +41,7 @@ from solver.analytic_pieces import (
     curve_ends_of,
     frame,
     segment_piece,
+    stance_piece,
     type3_piece,
 )
 from solver.analytic_straight import type2_many
@@ -115,10 +116,12 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
     x_all = (st.positions - st.centroid) / st.scale
     pieces: list[Piece] = []
     full: list[tuple[int, tuple[int, int, int], list[Candidate]]] = []  # (place in pieces, triplet, its straight candidates)
+    full_arrays: list[list[tuple[FloatArray, FloatArray]]] = []  # each full triplet's type-2 pieces' arrays
     skipped: list[tuple[int, int, int]] = []
     done_pairs: set[tuple[int, int]] = set()
     pair_ends: dict[tuple[int, int], PairSegment | None] = {}  # each ordered pair's tipping segment, computed once
     shared: dict[tuple[int, int], tuple[FloatArray, FloatArray]] = {}  # ... and its piece's forces and normals
+    layouts: dict[tuple[int, int, int, bool], Layout] = {}  # ... and its arrays in a triplet's layout
     hull_pts = np.zeros((0, 2))  # the hull's vertices so far (the hull of them is the hull of all)
     pending: list[FloatArray] = [p[flat]]  # points added since the depths were computed: the quasi-flat points first
     depth: FloatArray | None = None  # each contact's depth outside the hull (negative inside)
@@ -130,9 +133,13 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
     maybe = [t for t in order_of if tame[t] and not all_flat[t]]
     sel = trips[maybe].reshape(-1, 3)
     s_all, t_all = st.tangents
+    arrays = (x_all, st.normals, st.mu, s_all, t_all)
     rank = {t: o for o, t in enumerate(order_of)}
+    layout: list[list[tuple[FloatArray, FloatArray]]] = [[] for _ in maybe]  # their pieces' arrays
     type2 = dict(zip(maybe, type2_many(x_all[sel], st.normals[sel], s_all[sel], t_all[sel], st.mu[sel],
-                                       [1000 * rank[t] + 10 for t in maybe]), strict=True)) if maybe else {}
+                                       [1000 * rank[t] + 10 for t in maybe], (sel.reshape(-1, 3), st.k, layout)),
+                     strict=True)) if maybe else {}
+    shared2 = dict(zip(maybe, layout, strict=True))
     for order, t in enumerate(order_of):
         idx = (int(trips[t, 0]), int(trips[t, 1]), int(trips[t, 2]))
         segments_only = not tame[t]
@@ -162,26 +169,25 @@ def many_pieces(st: Stance, samples: int, curves: Curves, flat: NDArray[np.bool_
             keys = [(min(idx[i], idx[j]), max(idx[i], idx[j])) for i, j in ((0, 1), (1, 2), (2, 0))]
             todo = tuple(p_ for p_, key in enumerate(keys) if key not in done_pairs)
             done_pairs.update(keys)
-            new = [segment_piece(c, idx, st.k, -1, shared) for c in type1_candidates(
-                x_all[list(idx)], st.normals[list(idx)], st.mu[list(idx)], 1000 * order, only=todo, idx=idx,
-                memo=pair_ends)] if todo else []
+            new = [segment_piece(c, idx, st.k, -1, shared) for c in type1_of(
+                *arrays, idx, 1000 * order, pair_ends, layouts, todo, angles=False)] if todo else []
             pieces += new
             pending += [q.points for q in new]
         else:  # its type-3 curve is sampled below if it can reach beyond the hull
-            sel_ = list(idx)
-            cands = type1_candidates(x_all[sel_], st.normals[sel_], st.mu[sel_], 1000 * order, s_all[sel_],
-                                     t_all[sel_], idx=idx, memo=pair_ends) + type2[t]
+            cands = type1_of(*arrays, idx, 1000 * order, pair_ends, layouts) + type2[t]
             full.append((len(pieces), idx, cands))  # its pieces wait for its curve's index
+            full_arrays.append(shared2[t])
             pending += [c.points for c in cands]
     if pending:
         hull_pts = np.concatenate([hull_pts, *pending])
-    return _with_curves(st, pieces, full, hull_pts, samples, curves, outers, shared), sorted(skipped)
+    return _with_curves(st, pieces, full, hull_pts, samples, curves, outers, shared, full_arrays), sorted(skipped)
 
 
 def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[int, int, int], list[Candidate]]],
                  points: FloatArray, samples: int, curves: Curves,
                  outers: list[TripletOuter] | None = None,
-                 shared: dict[tuple[int, int], tuple[FloatArray, FloatArray]] | None = None) -> list[Piece]:
+                 shared: dict[tuple[int, int], tuple[FloatArray, FloatArray]] | None = None,
+                 arrays: list[list[tuple[FloatArray, FloatArray]]] | None = None) -> list[Piece]:
     """The pieces, with the type-3 curves of the full triplets whose outer polygon reaches beyond the hull.
 
     A full triplet's region lies in its :func:`~solver.analytic_outer.outer_polygon`; where that
@@ -238,7 +244,13 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
             outers.append(TripletOuter(idx, m, lines[u], outer[u], known, at, u not in sampled,
                                        np.concatenate(tip_phi) if tip_phi else np.zeros((0, 3)),
                                        np.concatenate([c.points for c in cands]) if cands else np.zeros((0, 2))))
-        out += pieces[start:place] + [segment_piece(c, idx, st.k, m, shared) for c in cands]
+        out += pieces[start:place]
+        if arrays is None:
+            out += [segment_piece(c, idx, st.k, m, shared) for c in cands]
+        else:  # the type-2 candidates (after the type-1) with their arrays in the stance's layout
+            two = iter(arrays[u])
+            out += [segment_piece(c, idx, st.k, m, shared) if c.kind != 2
+                    else stance_piece(c, idx, st.k, m, *next(two)) for c in cands]
         start = place
     return sorted(out + pieces[start:] + type3, key=lambda q: q.kind)
 

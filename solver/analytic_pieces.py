@@ -24,7 +24,7 @@ from solver.stance import Stance
 
 __all__ = [
     "LazyCurve", "Piece", "Curves", "curve_ends", "curve_ends_of", "curve_of", "frame", "segment_piece",
-    "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents",
+    "stance_piece", "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -155,9 +155,7 @@ def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int,
         key = (idx[(lifted + 1) % 3], idx[(lifted + 2) % 3])
         known = shared.get(key)
         if known is not None:
-            for local, g in enumerate(idx):
-                states[g] = _CODE[c.states[local]]
-            return Piece(c.kind, c.curve, m, c.points, known[0], states, c.phi, known[1])
+            return stance_piece(c, idx, k, m, *known)
     if k == 3 and idx == (0, 1, 2):  # the whole stance: the forces as they are
         forces = c.forces.copy()
         for g in idx:
@@ -174,6 +172,14 @@ def segment_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int,
     if key is not None and shared is not None:
         forces.flags.writeable = normals.flags.writeable = False
         shared[key] = (forces, normals)
+    return Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, normals)
+
+
+def stance_piece(c: Candidate, idx: tuple[int, ...], k: int, m: int, forces: FloatArray, normals: FloatArray) -> Piece:
+    """:func:`segment_piece` of a straight candidate whose forces in the stance's layout and normals are known."""
+    states = np.zeros(k, np.int8)
+    for local, g in enumerate(idx):
+        states[g] = _CODE[c.states[local]]
     return Piece(c.kind, c.curve, m, c.points, forces, states, c.phi, normals)
 
 

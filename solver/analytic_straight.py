@@ -9,6 +9,8 @@ order, with the same curve ids, as triplet by triplet.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -64,12 +66,16 @@ def _ray_in_cone(v: FloatArray, n: FloatArray, mu: FloatArray) -> tuple[FloatArr
 
 
 def type2_many(x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: FloatArray,
-               curve0: list[int]) -> list[list[Candidate]]:
+               curve0: list[int], layout: tuple[NDArray[np.intp], int, list[list[tuple[FloatArray, FloatArray]]]]
+               | None = None) -> list[list[Candidate]]:
     r"""Type-2 candidates of triplets ``x, n, s, t (T, 3, 3)``, ``mu (T, 3)``: :func:`type2_candidates` of each.
 
     See :func:`~solver.analytic_curves.type2_candidates` for the maths; triplet *u*'s curve ids
     start after ``curve0[u]``. Every (rolling contact, solution for *i*, solution for *j*) of
-    every triplet is one row of the arrays below.
+    every triplet is one row of the arrays below. With ``layout = (contacts (T, 3), k, out)`` each
+    candidate's forces in the stance's layout ``(2, k, 3)`` and its piece's normals ``(2, 2)``
+    (those of :func:`~solver.analytic_pieces.segment_piece`) are appended to ``out``, per triplet
+    as the candidates: all rows in a few array operations, read-only views.
     """
     nt = len(x)
     roles = np.array(_ROLES)  # (3, 3): r, i, j
@@ -132,6 +138,34 @@ def type2_many(x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: F
     pts = np.stack([(f[..., 2] * xs[..., 0] - f[..., 0] * xs[..., 2]).sum(axis=2),
                     (f[..., 2] * xs[..., 1] - f[..., 1] * xs[..., 2]).sum(axis=2)], axis=2)
     out: list[list[Candidate]] = [[] for _ in range(nt)]
-    for k_, (u_, cv, rk) in enumerate(zip(tri.tolist(), curve.tolist(), r.tolist(), strict=True)):
+    tri_l = tri.tolist()
+    for k_, (u_, cv, rk) in enumerate(zip(tri_l, curve.tolist(), r.tolist(), strict=True)):
         out[u_].append(Candidate(2, cv, pts[k_], f[k_], _STATES[rk], ph[k_]))
+    if layout is not None:
+        _stance_layout(f, pts, tri, tri_l, layout)
     return out
+
+
+def _stance_layout(f: FloatArray, pts: FloatArray, tri: NDArray[np.intp], tri_l: list[int],
+                   layout: tuple[NDArray[np.intp], int, list[list[tuple[FloatArray, FloatArray]]]]) -> None:
+    """The rows' forces ``f (R, 2, 3, 3)`` in the stance's layout and their normals, appended per triplet to ``layout[2]``.
+
+    The same copies as :func:`~solver.analytic_pieces.segment_piece` (contact *c* of triplet *u*
+    to column ``contacts[u, c]``, zeros elsewhere), and its normal :math:`(dy, -dx)/|d|` from the
+    two ends by :func:`math.hypot` (NaN for a point), row by row.
+    """
+    contacts, k, dest = layout
+    g = contacts[tri]  # (R, 3): each row's global contacts
+    rows = np.arange(len(tri))
+    fg = np.zeros((len(tri), 2, k, 3))
+    for c in range(3):
+        fg[rows, :, g[:, c]] = f[:, :, c]
+    nl = []
+    for (x0, y0), (x1, y1) in pts.tolist():
+        length = math.hypot(x1 - x0, y1 - y0)
+        row = [math.nan, math.nan] if length == 0 else [(y1 - y0) / length, -(x1 - x0) / length]
+        nl.append([row, row])
+    normals = np.array(nl).reshape(-1, 2, 2)
+    fg.flags.writeable = normals.flags.writeable = False
+    for k_, u_ in enumerate(tri_l):
+        dest[u_].append((fg[k_], normals[k_]))
