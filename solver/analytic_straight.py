@@ -139,8 +139,9 @@ def type2_many(x: FloatArray, n: FloatArray, s: FloatArray, t: FloatArray, mu: F
                     (f[..., 2] * xs[..., 1] - f[..., 1] * xs[..., 2]).sum(axis=2)], axis=2)
     out: list[list[Candidate]] = [[] for _ in range(nt)]
     tri_l = tri.tolist()
-    for k_, (u_, cv, rk) in enumerate(zip(tri_l, curve.tolist(), r.tolist(), strict=True)):
-        out[u_].append(Candidate(2, cv, pts[k_], f[k_], _STATES[rk], ph[k_]))
+    # list(a): the rows as views in one call (the same as a[k] row by row)
+    for u_, cv, rk, p_, f_, h_ in zip(tri_l, curve.tolist(), r.tolist(), list(pts), list(f), list(ph), strict=True):
+        out[u_].append(Candidate(2, cv, p_, f_, _STATES[rk], h_))
     if layout is not None:
         _stance_layout(f, pts, tri, tri_l, layout)
     return out
@@ -167,5 +168,5 @@ def _stance_layout(f: FloatArray, pts: FloatArray, tri: NDArray[np.intp], tri_l:
         nl.append([row, row])
     normals = np.array(nl).reshape(-1, 2, 2)
     fg.flags.writeable = normals.flags.writeable = False
-    for k_, u_ in enumerate(tri_l):
-        dest[u_].append((fg[k_], normals[k_]))
+    for u_, f_, n_ in zip(tri_l, list(fg), list(normals), strict=True):
+        dest[u_].append((f_, n_))
