@@ -23,9 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Candidate", "PairEnds", "PairSegment", "com_of", "in_cone", "type1_candidates", "type1_of", "type2_candidates"]
+__all__ = ["Candidate", "PairEnds", "PairSegment", "com_of", "in_cone", "type1_candidates", "type1_of",
+           "type2_candidates"]
 
 FloatArray = NDArray[np.float64]
+#: The forces ``(f_i, f_j)`` at the two ends of a pair's tipping segment (empty: no segment).
+PairEnds = list[tuple[list[float], list[float]]]
 #: Relative tolerance of the cone-membership test on candidate forces.
 CONE_TOL = 1e-9
 #: Largest vertical moment (normalised frame, w = 1) of a kept type-3 candidate.
@@ -100,10 +103,6 @@ class PairSegment:
     phi: list[tuple[float, float]] | None = None
 
 
-#: The forces ``(f_i, f_j)`` at the two ends of a pair's tipping segment (empty: no segment).
-PairEnds = list[tuple[list[float], list[float]]]
-
-
 def _read_only(a: FloatArray) -> FloatArray:
     a.flags.writeable = False
     return a
@@ -130,8 +129,7 @@ def _segment(xi: list[float], xj: list[float], ni: list[float], nj: list[float],
 
 def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int = 0,
                      s: FloatArray | None = None, t: FloatArray | None = None,
-                     only: tuple[int, ...] = (0, 1, 2), idx: tuple[int, int, int] | None = None,
-                     memo: dict[tuple[int, int], PairSegment | None] | None = None) -> list[Candidate]:
+                     only: tuple[int, ...] = (0, 1, 2)) -> list[Candidate]:
     r"""Type-1 (tipping) segments: one force zero, Lemma IV.1.2 and Corollary IV.3.1.
 
     For the pair (i, j) with the third contact lifted, :math:`f_i + f_j = e` and
@@ -147,39 +145,35 @@ def type1_candidates(x: FloatArray, n: FloatArray, mu: FloatArray, curve0: int =
     segment's exact end points. With tangents ``s``, ``t`` the candidates carry the force
     angles ``phi`` (NaN for the lifted contact), starting points for type-3 refinement.
     ``only`` lists the pairs wanted, as positions in ((0, 1), (1, 2), (2, 0)); pair *p* gets
-    curve id ``curve0 + p``. With ``idx`` (the contacts' indices in a larger stance) and ``memo``
-    (one dict per stance), each ordered pair's segment (:class:`PairSegment`) is computed once and
-    reused by every triplet that holds it in that order: it depends on the two contacts only.
-    The candidates' ``points`` are then the memo's (read-only) arrays.
+    curve id ``curve0 + p``. For the triplets of a larger stance, :func:`type1_of` computes each
+    ordered pair's segment once.
     """
-    xl = x.tolist()
+    xl, nl, mul = x.tolist(), n.tolist(), [float(m) for m in mu]
+    sl = s.tolist() if s is not None else None
+    tl = t.tolist() if t is not None else None
     out: list[Candidate] = []
     for curve, (i, j) in enumerate(((0, 1), (1, 2), (2, 0)), start=curve0):
         if curve - curve0 not in only:
             continue
-        key = None if memo is None or idx is None else (idx[i], idx[j])
-        if key is not None and memo is not None and key in memo:
-            seg = memo[key]
-        else:
-            seg = _segment(xl[i], xl[j], n[i].tolist(), n[j].tolist(), float(mu[i]), float(mu[j]))
-            if key is not None and memo is not None:
-                memo[key] = seg
-        if seg is None:
-            continue
         lifted = 3 - i - j
-        forces = np.zeros((len(seg.ends), 3, 3))
-        forces[:, i], forces[:, j] = seg.fi, seg.fj
-        phi = None
-        if s is not None:
-            phi = np.full((len(seg.ends), 3), math.nan)
-            if t is not None:
-                if seg.phi is None or key is None:
-                    si, ti, sj, tj = s[i].tolist(), t[i].tolist(), s[j].tolist(), t[j].tolist()
-                    seg.phi = [(_angle(fi, si, ti), _angle(fj, sj, tj)) for fi, fj in seg.ends]
-                phi[:, i], phi[:, j] = [a for a, _ in seg.phi], [b for _, b in seg.phi]
+        ends = _pair_ends(xl[i], xl[j], nl[i], nl[j], mul[i], mul[j])
+        if not ends:
+            continue
+        fl: list[list[list[float]]] = []
+        phl: list[list[float]] = []
+        for fi, fj in ends:
+            row = [[0.0, 0.0, 0.0] for _ in range(3)]
+            row[i], row[j] = fi, fj
+            fl.append(row)
+            ph = [math.nan] * 3
+            if sl is not None and tl is not None:
+                ph[i] = _angle(fi, sl[i], tl[i])
+                ph[j] = _angle(fj, sl[j], tl[j])
+            phl.append(ph)
         states = ["sticking"] * 3
         states[lifted] = "lifted"
-        out.append(Candidate(1, curve, seg.points, forces, (states[0], states[1], states[2]), phi))
+        out.append(Candidate(1, curve, _com_rows(xl, fl), np.array(fl), (states[0], states[1], states[2]),
+                             np.array(phl) if s is not None else None))
     return out
 
 
