@@ -5,7 +5,9 @@ bound), plus the two-contact (type-1) segments of every pair. Triplets go larges
 that the hull grows fast; a tame triplet whose triangle lies strictly inside the hull found so far is
 skipped (Theorem 1: its region lies in its triangle), one that only touches it contributes its
 segments. What is cheap is done once for all: tameness of every triplet in one vectorised pass,
-each pair's segment once, and the hull's depth at every contact only when the hull has grown.
+each pair's segment (and its piece's arrays) once, every type-2 segment's piece arrays in one pass,
+and the hull's depth at every contact only when the hull has grown and a triplet needs it: one with
+a contact beyond a facet that the points since left in place is full without it (:class:`_Facets`).
 
 The hull found so far starts from the quasi-flat contacts' own points (:math:`e \in \mathcal C_i`:
 contact *i* holds the body alone, :math:`f_i = e`), which :func:`~solver.analytic.analytic_region`
