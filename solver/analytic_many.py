@@ -34,8 +34,9 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from solver.analytic_batch import evaluate_many, sample_many
-from solver.analytic_curves import Candidate, Layout, PairSegment, type1_of
+from solver.analytic_curves import Candidate
 from solver.analytic_outer import TripletOuter, many_twist_lines, outer_polygon
+from solver.analytic_pairs import Layout, PairSegment, type1_of
 from solver.analytic_pieces import (
     Curves,
     LazyCurve,

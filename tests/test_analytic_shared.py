@@ -1,6 +1,6 @@
 """What a k > 3 stance's candidates share between triplets is what each triplet would build alone, to the bit.
 
-:func:`~solver.analytic_curves.type1_of` reuses each ordered pair's tipping segment across the
+:func:`~solver.analytic_pairs.type1_of` reuses each ordered pair's tipping segment across the
 triplets holding it, :func:`~solver.analytic_pieces.segment_piece` (with ``shared``) its pieces'
 arrays, and :func:`~solver.analytic_straight.type2_many` (with ``layout``) builds the type-2 pieces'
 arrays for all rows at once; :class:`solver.analytic_many._Facets` shows a triplet full without
@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from solver.analytic_curves import PairSegment, type1_candidates, type1_of
+from solver.analytic_curves import type1_candidates
 from solver.analytic_many import _BEYOND, _Facets
+from solver.analytic_pairs import PairSegment, type1_of
 from solver.analytic_pieces import segment_piece, stance_piece
 from solver.analytic_straight import type2_many
 from tests.test_analytic import random_tame
