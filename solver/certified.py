@@ -34,7 +34,7 @@ from solver.contact_state import (
 )
 from solver.contact_state import SLIDE_ABS as SLIDE_ABS
 from solver.contact_state import SLIDE_TOL as SLIDE_TOL
-from solver.polygon import area, convex_within, halfplane_polygon
+from solver.polygon import area, halfplane_polygon
 from solver.polygon_ring import ring_polygon
 from solver.util import round12, round_fixed
 
@@ -356,20 +356,30 @@ def _collinear(e1: Any, e2: Any) -> bool:
     return bool(abs(ux * vy - uy * vx) <= 1e-6 * math.hypot(ux, uy) * math.hypot(vx, vy))
 
 
-def _intersect(region: CertifiedRegion, eps: float) -> None:
+def _intersect(region: CertifiedRegion, crossings: FloatArray, eps: float) -> None:
     """Make the outer polygon the intersection of the ring's half-planes where the crossings are not.
 
-    The crossings of consecutive supporting lines are its vertices when each lies inside every
-    other half-plane and they turn left: each edge then lies on its own line. Two nearly parallel
-    lines cross far away (their values' noise over the angle between them, up to centimetres), and
-    a line that noise moves past its neighbours' crossing folds the ring; the gaps are capped in
-    both cases, the polygon was not. Then the half-planes' own intersection (qhull), around the
-    inner polygon's centroid.
+    ``crossings[i]`` is where line *i* meets line *i + 1* (or a point of both), so line *i + 1*
+    carries the edge from ``crossings[i]`` to ``crossings[i + 1]``. Where every such edge runs
+    forward along its line (counter-clockwise), the lines' normals turning by less than half a
+    turn each, the crossings are the intersection's vertices. A reversed edge puts its ends
+    outside some other line: by noise only (kept, when within ``eps`` of every half-plane), or,
+    for two nearly parallel lines that cross far away (their values' noise over the angle between
+    them, up to centimetres), by far more. Then the half-planes' own intersection (qhull), around
+    the inner polygon's centroid; the gaps were capped there, the polygon was not.
     """
     assert region.ring is not None
-    outer, n, h = region.outer_polygon, region.ring.normals, region.ring.values
-    if len(outer) >= 3 and float((outer @ n.T - h).max()) <= eps and convex_within(outer, eps):
-        return
+    n, h = region.ring.normals, region.ring.values
+    m = len(n)
+    if len(crossings) == m >= 3:
+        step = np.concatenate((crossings[1:], crossings[:1])) - crossings  # along line i + 1
+        ahead = np.concatenate((n[1:], n[:1]))
+        back = np.flatnonzero(step[:, 1] * ahead[:, 0] - step[:, 0] * ahead[:, 1] < 0.0)
+        if len(back) == 0:
+            return
+        ends = crossings[np.concatenate((back, (back + 1) % m))]
+        if float((ends @ n.T - h).max()) <= eps:
+            return
     try:
         region.outer_polygon = halfplane_polygon(n, h, region.polygon.mean(axis=0))
     except (ValueError, RuntimeError):  # qhull: the centroid on a line within rounding; keep the crossings
@@ -389,7 +399,7 @@ def finish(region: CertifiedRegion, gaps: FloatArray, outer: FloatArray, floor: 
     region.polygon = ring_polygon(region.ring.points, eps)
     region.outer_polygon = ring_polygon(outer, eps) if len(outer) else outer.reshape(-1, 2)
     if len(region.polygon) >= 3 and np.all(np.isfinite(gaps)):
-        _intersect(region, eps)
+        _intersect(region, outer, eps)
     region.hausdorff_bound = float(np.max(gaps, initial=0.0)) + eps
     region.converged = region.hausdorff_bound <= region.tolerance
     if region.converged:

@@ -600,7 +600,7 @@ def test_the_outer_polygon_is_convex_and_inside_the_halfplanes(monkeypatch: pyte
     rng = np.random.default_rng(21)
     for _ in range(30):
         assert check(compute_region(random_stance(rng, k=int(rng.integers(3, 7))), method="socp"))
-    monkeypatch.setattr(certified, "_intersect", lambda region, eps: None)  # the planted error: keep the crossings
+    monkeypatch.setattr(certified, "_intersect", lambda region, crossings, eps: None)  # the planted error: keep the crossings
     for data in (folded, far):
         try:
             ok = check(compute_region(data, method="socp"))
