@@ -17,7 +17,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
-    "convex_within",
     "halfplane_polygon",
     "area",
     "canonical_polygon",
@@ -65,17 +64,6 @@ def canonical_polygon(points: FloatArray) -> FloatArray:
     proj = d @ u
     ends = pts[[int(np.argmin(proj)), int(np.argmax(proj))]]
     return np.asarray(ends[np.lexsort((ends[:, 1], ends[:, 0]))])
-
-
-def convex_within(poly: FloatArray, eps: float) -> bool:
-    """Whether a CCW polygon turns left at every vertex, up to points ``eps`` off its neighbours' edges."""
-    if len(poly) < 3:
-        return True
-    e = np.concatenate((poly[1:], poly[:1])) - poly
-    f = np.concatenate((e[1:], e[:1]))
-    length = np.hypot(e[:, 0], e[:, 1])
-    longer = np.maximum(length, np.concatenate((length[1:], length[:1])))
-    return bool(np.all(e[:, 0] * f[:, 1] - e[:, 1] * f[:, 0] >= -eps * longer))
 
 
 def halfplane_polygon(normals: FloatArray, values: FloatArray, inside: FloatArray) -> FloatArray:

@@ -581,7 +581,13 @@ def test_the_outer_polygon_is_convex_and_inside_the_halfplanes(monkeypatch: pyte
     # by 4.7e-6 m. far_crossing.json (6 contacts): two lines 4e-6 rad apart crossed 2 mm beyond the
     # others (bound 9e-5 m). The half-planes' own intersection replaces such a ring.
     import solver.certified as certified
-    from solver.polygon import convex_within, support, support_difference
+    from solver.polygon import support, support_difference
+
+    def convex_within(poly: np.ndarray, eps: float) -> bool:  # left turns, up to points eps off their neighbours' edge
+        e = np.diff(np.vstack((poly, poly[:1])), axis=0)
+        f = np.roll(e, -1, axis=0)
+        longer = np.maximum(np.hypot(*e.T), np.hypot(*f.T))
+        return bool(np.all(e[:, 0] * f[:, 1] - e[:, 1] * f[:, 0] >= -eps * longer))
 
     def check(reg: Any) -> bool:
         r = reg.socp
