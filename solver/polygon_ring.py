@@ -72,8 +72,7 @@ def ring_polygon(points: FloatArray, eps: float) -> FloatArray:
     else:
         slack = [0.0] * len(ring)  # one lap of single drops: each within eps of its neighbours' segment
     # the walk's start is judged last, its drops carried as in the walk
-    while len(ring) >= 3 and _between(ring[-1], ring[0], ring[1], eps) \
-            and max(slack[0], slack[1]) + _distance(ring[-1], ring[0], ring[1]) <= eps:
+    while len(ring) >= 3 and max(slack[0], slack[1]) + _drop(ring[-1], ring[0], ring[1], eps) <= eps:
         ring, slack = ring[1:], slack[1:]
     out = np.array(ring, dtype=np.float64)
     if len(out) < 3:
@@ -81,24 +80,20 @@ def ring_polygon(points: FloatArray, eps: float) -> FloatArray:
     return start_lexicographic(out, eps)
 
 
-def _distance(a: list[float], m: list[float], c: list[float]) -> float:
-    """An upper bound on how far ``m`` lies from the segment ``a c``: from ``a``, or from the line where it projects inside."""
+def _drop(a: list[float], m: list[float], c: list[float], eps: float) -> float:
+    """How far dropping ``m`` from between ``a`` and ``c`` moves it: ``inf`` where it may not be dropped.
+
+    ``m`` may be dropped when it repeats ``a`` (within ``eps``; it moves by ``|m - a|`` at most) or
+    lies within ``eps`` of the segment ``a c`` (its distance from it). :func:`_walk` writes the same
+    tests out in its inner loop.
+    """
     ex, ey, rx, ry = c[0] - a[0], c[1] - a[1], m[0] - a[0], m[1] - a[1]
-    ee = ex * ex + ey * ey
-    if ee > 0 and 0 <= rx * ex + ry * ey <= ee:
-        return min(math.hypot(rx, ry), abs(ex * ry - ey * rx) / math.sqrt(ee))
-    return math.hypot(rx, ry)
-
-
-def _between(a: list[float], m: list[float], c: list[float], eps: float) -> bool:
-    """``m`` is a repeat of ``a`` or lies within ``eps`` of the segment ``a c``."""
-    ex, ey = c[0] - a[0], c[1] - a[1]
-    rx, ry = m[0] - a[0], m[1] - a[1]
-    ee = ex * ex + ey * ey
-    if rx * rx + ry * ry <= eps * eps:  # a repeat of a
-        return True
-    along = rx * ex + ry * ey
-    return abs(ex * ry - ey * rx) <= eps * math.sqrt(ee) and 0 <= along <= ee
+    ee, rr = ex * ex + ey * ey, rx * rx + ry * ry
+    if rr <= eps * eps:
+        return math.sqrt(rr)
+    if abs(ex * ry - ey * rx) <= eps * math.sqrt(ee) and 0 <= rx * ex + ry * ey <= ee:
+        return abs(ex * ry - ey * rx) / math.sqrt(ee) if ee > 0 else math.sqrt(rr)
+    return math.inf
 
 
 def _walk(pts: list[list[float]], eps: float) -> tuple[list[list[float]], list[float]]:
@@ -117,7 +112,7 @@ def _walk(pts: list[list[float]], eps: float) -> tuple[list[list[float]], list[f
     for q in pts:
         qx, qy = q
         carried = 0.0
-        while len(stack) >= 2:  # _between(stack[-2], stack[-1], q), written out (the walk's inner loop)
+        while len(stack) >= 2:  # _drop(stack[-2], stack[-1], q), written out (the walk's inner loop)
             (ax, ay), (mx, my) = stack[-2], stack[-1]
             ex, ey, rx, ry = qx - ax, qy - ay, mx - ax, my - ay
             ee = ex * ex + ey * ey
@@ -147,7 +142,7 @@ def _walk(pts: list[list[float]], eps: float) -> tuple[list[list[float]], list[f
 
 
 def _on(a: FloatArray, m: FloatArray, c: FloatArray, eps: float) -> NDArray[np.bool_]:
-    """:func:`_between` of rows ``a[i], m[i], c[i]``: the same float operations, vectorised."""
+    """Whether :func:`_drop` of rows ``a[i], m[i], c[i]`` allows the drop: the same float operations, vectorised."""
     ex, ey = c[:, 0] - a[:, 0], c[:, 1] - a[:, 1]
     rx, ry = m[:, 0] - a[:, 0], m[:, 1] - a[:, 1]
     ee = ex * ex + ey * ey

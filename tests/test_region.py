@@ -491,8 +491,7 @@ def _walk_polygon(p: np.ndarray, eps: float) -> np.ndarray:
         if (ring[i][0] - ring[0][0]) ** 2 + (ring[i][1] - ring[0][1]) ** 2 <= eps * eps:
             ring, slack = ring[:i], slack[:i]
             break
-    while len(ring) >= 3 and polygon._between(ring[-1], ring[0], ring[1], eps) \
-            and max(slack[0], slack[1]) + polygon._distance(ring[-1], ring[0], ring[1]) <= eps:
+    while len(ring) >= 3 and max(slack[0], slack[1]) + polygon._drop(ring[-1], ring[0], ring[1], eps) <= eps:
         ring, slack = ring[1:], slack[1:]
     return polygon.start_lexicographic(np.array(ring), eps) if len(ring) >= 3 else polygon.canonical_polygon(p)
 
