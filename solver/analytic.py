@@ -185,11 +185,14 @@ def _triplet_reach(st: Stance, region: AnalyticRegion, outers: list[TripletOuter
     target = max(tol, 2 * FLOOR * scale) / scale
     got = triplet_reach(st, poly, region.hausdorff_bound / scale, outers, curves, flat, target, samples)
     reach = {idx: r * scale for idx, r in got.reach.items()}
+    containers = [st.centroid[:2] + scale * q for q in got.polygons.values()]
     for idx in got.failed:
-        reach[idx] = _own_reach(st, idx, tol, region.polygon)
+        reach[idx], own = _own_reach(st, idx, tol, region.polygon)
+        containers.append(own)
     worst, who = max(((r, idx) for idx, r in reach.items()), default=(-math.inf, None))
     if got.escapes and worst > region.tolerance and not last:
         return got.escapes
+    _contain(region, containers)
     if who is None or worst <= region.hausdorff_bound:
         return None
     region.hausdorff_bound = worst
@@ -202,17 +205,47 @@ def _triplet_reach(st: Stance, region: AnalyticRegion, outers: list[TripletOuter
     return None
 
 
-def _own_reach(st: Stance, idx: tuple[int, int, int], tol: float, poly: FloatArray) -> float:
-    """How far a triplet's own certified region's outer polygon reaches beyond ``poly`` (m; inf: no certificate)."""
+def _own_reach(st: Stance, idx: tuple[int, int, int], tol: float, poly: FloatArray) -> tuple[float, FloatArray]:
+    """How far a triplet's own certified region's outer polygon reaches beyond ``poly`` (m; inf: none), and that polygon."""
     from solver.polygon import canonical_polygon, support_difference
 
+    none = np.zeros((0, 2))
     sub = Stance(st.positions[list(idx)], st.normals[list(idx)], st.mu[list(idx)], weight=st.weight)
     own = analytic_region(sub, tolerance=tol)
     if own.status in ("empty", "not_applicable"):
-        return -math.inf
+        return -math.inf, none
     if own.status != "bounded" or not math.isfinite(own.hausdorff_bound) or len(own.outer_polygon) < 3:
-        return math.inf
-    return support_difference(canonical_polygon(own.outer_polygon), poly)[0]
+        return math.inf, none
+    outer = canonical_polygon(own.outer_polygon)
+    return support_difference(outer, poly)[0], outer
+
+
+def _contain(region: AnalyticRegion, containers: list[FloatArray]) -> None:
+    r"""Make a k > 3 region's outer polygon the hull of the ring's and of the triplets' own outer polygons (m).
+
+    The ring's lines support only the regions of the triplets whose pieces they carry: another
+    triplet's region may cross them (by up to half a tolerance on random 4-6 contact stances).
+    Each full triplet's region lies in its own outer polygon (its twists' half-planes, or its
+    certified 3-contact region's), and what the other triplets contribute (their segments, a
+    triangle inside the candidates' hull) lies in the ring's, so the hull :math:`O` of them all
+    holds the triplet hull. Each of those polygons lies within the bound of the inner polygon
+    *P* (the triplets' reach sets it), so :math:`\max_d h_O(d) - h_P(d)` stays within it too.
+    The half-planes become :math:`O`'s edges, which hold the triplet hull; the ring's do not.
+    """
+    from solver.polygon import canonical_polygon
+
+    parts = [region.outer_polygon, *[q for q in containers if len(q)]]
+    if len(region.outer_polygon) < 3 or len(parts) == 1:
+        return
+    hull = canonical_polygon(np.concatenate(parts))
+    if len(hull) < 3:
+        return
+    e = np.concatenate((hull[1:], hull[:1])) - hull
+    length = np.hypot(e[:, 0], e[:, 1])
+    keep = length > 0
+    normals = np.stack((e[keep, 1], -e[keep, 0]), axis=1) / length[keep, None]
+    region.outer_polygon = hull
+    region.outer_lines = np.column_stack((normals, np.einsum("ij,ij->i", normals, hull[keep])))
 
 
 def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> tuple[AnalyticRegion, dict[str, Any]]:

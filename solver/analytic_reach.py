@@ -61,6 +61,8 @@ class Reach:
     reach: dict[tuple[int, int, int], float] = field(default_factory=dict)  # normalised, of the triplets checked
     escapes: list[Piece] = field(default_factory=list)  # curve points found beyond the polygon
     failed: list[tuple[int, int, int]] = field(default_factory=list)  # triplets this could not bound (reach inf)
+    # Each full triplet's outer polygon (normalised): the one its reach was measured on, a container of its region.
+    polygons: dict[tuple[int, int, int], FloatArray] = field(default_factory=dict)
 
 
 def _edges(poly: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -107,7 +109,7 @@ def triplet_reach(st: Stance, polygon: FloatArray, bound: float, outers: list[Tr
     inside it) has reach inf and is listed in ``failed``.
     """
     edges = _edges(polygon)
-    out = Reach()
+    out = Reach(polygons={rec.idx: rec.polygon for rec in outers if len(rec.polygon)})
     todo = _beyond_bound(outers, edges, bound)
     if not todo:
         return out
@@ -122,7 +124,7 @@ def triplet_reach(st: Stance, polygon: FloatArray, bound: float, outers: list[Tr
             if clip is None:
                 tr.done, tr.reach = True, math.inf
                 continue
-            verts = clip[0]
+            verts = out.polygons[tr.rec.idx] = clip[0]
             dist = _distance(verts, edges)
             tr.reach = float(np.max(dist))
             bad = np.flatnonzero(dist > level)
@@ -156,8 +158,11 @@ def triplet_reach(st: Stance, polygon: FloatArray, bound: float, outers: list[Tr
         if not tr.done:  # the rounds ran out: the polygon as it stands
             clip = _clip(tr)
             tr.reach = math.inf if clip is None else float(np.max(_distance(clip[0], edges)))
+            if clip is not None:
+                out.polygons[tr.rec.idx] = clip[0]
         if not math.isfinite(tr.reach):
             out.failed.append(tr.rec.idx)
+            out.polygons.pop(tr.rec.idx, None)
         out.reach[tr.rec.idx] = tr.reach
         tr.rec.phi, tr.rec.points = tr.phi, tr.points  # a second pass starts from what was found
         # The triplet's curve points lie in its outer polygon (to the curves' accuracy, ~1e-12), so

@@ -180,6 +180,10 @@ class CertifiedRegion:
         Why the bound falls short of the tolerance, when it does.
     extras
         Method-specific fields of the JSON block (``solves``, ``inner_bound_only``, ...).
+    outer_lines
+        ``(m, 3)`` rows ``(a, b, c)``, meaning ``a x + b y <= c`` (m), when the half-planes are the outer
+        polygon's own edges rather than the ring's lines (the *k* > 3 analytic region, whose ring's
+        lines support only some triplets' regions); ``None`` otherwise.
     """
 
     status: str
@@ -197,6 +201,7 @@ class CertifiedRegion:
     recession_directions: list[FloatArray] = field(default_factory=list)
     seconds: float = 0.0
     extras: dict[str, Any] = field(default_factory=dict)
+    outer_lines: FloatArray | None = None
     _pieces: list[BoundaryPiece] | None = field(default=None, repr=False)
 
     @property
@@ -217,7 +222,11 @@ class CertifiedRegion:
         return self._pieces
 
     def halfplanes(self) -> list[list[float]]:
-        """Supporting half-planes ``[a, b, c]`` meaning ``a x + b y <= c``, one per ring point."""
+        """Supporting half-planes ``[a, b, c]`` meaning ``a x + b y <= c``: one per ring point, or :attr:`outer_lines`."""
+        if self.outer_lines is not None:
+            lines = self.outer_lines
+            return [[a, b, c] for (a, b), c in zip(round_fixed(lines[:, :2]), round_fixed(lines[:, 2], self.scale),
+                                                    strict=True)]
         if self.ring is None:
             return []
         ab: list[list[float]] = round_fixed(self.ring.normals)
@@ -270,6 +279,8 @@ class CertifiedRegion:
 def _vertices(ring: BoundaryRing, unit: float, weight: float) -> list[dict[str, Any]]:
     """Each distinct ring point with its normal, forces, contact states and type."""
     p = ring.points
+    if len(p) == 0:  # an unbounded region that misses its clip box
+        return []
     step = np.abs(p - p[np.arange(-1, len(p) - 1)]).sum(axis=1)
     step[:1] = np.inf  # the first point always stays; each later one when it is not the one before
     keep = np.flatnonzero(step > 1e-7 * unit)
