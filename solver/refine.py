@@ -49,6 +49,8 @@ _TWO_PI = 2 * math.pi
 INITIAL_DIRECTIONS = 4
 #: Clip box half-width for unbounded regions, in stance diameters around the contacts.
 CLIP_DIAMETERS = 10.0
+#: Times the clip box grows tenfold when it misses an unbounded region (:func:`support_region`).
+BOX_GROWTH = 3
 #: Upper bound on support queries for one region.
 MAX_SOLVES = 4000
 #: A support point within this many stance scales of another's supporting line makes the edge
@@ -255,19 +257,31 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
     first = [(status, row, ray)] + [_query(solver, t) for t in angles[1:]]
     rays = [r for s, _, r in first if s is SupportStatus.UNBOUNDED and r is not None]
     box = None
+    missed = False
     if any(s is SupportStatus.UNBOUNDED for s, _, _ in first):
-        spent = solver.solves
-        half = CLIP_DIAMETERS * stance.diameter
         c = stance.centroid
+        half = CLIP_DIAMETERS * stance.diameter
+        # The first pass's support points lie in R~: the box reaches twice as far as the farthest, so
+        # that a region lying wholly away from the contacts (walls of low friction hold the body only
+        # far off to one side) is clipped, not missed. Without such a point, the box grows tenfold
+        # until it meets R~, a few times.
+        seen = [max(abs(row[3] - c[0]), abs(row[4] - c[1])) for s, row, _ in first if row is not None]
+        half = max(half, 2 * max(seen, default=0.0))
+        for grow in range(BOX_GROWTH + 1):
+            spent += solver.solves
+            solver = SupportSolver(stance, box=half)
+            first = [_query(solver, t) for t in angles]
+            if any(s is SupportStatus.OPTIMAL for s, _, _ in first) or grow == BOX_GROWTH:
+                break
+            half *= 10
         box = (float(c[0] - half), float(c[1] - half), float(c[0] + half), float(c[1] + half))
-        solver = SupportSolver(stance, box=half)
-        first = [_query(solver, t) for t in angles]
+        missed = not any(s is SupportStatus.OPTIMAL for s, _, _ in first)
     ring = SupportRing(stance, noise, etol)
     ring.add(_optimal(first))
     cap = max_solves if directions is None else n0
     settle_left = SETTLE_ROUNDS
     capped = False
-    while directions is None:
+    while directions is None and ring.order:
         if cancel is not None and cancel.is_set():
             raise Cancelled("the region computation was cancelled")
         todo = _plan(ring, target)
@@ -294,6 +308,11 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
             break
     out = region("unbounded" if box is not None else "bounded", clip_box=box,
                  recession_directions=_dedupe_rays(rays))
+    if missed:
+        assert box is not None
+        out.warnings.append(
+            f"R~ is unbounded and does not meet the clip box of half-width {(box[2] - box[0]) / 2:.3g} m round the "
+            "contacts' centroid: no polygon; the recession directions say where it extends")
     out.ring, gaps, outer = certified_ring(stance, ring, box)
     limit = f"the cap of {cap} support queries" if capped else f"{n0} uniform directions" if directions else ""
     finish(out, gaps, outer, 3 * noise, noise, limit)

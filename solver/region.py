@@ -113,7 +113,7 @@ class Region:
 
 
 def _dimension(block: CertifiedRegion) -> int | None:
-    if block.status == "empty":
+    if block.status == "empty" or len(block.polygon) == 0:  # an unbounded region may miss its clip box
         return None
     p = block.polygon
     if wider_than(p, block.tolerance):

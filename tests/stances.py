@@ -44,7 +44,13 @@ def random_stance(rng: np.random.Generator, k: int = 3, max_tilt_deg: float = 40
 
 
 def check_certificate(stance, com, forces, tol=1e-6):
-    """Equilibrium and cone residuals of forces at a COM, in plain numpy (no solver code)."""
+    """Equilibrium and cone residuals of forces at a COM, in plain numpy (no solver code).
+
+    Residuals are measured against the largest of the weight and the forces: a solver balances
+    to a relative accuracy, and a COM far outside the contacts (a region tens of stance sizes
+    wide when some mu is large) is held by forces of many weights, the moments by their lever
+    arms (the COM's included).
+    """
     x = np.asarray(stance.positions)
     f = np.asarray(forces)
     w = stance.weight
@@ -54,8 +60,9 @@ def check_certificate(stance, com, forces, tol=1e-6):
     fn = np.einsum("ij,ij->i", f, stance.normals)
     ft = np.linalg.norm(f - fn[:, None] * stance.normals, axis=1)
     cone_res = np.max(ft - stance.mu * fn)
-    scale = w * max(1.0, np.abs(x).max())
-    assert force_res <= tol * w, f"force balance residual {force_res}"
+    big = max(w, float(np.abs(f).max()))
+    scale = big * max(1.0, np.abs(x).max(), float(np.abs(np.asarray(com, dtype=float)).max()))
+    assert force_res <= tol * big, f"force balance residual {force_res}"
     assert moment_res <= tol * scale, f"moment balance residual {moment_res}"
-    assert cone_res <= tol * w, f"cone violation {cone_res}"
-    assert np.all(fn >= -tol * w), f"pulling contact: f.n = {fn}"
+    assert cone_res <= tol * big, f"cone violation {cone_res}"
+    assert np.all(fn >= -tol * big), f"pulling contact: f.n = {fn}"

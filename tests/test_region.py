@@ -138,6 +138,54 @@ def test_chimney_is_unbounded_with_recession_rays_and_clip_edges():
         check_certificate(st, far, hold.forces)
 
 
+#: Five walls (horizontal normals), mu 0.001, a millimetre apart (from bench/fuzz.py, seed 20): friction
+#: holds the body only far off to one side, R~ a thin wedge starting 70 stance diameters away.
+WALLS = {"contacts": [{"position": p, "normal": n} for p, n in [
+    ([0.0004674, 0.0001089, 0.000139], [-0.354927, 0.934894, 0.0]),
+    ([0.0004057, 0.0008251, -0.0001366], [0.988864, 0.148824, 0.0]),
+    ([0.0002081, 0.00061, -2.68e-05], [0.806545, -0.591173, 0.0]),
+    ([4.16e-05, 0.0003779, 0.0002653], [-0.834538, -0.550951, 0.0]),
+    ([0.0006447, -0.0001989, 0.0002335], [0.338335, -0.941026, 0.0])]], "mu": 0.001}
+
+
+@pytest.mark.parametrize("directions", [None, 64])
+def test_a_region_wholly_outside_the_clip_box_is_clipped_not_missed(directions):
+    # The box of 10 diameters round the contacts missed R~: every box query was infeasible, and the
+    # empty ring crashed the loop (max of no gaps) or the JSON (IndexError), a 500 over HTTP.
+    st = Stance.from_dict(WALLS)
+    reg = region(WALLS, directions=directions)
+    out = reg.to_dict()
+    s = out["socp"]
+    assert out["status"] == "unbounded" and reg.dimension == 2 and s["recession_directions"]
+    assert len(s["polygon"]) >= 3 and not any("does not meet" in w for w in s.get("warnings", []))
+    far = max(np.abs(np.asarray(s["polygon"]) - st.centroid[:2]).max(axis=1))
+    assert far > 10 * st.diameter  # the region lies beyond the old box
+    xmin, ymin, xmax, ymax = s["clip_box"]
+    pts = np.asarray(s["polygon"])
+    assert np.all((pts >= [xmin, ymin]) & (pts <= [xmax, ymax]))
+    for v in s["vertices"]:
+        check_certificate(st, v["point"], v["forces"])
+
+
+def test_a_clip_box_that_misses_the_region_says_so(monkeypatch):
+    import solver.refine as refine
+
+    class Missing(SupportSolver):  # every clip-box query infeasible: the box never meets R~
+        def solve_angle(self, theta):
+            if self.box is not None:
+                self.solves += 1
+                return SupportStatus.INFEASIBLE, None, None
+            return super().solve_angle(theta)
+
+    monkeypatch.setattr(refine, "SupportSolver", Missing)
+    reg = region(WALLS)
+    s = reg.to_dict()["socp"]
+    assert reg.status == "unbounded" and reg.dimension is None
+    assert s["polygon"] == [] and s["vertices"] == [] and s["recession_directions"]
+    assert any("does not meet the clip box" in w for w in s["warnings"])
+    assert s["solves"] == 4 * (2 + refine.BOX_GROWTH)  # the first pass, then each box tried
+
+
 def test_ceiling_contact_clamps_and_region_is_unbounded():
     data = {"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 1]}, {"position": [1, 0, 0], "normal": [0, 0, 1]},
                          {"position": [0, 1, 0], "normal": [0, 0, 1]}, {"position": [0.3, 0.3, 1.0], "normal": [0, 0, -1]}],
