@@ -80,10 +80,16 @@ def halfplane_polygon(normals: FloatArray, values: FloatArray, inside: FloatArra
 
 
 def area(poly: FloatArray) -> float:
-    """Area of a CCW polygon (0 for a point or a segment)."""
+    """Area of a CCW polygon (0 for a point or a segment).
+
+    The shoelace sum is taken from the first vertex: at absolute coordinates its terms cancel, and
+    their rounding (about 1e-16 of the squared distance from the origin) would give a polygon a
+    micrometre wide a kilometre away, or one of nanometres a metre away, an area of rounding.
+    """
     if len(poly) < 3:
         return 0.0
-    x, y = poly[:, 0], poly[:, 1]
+    q = poly - poly[0]
+    x, y = q[:, 0], q[:, 1]
     return float(0.5 * abs(x @ np.concatenate((y[1:], y[:1])) - y @ np.concatenate((x[1:], x[:1]))))
 
 

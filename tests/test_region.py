@@ -186,6 +186,28 @@ def test_a_clip_box_that_misses_the_region_says_so(monkeypatch):
     assert s["solves"] == 4 * (2 + refine.BOX_GROWTH)  # the first pass, then each box tried
 
 
+#: A steep random stance (tests.stances.random_stance, seed 2) whose R~ is one point, shrunk to 1.6 mm
+#: and moved 1.8 m off the origin.
+POINT_REGION = {"contacts": [
+    {"position": [-1.3043449137628325, -1.2566340603053798, -0.9382384827661673],
+     "normal": [0.3201942835758212, -0.20917758617302698, 0.9239698903147182], "mu": 0.6695861050500159},
+    {"position": [-1.3036001344621535, -1.256630916301032, -0.9383562815461183],
+     "normal": [-0.08830886716365473, -0.3686787662243153, 0.9253526415997247], "mu": 0.30398887864183655},
+    {"position": [-1.3042660410804148, -1.2549886844489058, -0.9385330114070304],
+     "normal": [0.32636959362077994, -0.17012854485324294, 0.9298059833029281], "mu": 0.30555599003585354}]}
+
+
+def test_a_point_region_off_the_origin_is_degenerate():
+    # Four copies of one point, 7e-12 m apart, had an area of 4.4e-16 m^2 from the shoelace's rounding
+    # at absolute coordinates: "bounded", dimension 2, where the same stance at the origin is a point.
+    reg = region(POINT_REGION)
+    assert reg.status == "degenerate" and reg.dimension == 0 and len(reg.polygon) == 1
+    from solver.polygon import area
+
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]]) * 1e-9 + [1000.0, -2000.0]
+    assert area(square) == pytest.approx(1e-18, rel=1e-6)
+
+
 def test_ceiling_contact_clamps_and_region_is_unbounded():
     data = {"contacts": [{"position": [0, 0, 0], "normal": [0, 0, 1]}, {"position": [1, 0, 0], "normal": [0, 0, 1]},
                          {"position": [0, 1, 0], "normal": [0, 0, 1]}, {"position": [0.3, 0.3, 1.0], "normal": [0, 0, -1]}],
