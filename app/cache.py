@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
@@ -99,8 +100,10 @@ class RegionEntry:
         return RegionEntry(self.body, self.status, self.socp, hit, self.svg, self.corners, self._shape)
 
     def margin(self, com: Any) -> float:
-        """Signed distance (m) from ``com`` to the SOCP polygon's boundary, positive inside."""
+        """Signed distance (m) from ``com`` to the SOCP polygon's boundary, positive inside (nan: no polygon)."""
         polygon = self.socp["polygon"]
+        if not polygon:  # an unbounded region that misses its clip box
+            return math.nan
         if len(polygon) < 3:
             return signed_margin(polygon, com)
         if not self._shape:

@@ -8,6 +8,7 @@ on a solver kept per stance.
 
 from __future__ import annotations
 
+import math
 import threading
 from typing import Any
 
@@ -87,8 +88,11 @@ def _answer(entry: RegionEntry, com: Any, forces: Any, states: list[str] | None,
     if status == "empty":
         out["margin_note"] = "the region is empty: no centre of mass balances this stance"
         return out
-    out["margin"] = _r(entry.margin(com) if margin is None else margin)
-    if status == "unbounded":
+    value = entry.margin(com) if margin is None else margin
+    out["margin"] = _r(value) if math.isfinite(value) else None
+    if not math.isfinite(value):
+        out["margin_note"] = "the region is unbounded and does not meet its clip box: no polygon to measure from"
+    elif status == "unbounded":
         out["margin_note"] = (
             "the region is unbounded: the margin is relative to the region clipped to the box "
             f"{socp['clip_box']} (m), whose sides are not true boundary"

@@ -99,6 +99,31 @@ def test_unbounded_and_empty_regions(client):
     RegionResponse.model_validate(r.json())
 
 
+def test_an_unbounded_region_that_misses_its_clip_box_is_answered(monkeypatch):
+    # No polygon to measure a margin from: a null margin and a note, not a 500 (signed_margin raised).
+    import solver.refine as refine
+    from solver.socp import SupportSolver, SupportStatus
+    from tests.test_region import WALLS as FAR_WALLS
+
+    class Missing(SupportSolver):  # every clip-box query infeasible: the box never meets R~
+        def solve_angle(self, theta):
+            if self.box is not None:
+                self.solves += 1
+                return SupportStatus.INFEASIBLE, None, None
+            return super().solve_angle(theta)
+
+    monkeypatch.setattr(refine, "SupportSolver", Missing)
+    with TestClient(create_app(Settings(warm=False, deadline_seconds=60.0))) as c:
+        r = c.post("/v1/regions", json={**FAR_WALLS, "method": "socp"})
+        assert r.status_code == 200
+        body = RegionResponse.model_validate(r.json())
+        assert body.status == "unbounded" and body.dimension is None and r.json()["socp"]["polygon"] == []
+        e = c.post("/v1/equilibrium", json={**FAR_WALLS, "com": [0.0, 0.0]})
+        assert e.status_code == 200
+        eq = EquilibriumResponse.model_validate(e.json())
+        assert eq.margin is None and "clip box" in (eq.margin_note or "") and eq.holds is False
+
+
 def test_svg_by_content_negotiation(client, paper_stance):
     pytest.importorskip("solver.plot")
     r = client.post("/v1/regions", json=paper_stance, headers={"accept": "image/svg+xml"})
