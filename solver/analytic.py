@@ -47,6 +47,7 @@ from solver.analytic_reach import triplet_reach
 from solver.analytic_refine import MAX_SPLIT as _MAX_SPLIT
 from solver.analytic_refine import refine
 from solver.certified import STATE_NAMES, CertifiedRegion, finish
+from solver.degenerate import mark_degenerate
 from solver.stance import Stance
 
 __all__ = ["AnalyticRegion", "analytic_region", "DEFAULT_SAMPLES", "FLOOR"]
@@ -158,6 +159,7 @@ def analytic_region(stance: Stance, tolerance: float | None = None, samples: int
             region, flat = _certified(stance, with_tangents(pieces, curves, k), curves, tol)
             if region.status != "bounded":
                 break
+    mark_degenerate(region)  # as the SOCP's: no interior at the tolerance, the point or the segment
     region.inner_bound_only = k > 3
     region.skipped_triplets = skipped
     if k > 3:

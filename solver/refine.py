@@ -34,8 +34,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.certified import LIFTED, CertifiedRegion, finish
+from solver.degenerate import mark_degenerate
 from solver.errors import Cancelled, SolverFailure
-from solver.polygon import canonical_polygon, wider_than
 from solver.socp import SupportSolver, SupportStatus
 from solver.stance import Stance
 from solver.support_ring import SupportRing, certified_ring
@@ -316,15 +316,8 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
     out.ring, gaps, outer = certified_ring(stance, ring, box)
     limit = f"the cap of {cap} support queries" if capped else f"{n0} uniform directions" if directions else ""
     finish(out, gaps, outer, 3 * noise, noise, limit)
-    if box is None and not wider_than(out.polygon, tol):
-        # No interior at this tolerance: report the point or the segment, not a sliver.
-        out.status = "degenerate"
-        ends = canonical_polygon(out.polygon)
-        if len(ends) > 2:
-            ends = canonical_polygon(ends[[0, int(np.argmax(np.linalg.norm(ends - ends[0], axis=1)))]])
-        if len(ends) == 2 and np.linalg.norm(ends[1] - ends[0]) <= tol:
-            ends = ends.mean(axis=0, keepdims=True)
-        out.polygon = np.asarray(ends)
+    if box is None:
+        mark_degenerate(out)  # no interior at this tolerance: the point or the segment, not a sliver
     out.seconds = time.perf_counter() - t0
     return out
 

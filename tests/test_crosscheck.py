@@ -375,10 +375,20 @@ def test_a_degenerate_socp_region_beside_an_analytic_area_is_valid_json():
          "normal": [0.0006489500822844893, -1.0235316907681662e-05, 0.0007607621369329272]}],
         "mu": 1.0, "weight": 700.0, "method": "both", "tolerance": 1e-06, "directions": 3}
     reg = compute_region(req)
-    assert reg.socp.status == "degenerate" and reg.analytic.area > 0
-    out = json.loads(json.dumps(reg.to_dict(), allow_nan=False))
-    assert out["crosscheck"]["area_relative_difference"] is None
-    assert out["crosscheck"]["agree"] is False  # a point or a segment is not a region with an area
+    # Both methods now answer that stance degenerate (the analytic one applies the SOCP's rule,
+    # solver/degenerate.py), and its JSON is valid.
+    assert reg.socp.status == reg.analytic.status == "degenerate"
+    json.loads(json.dumps(reg.to_dict(), allow_nan=False))
+    # The undefined ratio itself, on regions made by hand: a segment beside a triangle.
+    from solver.certified import CertifiedRegion
+
+    seg = CertifiedRegion("degenerate", 1.0, 1.0, polygon=np.array([[0.0, 0.0], [1.0, 0.0]]), hausdorff_bound=1e-9,
+                          tolerance=1e-3)
+    tri = CertifiedRegion("bounded", 1.0, 1.0, polygon=np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
+                          hausdorff_bound=1e-9, tolerance=1e-3)
+    out = json.loads(json.dumps(crosscheck(seg, tri).to_dict(), allow_nan=False))
+    assert out["area_relative_difference"] is None
+    assert out["agree"] is False  # a point or a segment is not a region with an area
 
 
 @pytest.mark.parametrize("name", ["flat_curve_a", "flat_curve_b"])

@@ -226,6 +226,31 @@ def test_thin_region_is_two_dimensional_not_degenerate():
     assert coarse.status == "degenerate" and coarse.dimension == 1
 
 
+def test_a_degenerate_answer_is_within_its_bound_of_the_region():
+    # The segment that stands for a thin region was the chord from one vertex to the farthest, and
+    # the bound the polygon's: on this random stance (a 3.3 m by 15 mm sliver at a 33 mm tolerance)
+    # the segment lay 15 mm from R~ with a bound of 0.14 mm. Now it is the centre line of the
+    # narrowest strip and the bound grows by its exact distance from the polygon, for both methods.
+    from solver.polygon import hausdorff
+    from tests.test_analytic import random_tame
+
+    rng = np.random.default_rng(23)
+    for _ in range(130):
+        st = random_tame(rng, 3)
+    tol = 1e-2 * st.diameter
+    reg = compute_region(st, tolerance=tol)
+    tight = compute_region(st, tolerance=1e-7 * st.diameter, method="socp").socp
+    for block in (reg.socp, reg.analytic):
+        assert block.status == "degenerate" and len(block.polygon) == 2 and block.converged
+        assert hausdorff(block.polygon, tight.polygon)[0] <= block.hausdorff_bound + tight.hausdorff_bound
+    assert reg.crosscheck.agree
+    thin = {"contacts": [{"position": p, "normal": [0, 0, 1]} for p in ([0, 0, 0], [1, 0, 0], [0.5, 2e-3, 0])],
+            "mu": 0.5}
+    coarse = region(thin, tolerance=1e-2).socp
+    segment = np.array([[0.0, 1e-3], [1.0, 1e-3]])  # the triangle's centre line, 1 mm from its farthest points
+    assert np.allclose(coarse.polygon, segment, atol=1e-6) and coarse.hausdorff_bound >= 1e-3
+
+
 # ---------------------------------------------------------------- certificates
 def test_every_vertex_force_is_a_certificate():
     rng = np.random.default_rng(7)
