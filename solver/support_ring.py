@@ -15,10 +15,11 @@ from itertools import chain
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.certified import CLIP, SLIDING, BoundaryRing
+from solver.certified import CLIP, LIFTED, SLIDING, BoundaryRing
 from solver.contact_state import point_type, row_states
 from solver.junction import place_junctions
 from solver.stance import Stance
+from solver.support_problem import FRICTIONLESS_MU
 
 __all__ = ["SupportRing", "certified_ring", "chord_gaps"]
 
@@ -128,6 +129,8 @@ class SupportRing:
 
     def __init__(self, stance: Stance, noise: float, etol: float) -> None:
         self.stance, self.noise, self.etol = stance, noise, etol
+        # Contacts with friction: a frictionless one slides wherever it pushes, inside a piece too.
+        self._rubbing = (stance.mu > FRICTIONLESS_MU).tolist()
         self.order: list[int] = []  # store indices by angle
         self.sorted_ang: list[float] = []  # their angles, for bisection
         # By store index: of the point,
@@ -136,6 +139,7 @@ class SupportRing:
         self.states: list[tuple[int, ...]] = []
         self.sliding: list[bool] = []  # every contact sliding
         self.kinds: list[int] = []  # boundary types
+        self.junction: list[bool] = []  # type 1 with both forces sliding: an end of pieces, never inside one
         # and of the edge from it to the next point.
         self.gap: list[float] = []
         self.normal: list[float] = []  # the chord's outward normal, nan unless strictly inside the span
@@ -161,7 +165,11 @@ class SupportRing:
         self.ang += ang
         self.states += states
         self.sliding += [s.count(SLIDING) == k for s in states]
-        self.kinds += [point_type(s) for s in states]
+        kinds = [point_type(s) for s in states]
+        self.kinds += kinds
+        rubbing = self._rubbing
+        self.junction += [kind == 1 and all(c == LIFTED or (c == SLIDING and r) for c, r in zip(s, rubbing, strict=True))
+                          for kind, s in zip(kinds, states, strict=True)]
         pad = len(rows)
         for col in (self.gap, self.normal, self.span, self.length, self.crossing):
             col += [math.nan] * pad
@@ -204,11 +212,18 @@ class SupportRing:
         """Whether the point at position ``i`` in direction order is a face point.
 
         Its line carries both its neighbours and its states are a straight type's (1 or 2); at a
-        smooth junction a curve's end point also carries its neighbours, with type 3.
+        smooth junction a curve's end point also carries its neighbours, with type 3. So does a
+        point where a tipping segment meets a curve or a type-2 face, with type 1 and both its
+        forces sliding (inside a tipping segment at most one force slides, the two sliding are
+        its end): not a face point either. At a tight tolerance the curve's points next to such
+        a junction lie within the exactness tolerance of each other's lines, and that point
+        labelled 0.3-0.7 mm of curve as a tipping segment (random stances at 3e-7 to 1e-6 of the
+        stance diameter).
         """
         order = self.order
         s = order[i]
-        return self.carry_next[s] and self.carried_back[order[i - 1]] and self.kinds[s] in (1, 2)
+        return (self.carry_next[s] and self.carried_back[order[i - 1]] and self.kinds[s] in (1, 2)
+                and not self.junction[s])
 
     def face_source(self, i: int) -> int:
         """For the edge at position ``i`` in direction order, if exact: the position of the face point that labels it, or -1.

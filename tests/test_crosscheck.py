@@ -445,3 +445,33 @@ def test_supporting_lines_of_a_circle_cross_mid_chord():
     d0, d1 = np.array([0.0, -1.0]), np.array([np.sin(0.2), -np.cos(0.2)])
     p0, p1 = np.array([0.0, 0.0]), np.array([1.0, 0.01])
     assert refine._skewed(crossing([[*d0, d0 @ p0, *p0], [*d1, d1 @ p1, *p1]]))
+
+
+@pytest.mark.parametrize("seed, index, relative", [(24, 51, 3e-7), (22, 34, 1e-6)])
+def test_a_junction_point_does_not_label_the_curve_beside_it(seed, index, relative, monkeypatch):
+    # Random tame stances at tight tolerances: the curve's points next to a junction with a tipping
+    # segment lie within the exactness tolerance of each other's lines, and the junction point
+    # (one force lifted, both others sliding) passed for a face point: it labelled 0.3-0.7 mm of
+    # the curve as the tipping segment, and the analytic method said type 3 there.
+    from solver.support_ring import SupportRing
+    from tests.test_analytic import random_tame
+
+    rng = np.random.default_rng(seed)
+    for _ in range(index + 1):
+        st = random_tame(rng, 3)
+    reg = compute_region(st, tolerance=relative * st.diameter)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.label_mismatches[:2]
+    real = SupportRing.face
+
+    def junctions_too(self, i):  # the rule before: a junction point's line carrying both neighbours made it a face
+        s = self.order[i]
+        was, self.junction[s] = self.junction[s], False
+        try:
+            return real(self, i)
+        finally:
+            self.junction[s] = was
+
+    monkeypatch.setattr(SupportRing, "face", junctions_too)
+    blind = compute_region(st, tolerance=relative * st.diameter)
+    assert not blind.crosscheck.labels_agree
+    assert {m["method"] for m in blind.crosscheck.label_mismatches} == {"socp"}
