@@ -66,3 +66,27 @@ def check_certificate(stance, com, forces, tol=1e-6):
     assert moment_res <= tol * scale, f"moment balance residual {moment_res}"
     assert cone_res <= tol * big, f"cone violation {cone_res}"
     assert np.all(fn >= -tol * big), f"pulling contact: f.n = {fn}"
+
+
+#: Five walls (horizontal normals), mu 0.001, a millimetre apart (from bench/fuzz.py, seed 20): friction
+#: holds the body only far off to one side, R~ a thin wedge starting 70 stance diameters away.
+FAR_WALLS = {"contacts": [{"position": p, "normal": n} for p, n in [
+    ([0.0004674, 0.0001089, 0.000139], [-0.354927, 0.934894, 0.0]),
+    ([0.0004057, 0.0008251, -0.0001366], [0.988864, 0.148824, 0.0]),
+    ([0.0002081, 0.00061, -2.68e-05], [0.806545, -0.591173, 0.0]),
+    ([4.16e-05, 0.0003779, 0.0002653], [-0.834538, -0.550951, 0.0]),
+    ([0.0006447, -0.0001989, 0.0002335], [0.338335, -0.941026, 0.0])]], "mu": 0.001}
+
+
+def missing_box_solver() -> type:
+    """A :class:`~solver.socp.SupportSolver` whose clip-box queries are all infeasible: a box that never meets R~."""
+    from solver.socp import SupportSolver, SupportStatus
+
+    class MissingBox(SupportSolver):
+        def solve_angle(self, theta):
+            if self.box is not None:
+                self.solves += 1
+                return SupportStatus.INFEASIBLE, None, None
+            return super().solve_angle(theta)
+
+    return MissingBox

@@ -13,7 +13,7 @@ from shapely.geometry import Point, Polygon
 from solver import Stance, compute_region, support_region
 from solver.boundary import boundary_type
 from solver.socp import LIFT_TOL, SLIDE_ABS, SLIDE_TOL, SupportSolver, SupportStatus
-from tests.stances import PAPER, check_certificate, random_stance
+from tests.stances import FAR_WALLS, PAPER, check_certificate, missing_box_solver, random_stance
 
 
 def poly(points):
@@ -138,22 +138,12 @@ def test_chimney_is_unbounded_with_recession_rays_and_clip_edges():
         check_certificate(st, far, hold.forces)
 
 
-#: Five walls (horizontal normals), mu 0.001, a millimetre apart (from bench/fuzz.py, seed 20): friction
-#: holds the body only far off to one side, R~ a thin wedge starting 70 stance diameters away.
-WALLS = {"contacts": [{"position": p, "normal": n} for p, n in [
-    ([0.0004674, 0.0001089, 0.000139], [-0.354927, 0.934894, 0.0]),
-    ([0.0004057, 0.0008251, -0.0001366], [0.988864, 0.148824, 0.0]),
-    ([0.0002081, 0.00061, -2.68e-05], [0.806545, -0.591173, 0.0]),
-    ([4.16e-05, 0.0003779, 0.0002653], [-0.834538, -0.550951, 0.0]),
-    ([0.0006447, -0.0001989, 0.0002335], [0.338335, -0.941026, 0.0])]], "mu": 0.001}
-
-
 @pytest.mark.parametrize("directions", [None, 64])
 def test_a_region_wholly_outside_the_clip_box_is_clipped_not_missed(directions):
     # The box of 10 diameters round the contacts missed R~: every box query was infeasible, and the
     # empty ring crashed the loop (max of no gaps) or the JSON (IndexError), a 500 over HTTP.
-    st = Stance.from_dict(WALLS)
-    reg = region(WALLS, directions=directions)
+    st = Stance.from_dict(FAR_WALLS)
+    reg = region(FAR_WALLS, directions=directions)
     out = reg.to_dict()
     s = out["socp"]
     assert out["status"] == "unbounded" and reg.dimension == 2 and s["recession_directions"]
@@ -170,15 +160,8 @@ def test_a_region_wholly_outside_the_clip_box_is_clipped_not_missed(directions):
 def test_a_clip_box_that_misses_the_region_says_so(monkeypatch):
     import solver.refine as refine
 
-    class Missing(SupportSolver):  # every clip-box query infeasible: the box never meets R~
-        def solve_angle(self, theta):
-            if self.box is not None:
-                self.solves += 1
-                return SupportStatus.INFEASIBLE, None, None
-            return super().solve_angle(theta)
-
-    monkeypatch.setattr(refine, "SupportSolver", Missing)
-    reg = region(WALLS)
+    monkeypatch.setattr(refine, "SupportSolver", missing_box_solver())  # the box never meets R~
+    reg = region(FAR_WALLS)
     s = reg.to_dict()["socp"]
     assert reg.status == "unbounded" and reg.dimension is None
     assert s["polygon"] == [] and s["vertices"] == [] and s["recession_directions"]

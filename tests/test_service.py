@@ -102,17 +102,9 @@ def test_unbounded_and_empty_regions(client):
 def test_an_unbounded_region_that_misses_its_clip_box_is_answered(monkeypatch):
     # No polygon to measure a margin from: a null margin and a note, not a 500 (signed_margin raised).
     import solver.refine as refine
-    from solver.socp import SupportSolver, SupportStatus
-    from tests.test_region import WALLS as FAR_WALLS
+    from tests.stances import FAR_WALLS, missing_box_solver
 
-    class Missing(SupportSolver):  # every clip-box query infeasible: the box never meets R~
-        def solve_angle(self, theta):
-            if self.box is not None:
-                self.solves += 1
-                return SupportStatus.INFEASIBLE, None, None
-            return super().solve_angle(theta)
-
-    monkeypatch.setattr(refine, "SupportSolver", Missing)
+    monkeypatch.setattr(refine, "SupportSolver", missing_box_solver())  # the box never meets R~
     with TestClient(create_app(Settings(warm=False, deadline_seconds=60.0))) as c:
         r = c.post("/v1/regions", json={**FAR_WALLS, "method": "socp"})
         assert r.status_code == 200
