@@ -43,6 +43,7 @@ from solver.analytic_hull import Hull, flatten, hull_ring
 from solver.analytic_many import many_pieces
 from solver.analytic_outer import TripletOuter
 from solver.analytic_pieces import Curves, Piece, triplet_pieces, with_tangents
+from solver.analytic_reach import _edges as polygon_edges
 from solver.analytic_reach import triplet_reach
 from solver.analytic_refine import MAX_SPLIT as _MAX_SPLIT
 from solver.analytic_refine import refine
@@ -242,12 +243,9 @@ def _contain(region: AnalyticRegion, containers: list[FloatArray]) -> None:
     hull = canonical_polygon(np.concatenate(parts))
     if len(hull) < 3:
         return
-    e = np.concatenate((hull[1:], hull[:1])) - hull
-    length = np.hypot(e[:, 0], e[:, 1])
-    keep = length > 0
-    normals = np.stack((e[keep, 1], -e[keep, 0]), axis=1) / length[keep, None]
+    _, _, normals, offsets = polygon_edges(hull)
     region.outer_polygon = hull
-    region.outer_lines = np.column_stack((normals, np.einsum("ij,ij->i", normals, hull[keep])))
+    region.outer_lines = np.column_stack((normals, offsets))
 
 
 def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> tuple[AnalyticRegion, dict[str, Any]]:

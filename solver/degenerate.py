@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.certified import CertifiedRegion
-from solver.polygon import canonical_polygon, hausdorff, wider_than
+from solver.polygon import canonical_polygon, hausdorff, narrowest_strip, wider_than
 
 __all__ = ["stand_in", "mark_degenerate"]
 
@@ -37,16 +37,10 @@ def stand_in(poly: FloatArray, tol: float) -> tuple[FloatArray, float]:
     """
     pts = canonical_polygon(poly)
     if len(pts) >= 3:
-        e = np.concatenate((pts[1:], pts[:1])) - pts
-        length = np.hypot(e[:, 0], e[:, 1])
-        keep = length > 0
-        u = e[keep] / length[keep, None]  # edge directions; their normals (u_y, -u_x) give the strips
-        across = pts @ np.stack((u[:, 1], -u[:, 0]), axis=1).T  # (points, edges)
-        j = int(np.argmin(across.max(axis=0) - across.min(axis=0)))  # the narrowest strip
-        along = pts @ u[j]
-        normal = np.array((u[j, 1], -u[j, 0]))
-        mid = 0.5 * (across[:, j].max() + across[:, j].min())
-        ends = np.array([mid * normal + along.min() * u[j], mid * normal + along.max() * u[j]])
+        w, base, u = narrowest_strip(pts)
+        centre = base + 0.5 * w * np.array((-u[1], u[0]))  # the polygon lies to the edge's left
+        along = (pts - base) @ u
+        ends = np.array([centre + along.min() * u, centre + along.max() * u])
     else:
         ends = pts
     if len(ends) == 2 and float(np.hypot(*(ends[1] - ends[0]))) <= tol:

@@ -21,6 +21,7 @@ __all__ = [
     "area",
     "canonical_polygon",
     "hausdorff",
+    "narrowest_strip",
     "start_lexicographic",
     "support",
     "support_difference",
@@ -97,13 +98,23 @@ def width(poly: FloatArray) -> float:
     """Minimum width of a convex polygon over its edge directions (0 for a point or segment)."""
     if len(poly) < 3:
         return 0.0
+    return narrowest_strip(poly)[0]
+
+
+def narrowest_strip(poly: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+    """The narrowest strip along an edge of a convex CCW polygon (3 vertices or more): width, edge start, unit direction.
+
+    The polygon lies to the left of the edge, within the width of its line.
+    """
     e = np.concatenate((poly[1:], poly[:1])) - poly
     length = np.hypot(e[:, 0], e[:, 1])
     keep = length > 0
     e, length, base = e[keep], length[keep], poly[keep]
     rel = poly[None, :, :] - base[:, None, :]
     dist = np.abs(rel[:, :, 0] * e[:, None, 1] - rel[:, :, 1] * e[:, None, 0]) / length[:, None]
-    return float(dist.max(axis=1).min())
+    far = dist.max(axis=1)
+    j = int(far.argmin())
+    return float(far[j]), base[j], e[j] / length[j]
 
 
 def wider_than(poly: FloatArray, w: float) -> bool:
