@@ -271,11 +271,11 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
             spent += solver.solves
             solver = SupportSolver(stance, box=half)
             first = [_query(solver, t) for t in angles]
-            if any(s is SupportStatus.OPTIMAL for s, _, _ in first) or grow == BOX_GROWTH:
+            missed = not any(s is SupportStatus.OPTIMAL for s, _, _ in first)
+            if not missed or grow == BOX_GROWTH:
                 break
             half *= 10
         box = (float(c[0] - half), float(c[1] - half), float(c[0] + half), float(c[1] + half))
-        missed = not any(s is SupportStatus.OPTIMAL for s, _, _ in first)
     ring = SupportRing(stance, noise, etol)
     ring.add(_optimal(first))
     cap = max_solves if directions is None else n0

@@ -139,7 +139,6 @@ class SupportRing:
         self.states: list[tuple[int, ...]] = []
         self.sliding: list[bool] = []  # every contact sliding
         self.kinds: list[int] = []  # boundary types
-        self.junction: list[bool] = []  # type 1 with both forces sliding: an end of pieces, never inside one
         # and of the edge from it to the next point.
         self.gap: list[float] = []
         self.normal: list[float] = []  # the chord's outward normal, nan unless strictly inside the span
@@ -165,11 +164,7 @@ class SupportRing:
         self.ang += ang
         self.states += states
         self.sliding += [s.count(SLIDING) == k for s in states]
-        kinds = [point_type(s) for s in states]
-        self.kinds += kinds
-        rubbing = self._rubbing
-        self.junction += [kind == 1 and all(c == LIFTED or (c == SLIDING and r) for c, r in zip(s, rubbing, strict=True))
-                          for kind, s in zip(kinds, states, strict=True)]
+        self.kinds += [point_type(s) for s in states]
         pad = len(rows)
         for col in (self.gap, self.normal, self.span, self.length, self.crossing):
             col += [math.nan] * pad
@@ -223,7 +218,12 @@ class SupportRing:
         order = self.order
         s = order[i]
         return (self.carry_next[s] and self.carried_back[order[i - 1]] and self.kinds[s] in (1, 2)
-                and not self.junction[s])
+                and not self.junction(s))
+
+    def junction(self, s: int) -> bool:
+        """Whether store row ``s`` has type 1 with both its forces sliding: an end of pieces, never inside one."""
+        return self.kinds[s] == 1 and all(c == LIFTED or (c == SLIDING and r)
+                                          for c, r in zip(self.states[s], self._rubbing, strict=True))
 
     def face_source(self, i: int) -> int:
         """For the edge at position ``i`` in direction order, if exact: the position of the face point that labels it, or -1.

@@ -461,17 +461,8 @@ def test_a_junction_point_does_not_label_the_curve_beside_it(seed, index, relati
         st = random_tame(rng, 3)
     reg = compute_region(st, tolerance=relative * st.diameter)
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.label_mismatches[:2]
-    real = SupportRing.face
-
-    def junctions_too(self, i):  # the rule before: a junction point's line carrying both neighbours made it a face
-        s = self.order[i]
-        was, self.junction[s] = self.junction[s], False
-        try:
-            return real(self, i)
-        finally:
-            self.junction[s] = was
-
-    monkeypatch.setattr(SupportRing, "face", junctions_too)
+    # the rule before: a junction point's line carrying both neighbours made it a face point
+    monkeypatch.setattr(SupportRing, "junction", lambda self, s: False)
     blind = compute_region(st, tolerance=relative * st.diameter)
     assert not blind.crosscheck.labels_agree
     assert {m["method"] for m in blind.crosscheck.label_mismatches} == {"socp"}
