@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.analytic_hull import Hull, flatten, hull_ring
+from solver.analytic_hull import Hull, flatten, hull_ring, lift_rule
 from solver.analytic_many import many_pieces
 from solver.analytic_outer import TripletOuter
 from solver.analytic_pieces import Curves, Piece, triplet_pieces, with_tangents
@@ -318,7 +318,7 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> t
 
         poly = canonical_polygon(common["candidate_points"])
         return AnalyticRegion("degenerate", scale, st.weight, polygon=poly, hausdorff_bound=0.0, **common), flat
-    out = AnalyticRegion("bounded", scale, st.weight, ring=hull.ring, **common)
+    out = AnalyticRegion("bounded", scale, st.weight, ring=lift_rule(hull.ring, st.weight), **common)
     gaps = np.concatenate([hull.edge_gap[:, None], np.zeros((len(hull.edge_gap), 1))], axis=1).ravel()
     limit = f"the budget of {_MAX_POINTS} candidate points" if len(flat["points"]) > _MAX_POINTS else ""
     finish(out, scale * (gaps + hull.slack), scale * hull.outer + st.centroid[:2], 2 * FLOOR * scale,
