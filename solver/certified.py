@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from solver.boundary_pieces import CLIP, BoundaryPiece, boundary_pieces
 from solver.contact_state import LIFT_TOL as LIFT_TOL
 from solver.contact_state import (
     LIFTED,
@@ -55,8 +56,6 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-#: Edge label of a side of the clip box of an unbounded region (types 1-3 are the paper's; 0: none).
-CLIP = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,16 +146,6 @@ def gaps_of(p: FloatArray, nrm: FloatArray, h: FloatArray, noise: float) -> tupl
     bad = parallel | point | ~np.isfinite(qx) | ~np.isfinite(qy)
     outer = np.where(bad[:, None], pb, np.stack((qx, qy), axis=1))
     return gap, outer, wide
-
-
-@dataclass(frozen=True)
-class BoundaryPiece:
-    """A run of the boundary with one label: its type, the contact states along it and its points."""
-
-    type: int | str | None
-    contact_states: tuple[str, ...] | None
-    exact: bool
-    points: FloatArray
 
 
 @dataclass(eq=False)
@@ -299,72 +288,6 @@ def _vertices(ring: BoundaryRing, unit: float, weight: float) -> list[dict[str, 
             label = labels[key] = ([STATE_NAMES[c] for c in key], point_type(key) or None)
         out.append({"point": pt, "direction": d, "forces": f, "contact_states": list(label[0]), "type": label[1]})
     return out
-
-
-def boundary_pieces(ring: BoundaryRing, scale: float, min_length: float = 0.0) -> list[BoundaryPiece]:
-    """Merge consecutive edges of one label into pieces, counter-clockwise.
-
-    Untyped edges no longer than ``min_length`` (corner slivers within the tolerance) join the
-    piece before them instead of standing alone; zero-length edges are skipped.
-    """
-    eps = 1e-7 * scale
-    n = len(ring)
-    p = ring.points
-    e = np.concatenate((p[1:], p[:1])) - p
-    length = np.hypot(e[:, 0], e[:, 1]).tolist()
-    types = ring.edge_type.tolist()
-    exact = ring.edge_exact.tolist()
-    states = _row_keys(ring.edge_states)
-    pts = p.tolist()
-    pieces: list[list[Any]] = []  # [type, states' key, exact, points, first edge]
-    carry: list[float] | None = None
-    for i in range(n):
-        if length[i] <= eps:
-            continue
-        t, s, ex = types[i], states[i], exact[i]
-        a, b = pts[i], pts[(i + 1) % n]
-        if t == 0 and length[i] <= min_length:
-            if pieces:
-                pieces[-1][3].append(b)
-            elif carry is None:
-                carry = a
-            continue
-        if carry is not None:
-            a, carry = carry, None
-        if pieces and pieces[-1][:3] == [t, s, ex] and (not ex or _collinear(pieces[-1][3][-2:], (a, b))):
-            pieces[-1][3].append(b)
-            continue
-        if pieces and pieces[-1][3][-1] != a:
-            a = pieces[-1][3][-1]  # keep the chain connected across absorbed slivers
-        pieces.append([t, s, ex, [a, b], i])
-    if len(pieces) > 1 and pieces[0][:3] == pieces[-1][:3] and (
-            not pieces[0][2] or _collinear(pieces[-1][3][-2:], pieces[0][3][:2])):
-        pieces[-1][3].extend(pieces[0][3][1:])
-        pieces.pop(0)
-    out = []
-    rows = ring.edge_states.tolist()
-    for t, _, ex, points, i in pieces:
-        label: int | str | None = "clip" if t == CLIP else (t or None)
-        s = rows[i]
-        names = None if t in (0, CLIP) or min(s, default=-1) < 0 else tuple(STATE_NAMES[c] for c in s)
-        out.append(BoundaryPiece(label, names, bool(ex or t == CLIP), np.array(points)))
-    return out
-
-
-def _row_keys(codes: Codes) -> list[Any]:
-    """One hashable key per row of state codes, equal exactly when the rows are (base-4 digits, else tuples)."""
-    k = codes.shape[1]
-    if k <= 30 and (codes.size == 0 or (int(codes.min()) >= -1 and int(codes.max()) <= 2)):
-        keys: list[Any] = ((codes.astype(np.int64) + 1) @ (4 ** np.arange(k, dtype=np.int64))).tolist()
-        return keys
-    return [tuple(r) for r in codes.tolist()]
-
-
-def _collinear(e1: Any, e2: Any) -> bool:
-    """Two edges ``((x, y), (x, y))`` along one line (straight pieces merge only then)."""
-    ux, uy = e1[1][0] - e1[0][0], e1[1][1] - e1[0][1]
-    vx, vy = e2[1][0] - e2[0][0], e2[1][1] - e2[0][1]
-    return bool(abs(ux * vy - uy * vx) <= 1e-6 * math.hypot(ux, uy) * math.hypot(vx, vy))
 
 
 def _intersect(region: CertifiedRegion, crossings: FloatArray, eps: float) -> None:

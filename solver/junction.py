@@ -4,7 +4,12 @@ On a type-2 face two contacts slide along fixed generators of their cones and th
 the COM moves along a line and every force is affine in the position along it,
 :math:`f(\lambda) = f_F + \lambda (f_G - f_F)` between two points *F*, *G* of the face. The face
 ends where the sticking contact's force reaches its cone, :math:`\mu\, n\cdot f = \|f_t\|`: a
-quadratic in :math:`\lambda`, whose roots are the face's two ends.
+quadratic in :math:`\lambda`, whose roots are the face's two ends. The forces at *G* come from
+the face's own equilibrium (:func:`_face_model`: the sliding contacts' directions at *F*, the
+position along the face), so one support point on the face is enough; the ring's far point on the
+face is used only where that system cannot be solved. (Through a ring point as *G*, a curve point
+just past the face's other end, whose forces are not the face's, put both ends of a 16 mm face
+0.7-0.9 mm off at a tolerance of 1e-6 of the diameter.)
 
 A support query cannot place that junction when the curve beyond it is straight to the solver's
 accuracy over a stretch (its normal turns by 1e-5 rad over millimetres): every direction in
@@ -24,7 +29,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.contact_state import STICKING, cone_margins, point_types, state_codes
+from solver.contact_state import SLIDING, STICKING, cone_margins, point_types, state_codes
 
 __all__ = ["place_junctions"]
 
@@ -43,7 +48,7 @@ Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.i
 
 
 def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float,
-                    types: NDArray[np.int8] | None = None) -> Ring:
+                    types: NDArray[np.int8] | None = None, positions: FloatArray | None = None) -> Ring:
     """Insert the junction of every exact edge between a curve point and a type-2 face point.
 
     ``normals`` and ``mu`` are the contacts'; ``etol`` (m) is the distance within which a point
@@ -71,14 +76,63 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         if not np.array_equal(codes[face], estates[i]):
             continue
         g = _far_end(p, nrm, h, etype, estates, exact, face, step, estates[i], etol)
-        if g is None:
+        model = None if positions is None else _face_model(p[face], nrm[face], f[face], p[c_at], positions,
+                                                           codes[face], p[g] if g is not None and np.array_equal(
+                                                               codes[g], codes[face]) else None)
+        if model is not None:
+            hit = _junction(p[face], model[0], model[1], model[2], p[c_at], normals, mu, codes[face])
+        elif g is not None:
+            hit = _junction(p[face], p[g], f[face], f[g], p[c_at], normals, mu, codes[face])
+        else:
             continue
-        hit = _junction(p[face], p[g], f[face], f[g], p[c_at], normals, mu, codes[face])
         if hit is not None:
             inserts.append((i, hit[0], hit[1], face))
     if not inserts:
         return ring
     return _inserted(ring, inserts, normals, mu)
+
+
+def _face_model(pf: FloatArray, nf: FloatArray, ff: FloatArray, pc: FloatArray, positions: FloatArray,
+                states: Codes, pg: FloatArray | None = None) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    r"""The face's forces at *F* and at *C*'s projection on the face's line, from the face's own mechanics.
+
+    On a type-2 face the two sliding contacts push along fixed generators :math:`u_i` of their
+    cones (the directions of their forces at *F*) and the sticking one with any force
+    :math:`f_c`: five unknowns :math:`(a_1, a_2, f_c)`, :math:`f_i = a_i u_i`, in the six
+    equations of equilibrium :math:`\sum f = e_z`, :math:`\sum r \times f = (y, -x, 0)` (weights,
+    moments about *F*, the COM at :math:`(x, y)` from *F*). Along the face's line they have one
+    solution, affine in the position. Returns the point *G*, the forces at *F* and at *G*; None when
+    the states are not a type-2 face's, the system is singular, or *F*'s own forces or the line
+    do not fit it (the point would not be on a face).
+    """
+    slide = np.flatnonzero(states == SLIDING)
+    stick = np.flatnonzero(states == STICKING)
+    if len(slide) != 2 or len(stick) != 1:
+        return None
+    # along the chord from a far point G of the face (its states) where there is one, so that the
+    # junction lies on the run's line (and its pieces merge); else along F's supporting line
+    t = np.array([-nf[1], nf[0]]) if pg is None else (pf - pg) / max(float(np.hypot(*(pf - pg))), 1e-300)
+    along = float(t @ (pc - pf))
+    if along < 0:
+        t, along = -t, -along
+    if not along > 0:
+        return None
+    r = positions - np.array([pf[0], pf[1], 0.0])
+    u = ff[slide] / np.linalg.norm(ff[slide], axis=1)[:, None]
+    eye = np.eye(3)
+    cols = np.concatenate((u, eye))  # (5, 3): the force each unknown adds
+    arms = np.concatenate((r[slide], np.repeat(r[stick], 3, axis=0)))
+    m = np.concatenate((cols, np.cross(arms, cols)), axis=1).T  # (6, 5)
+    rhs = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, along * t[1], -along * t[0], 0.0]]).T
+    z, _, rank, _ = np.linalg.lstsq(m, rhs, rcond=None)
+    if rank < 5 or np.abs(m @ z - rhs).max() > FEASIBLE * max(1.0, float(np.abs(r).max())) or np.any(z[:2] < -FEASIBLE):
+        return None
+    out = np.zeros((2, *ff.shape))
+    out[:, slide] = z[:2].T[:, :, None] * u
+    out[:, stick[0]] = z[2:].T
+    if np.abs(out[0] - ff).max() > 1e3 * FEASIBLE:
+        return None
+    return pf + along * t, out[0], out[1]
 
 
 def _far_end(p: FloatArray, nrm: FloatArray, h: FloatArray, etype: NDArray[np.int8], estates: Codes,

@@ -555,6 +555,47 @@ def test_a_smooth_junction_on_a_straight_stretch_of_curve_is_placed_from_the_fac
     assert not blind.crosscheck.labels_agree
 
 
+def test_a_face_with_one_support_point_ends_where_its_own_mechanics_say(monkeypatch):
+    # A random tame stance (seed 22, draw 98 of ``bench/audit.py agree``) at 1e-6 of its diameter:
+    # the SOCP's ring has one point F on a 16 mm type-2 face, and curve points beside it. Its
+    # affine forces extrapolated through the curve point past the face's other end (not the face's
+    # forces) put both junctions 0.7-0.9 mm short; the face's own equilibrium with F's sliding
+    # directions puts them within 0.12 mm of the analytic ends (queries 1e-5 rad off the face's
+    # normal land 0.05-0.1 mm beyond them, still converging), and the labels agree.
+    import solver.junction as junction
+
+    data = json.loads((Path(__file__).parent / "cases" / "one_face_point.json").read_text())
+    tol = 1e-6 * Stance.from_dict(data).diameter
+
+    def face_ends(reg):
+        faces = [p for p in reg.socp.boundary if p.type == 2]
+        assert len(faces) == 1
+        (want,) = [p for p in reg.analytic.boundary if p.type == 2]
+        return max(float(np.linalg.norm(faces[0].points[0] - want.points[0])),
+                   float(np.linalg.norm(faces[0].points[-1] - want.points[-1])))
+
+    reg = compute_region(data, tolerance=tol)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree
+    assert face_ends(reg) < 2e-4
+    r, st = reg.socp.ring, reg.stance
+    for end in [p for p in reg.socp.boundary if p.type == 2][0].points[[0, -1]]:
+        i = int(np.argmin(np.linalg.norm(r.points - end, axis=1)))
+        check_certificate(st, r.points[i], r.forces[i])  # the placed junction balances, inside the cones
+    monkeypatch.setattr(junction, "_face_model", lambda *a, **k: None)  # the old rule: through G only
+    old = compute_region(data, tolerance=tol)
+    assert not old.crosscheck.labels_agree and face_ends(old) > 5e-4
+
+
+def test_a_straight_piece_stays_one_piece_across_a_short_edge_off_its_line_by_rounding():
+    from solver.boundary_pieces import _collinear
+
+    eps = 1e-7
+    run = [(0.0, 0.0), (3e-5, 0.0)]  # a 30 um edge, then 7 mm on: the joint off the line by 1e-10
+    assert _collinear(run, ((3e-5, 0.0), (7e-3, 7e-3 * 1e-10 / 3e-5)), eps)
+    assert not _collinear(run, ((3e-5, 0.0), (7e-3, 1e-5)), eps)  # a corner between two faces
+    assert _collinear([(0.0, 0.0), (1.0, 0.0)], ((1.0, 0.0), (2.0, 1e-7)), eps)
+
+
 def _walk_polygon(p: np.ndarray, eps: float) -> np.ndarray:
     """ring_polygon as the plain stack walk over every point (the reference of its whole-array path)."""
     from solver import polygon_ring as polygon
