@@ -52,8 +52,10 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     """Insert the junction of every exact edge between a curve point and a type-2 face point.
 
     ``normals`` and ``mu`` are the contacts'; ``etol`` (m) is the distance within which a point
-    lies on a supporting line; ``types`` are the points' boundary types when the caller has them.
-    Edges where no junction can be placed (no second point on the face, no root between the
+    lies on a supporting line; ``types`` are the points' boundary types when the caller has them;
+    ``positions`` are the contacts' (m), for the face's own forces (:func:`_face_model`; without
+    them, or where that system has no solution, the forces are extrapolated through the ring's far
+    point on the face). Edges where no junction can be placed (neither way, no root between the
     ends within :data:`MAX_REACH`, forces outside the cones) are left as they are.
     """
     p, nrm, h, f, codes, etype, estates, exact = ring
