@@ -6,8 +6,8 @@ the COM moves along a line and every force is affine in the position along it,
 ends where the sticking contact's force reaches its cone, :math:`\mu\, n\cdot f = \|f_t\|`: a
 quadratic in :math:`\lambda`, whose roots are the face's two ends. The forces at *G* come from
 the face's own equilibrium (:func:`_face_model`: the sliding contacts' directions at *F*, the
-position along the face), so one support point on the face is enough; the ring's far point on the
-face is used only where that system cannot be solved. (Through a ring point as *G*, a curve point
+position along the face) where the ring's far point on the face does not have the face's
+states, so one support point on the face is enough. (Through a ring point as *G*, a curve point
 just past the face's other end, whose forces are not the face's, put both ends of a 16 mm face
 0.7-0.9 mm off at a tolerance of 1e-6 of the diameter.)
 
@@ -53,10 +53,10 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
 
     ``normals`` and ``mu`` are the contacts'; ``etol`` (m) is the distance within which a point
     lies on a supporting line; ``types`` are the points' boundary types when the caller has them;
-    ``positions`` are the contacts' (m), for the face's own forces (:func:`_face_model`; without
-    them, or where that system has no solution, the forces are extrapolated through the ring's far
-    point on the face). Edges where no junction can be placed (neither way, no root between the
-    ends within :data:`MAX_REACH`, forces outside the cones) are left as they are.
+    ``positions`` are the contacts' (m), for the face's own forces (:func:`_face_model`) where the
+    ring's far point on the face does not have the face's states (elsewhere the forces are
+    extrapolated through that point). Edges where no junction can be placed (neither way, no root
+    between the ends within :data:`MAX_REACH`, forces outside the cones) are left as they are.
     """
     p, nrm, h, f, codes, etype, estates, exact = ring
     n = len(p)
@@ -78,9 +78,11 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         if not np.array_equal(codes[face], estates[i]):
             continue
         g = _far_end(p, nrm, h, etype, estates, exact, face, step, estates[i], etol)
-        model = None if positions is None else _face_model(p[face], nrm[face], f[face], p[c_at], positions,
-                                                           codes[face], p[g] if g is not None and np.array_equal(
-                                                               codes[g], codes[face]) else None)
+        # G's forces are the face's when its states are; else (a curve point just past the face's
+        # other end, or no G) the face's own equilibrium gives them
+        model = None
+        if (g is None or not np.array_equal(codes[g], codes[face])) and positions is not None:
+            model = _face_model(p[face], nrm[face], f[face], p[c_at], positions, codes[face])
         if model is not None:
             hit = _junction(p[face], model[0], model[1], model[2], p[c_at], normals, mu, codes[face])
         elif g is not None:
@@ -95,7 +97,7 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
 
 
 def _face_model(pf: FloatArray, nf: FloatArray, ff: FloatArray, pc: FloatArray, positions: FloatArray,
-                states: Codes, pg: FloatArray | None = None) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+                states: Codes) -> tuple[FloatArray, FloatArray, FloatArray] | None:
     r"""The face's forces at *F* and at *C*'s projection on the face's line, from the face's own mechanics.
 
     On a type-2 face the two sliding contacts push along fixed generators :math:`u_i` of their
@@ -111,23 +113,36 @@ def _face_model(pf: FloatArray, nf: FloatArray, ff: FloatArray, pc: FloatArray, 
     stick = np.flatnonzero(states == STICKING)
     if len(slide) != 2 or len(stick) != 1:
         return None
-    # along the chord from a far point G of the face (its states) where there is one, so that the
-    # junction lies on the run's line (and its pieces merge); else along F's supporting line
-    t = np.array([-nf[1], nf[0]]) if pg is None else (pf - pg) / max(float(np.hypot(*(pf - pg))), 1e-300)
+    t = np.array([-nf[1], nf[0]])  # along F's supporting line
     along = float(t @ (pc - pf))
     if along < 0:
         t, along = -t, -along
     if not along > 0:
         return None
-    r = positions - np.array([pf[0], pf[1], 0.0])
-    u = ff[slide] / np.linalg.norm(ff[slide], axis=1)[:, None]
-    eye = np.eye(3)
-    cols = np.concatenate((u, eye))  # (5, 3): the force each unknown adds
-    arms = np.concatenate((r[slide], np.repeat(r[stick], 3, axis=0)))
-    m = np.concatenate((cols, np.cross(arms, cols)), axis=1).T  # (6, 5)
-    rhs = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, along * t[1], -along * t[0], 0.0]]).T
-    z, _, rank, _ = np.linalg.lstsq(m, rhs, rcond=None)
-    if rank < 5 or np.abs(m @ z - rhs).max() > FEASIBLE * max(1.0, float(np.abs(r).max())) or np.any(z[:2] < -FEASIBLE):
+    # the six equations' columns for the five unknowns, as plain floats (numpy's fixed cost per call
+    # on arrays of five would be most of the work), moments about F and scaled by the arms
+    ox, oy = float(pf[0]), float(pf[1])
+    x = positions.tolist()
+    arms = [(x[q][0] - ox, x[q][1] - oy, x[q][2]) for q in (int(slide[0]), int(slide[1]), int(stick[0]))]
+    big = max(1.0, *(abs(v) for a in arms for v in a))
+    forces = []
+    for q in slide.tolist():
+        fx, fy, fz = ff[q].tolist()
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        forces.append((fx / norm, fy / norm, fz / norm))
+    forces += [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)]
+    cols = []
+    for (ax, ay, az), (ux, uy, uz) in zip([arms[0], arms[1]] + [arms[2]] * 3, forces, strict=True):
+        cols.append((ux, uy, uz, (ay * uz - az * uy) / big, (az * ux - ax * uz) / big, (ax * uy - ay * ux) / big))
+    m = np.array(cols).T  # (6, 5)
+    rhs = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+                    [0.0, 0.0, 1.0, along * float(t[1]) / big, -along * float(t[0]) / big, 0.0]]).T
+    try:
+        z = np.linalg.solve(m.T @ m, m.T @ rhs)  # the normal equations: the system has full column rank
+    except np.linalg.LinAlgError:
+        return None
+    u = np.array(forces[:2])
+    if not np.all(np.isfinite(z)) or np.abs(m @ z - rhs).max() > FEASIBLE or np.any(z[:2] < -FEASIBLE):
         return None
     out = np.zeros((2, *ff.shape))
     out[:, slide] = z[:2].T[:, :, None] * u
