@@ -61,8 +61,9 @@ def _rule_breaks(data: dict) -> list[tuple]:
 
 
 def test_analytic_vertex_states_follow_the_lift_rule():
-    # Before the rule was applied, the examples alone had 60 such vertices: a contact's own point at
-    # a tipping segment's end reported its partner "sticking" with no force at all.
+    # Before the rule was applied the four examples had 18 such contacts at their vertices (205 on
+    # 109 dumped stances): a contact's own point at a tipping segment's end reported its partner
+    # "sticking" with no force at all.
     for data in _stances():
         assert _rule_breaks(data) == [], data
 
