@@ -260,10 +260,11 @@ def lift_rule(ring: BoundaryRing, weight: float) -> BoundaryRing:
     if len(face):
         n = len(ring.points)
         both = low[face] & low[(face + 1) % n] & (edge_states[face] >= 0)
-        hit = face[both.any(axis=1)]
+        any_ = both.any(axis=1)
+        hit = face[any_]
         if len(hit):
             edge_states = edge_states.copy()
-            edge_states[hit] = np.where(both[both.any(axis=1)], LIFTED, edge_states[hit])
+            edge_states[hit] = np.where(both[any_], LIFTED, edge_states[hit])
             edge_type = edge_type.copy()
             edge_type[hit] = point_types(edge_states[hit])
     return BoundaryRing(ring.points, ring.normals, ring.values, f, states, edge_type, edge_states, ring.edge_exact)

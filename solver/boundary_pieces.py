@@ -32,7 +32,6 @@ class BoundaryPiece:
     points: FloatArray
 
 
-
 def boundary_pieces(ring: BoundaryRing, scale: float, min_length: float = 0.0) -> list[BoundaryPiece]:
     """Merge consecutive edges of one label into pieces, counter-clockwise.
 

@@ -57,7 +57,6 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
-
 @dataclass(frozen=True, eq=False)
 class BoundaryRing:
     r"""Boundary points of a convex region, counter-clockwise, each with its supporting line.

@@ -47,16 +47,16 @@ FEASIBLE = 1e-7
 Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.int8], Codes, NDArray[np.bool_]]
 
 
-def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float,
-                    types: NDArray[np.int8] | None = None, positions: FloatArray | None = None) -> Ring:
+def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float, positions: FloatArray,
+                    types: NDArray[np.int8] | None = None) -> Ring:
     """Insert the junction of every exact edge between a curve point and a type-2 face point.
 
-    ``normals`` and ``mu`` are the contacts'; ``etol`` (m) is the distance within which a point
-    lies on a supporting line; ``types`` are the points' boundary types when the caller has them;
-    ``positions`` are the contacts' (m), for the face's own forces (:func:`_face_model`) where the
-    ring's far point on the face does not have the face's states (elsewhere the forces are
-    extrapolated through that point). Edges where no junction can be placed (neither way, no root
-    between the ends within :data:`MAX_REACH`, forces outside the cones) are left as they are.
+    ``normals``, ``mu`` and ``positions`` (m) are the contacts'; ``etol`` (m) is the distance within
+    which a point lies on a supporting line; ``types`` are the points' boundary types when the
+    caller has them. The face's forces come from its own equilibrium (:func:`_face_model`) where
+    the ring's far point on the face does not have the face's states, elsewhere from that point.
+    Edges where no junction can be placed (neither way, no root between the ends within
+    :data:`MAX_REACH`, forces outside the cones) are left as they are.
     """
     p, nrm, h, f, codes, etype, estates, exact = ring
     n = len(p)
@@ -81,7 +81,7 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         # G's forces are the face's when its states are; else (a curve point just past the face's
         # other end, or no G) the face's own equilibrium gives them
         model = None
-        if (g is None or not np.array_equal(codes[g], codes[face])) and positions is not None:
+        if g is None or not np.array_equal(codes[g], codes[face]):
             model = _face_model(p[face], nrm[face], f[face], p[c_at], positions, codes[face])
         if model is not None:
             hit = _junction(p[face], model[0], model[1], model[2], p[c_at], normals, mu, codes[face])

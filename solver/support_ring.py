@@ -298,7 +298,7 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     forces = a[:, 5 : 5 + 3 * k].reshape(n, k, 3)
     arrays = place_junctions((a[:, 3:5].copy(), a[:, 0:2].copy(), a[:, 2].copy(), forces, codes, edge_type,
                               edge_states, np.frombuffer(bytearray(exact), np.bool_)), stance.normals, stance.mu,
-                             ring.etol, types, stance.positions)
+                             ring.etol, stance.positions, types)
     p, nrm, h, f, c, et, es, ex = arrays
     out = BoundaryRing(p, nrm, h, f * stance.weight, c, et, es, ex)
     if len(p) == n:
