@@ -17,6 +17,9 @@ left undecided. Where a force vanishes across the edge (a curve ending at a tipp
 query goes where that force, extrapolated along the curve, reaches zero; otherwise along the
 chord's normal. An edge is *exact* (a straight piece of the boundary) when one end's supporting
 line carries the other end; it is labelled by a face point of its piece (:meth:`~solver.support_ring.SupportRing.face_source`).
+A long chord of one state may hide a straight face (it turns too little, its ends' lines cross near
+one end, or a contact's slip direction turns across it); after settling, a few more rounds ask
+only those, since each query lands beside the face and the next chord closes in on its normal.
 
 The first pass asks :data:`INITIAL_DIRECTIONS` uniform directions, the axes: any recession direction
 of an unbounded region has a positive product with one of them, the set is symmetric under
@@ -64,6 +67,8 @@ NOISE = 1e-7
 #: Rounds of label settling, and the edge length (in tolerances) worth a query.
 SETTLE_ROUNDS = 4
 SETTLE_LENGTH = 10.0
+#: ... and down to this length, the chords a contact's slip direction turns across.
+SLIP_LENGTH = 3.0
 #: Settling starts once the widest gap is within this many tolerances (with the last refinements).
 SETTLE_START = 4.0
 #: A sampled chord that turns less per length than this fraction of both neighbours is asked along
@@ -72,6 +77,9 @@ FLAT = 0.5
 #: The middle fraction of a sampled chord where its ends' supporting lines cross on a smooth arc;
 #: a crossing outside it asks the chord's normal while settling (:func:`_skewed`).
 SKEW = 0.8
+#: Rounds after label settling that hunt only hidden faces: a query along a chord's normal lands
+#: beside such a face, not on it, and the chords it leaves close in on the face's normal round by round.
+HUNT_ROUNDS = 4
 #: Most directions one arc is split into in one round.
 MAX_SPLIT = 16
 
@@ -121,26 +129,35 @@ def _turn(span: float, length: float) -> float:
     return math.inf if span > 0 else math.nan
 
 
-def _settle(ring: SupportRing, min_length: float) -> list[float]:
+def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: bool = False) -> list[float]:
     """Normals of the long edges whose labels the sampling left open.
 
     That is a curved chord between points of different states (a transition, or a straight
     piece hidden between a corner and a curve), a straight edge with no face point to label
     it, or a chord of one state that may hide a straight face (it turns far slower than its
-    neighbours, or its ends' lines cross near one end: :func:`_skewed`). The query along its
-    normal either lands on its face or finds a point between.
+    neighbours, its ends' lines cross near one end: :func:`_skewed`, or a contact's slip turns
+    across it: :meth:`~solver.support_ring.SupportRing.slip_turns`). The query along its normal
+    either lands on its face or finds a point between. ``hunting``: the last kind only (the
+    rounds after settling). Edges from ``slip_length`` to ``min_length`` long are asked only
+    where a slip turns: the cross-check judges pieces from about 6 tolerances on.
     """
     order, n = ring.order, len(ring.order)
     nxt, back, length, span = ring.carry_next, ring.carried_back, ring.length, ring.span
     out: list[float] = []
     for i, s in enumerate(order):
         nrm = ring.normal[s]
-        if not (length[s] > min_length and math.isfinite(nrm)):
+        if not (length[s] > slip_length and math.isfinite(nrm)):
             continue
         r, t = order[i - 1], order[(i + 1) % n]
+        if length[s] <= min_length:
+            if ring.curved[s] and ring.slip_turns(s, t):
+                out.append(nrm)
+            continue
         if nxt[s] or back[s]:  # exact: labelled only by a face point of its piece
-            ask = ring.face_source(i) < 0
+            ask = not hunting and ring.face_source(i) < 0
         elif not ring.same[s]:
+            if hunting:
+                continue
             ask = True
             nrm = _junction(ring, i, nrm)
         else:
@@ -149,7 +166,7 @@ def _settle(ring: SupportRing, min_length: float) -> list[float]:
             # far less per length than its neighbours may hide such a face between two points of one curve.
             before, after = _turn(span[r], length[r]), _turn(span[t], length[t])
             ask = not (math.isnan(before) or math.isnan(after)) and span[s] / length[s] < FLAT * min(before, after)
-            ask = ask or _skewed(ring.crossing[s])
+            ask = ask or _skewed(ring.crossing[s]) or (ring.curved[s] and ring.slip_turns(s, t))
         if ask:
             out.append(nrm)
     return out
@@ -280,17 +297,22 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
     ring.add(_optimal(first))
     cap = max_solves if directions is None else n0
     settle_left = SETTLE_ROUNDS
+    hunt_left = HUNT_ROUNDS
     capped = False
     while directions is None and ring.order:
         if cancel is not None and cancel.is_set():
             raise Cancelled("the region computation was cancelled")
         todo = _plan(ring, target)
-        if settle_left > 0 and max(ring.gap) <= SETTLE_START * target:
+        if settle_left + hunt_left > 0 and max(ring.gap) <= SETTLE_START * target:
             # Close to the bound: settle labels in the same rounds as the last refinements, and
-            # once more after them; a round counts only when it asks something.
+            # once more after them, then hunt hidden faces; a round counts only when it asks something.
+            hunting = settle_left == 0
             planned = set(np.round(todo, 9).tolist())
-            ask = [t for t in _settle(ring, SETTLE_LENGTH * tol) if round(t, 9) not in planned]
-            settle_left -= bool(ask)
+            ask = [t for t in _settle(ring, SETTLE_LENGTH * tol, SLIP_LENGTH * tol, hunting) if round(t, 9) not in planned]
+            if hunting:
+                hunt_left -= bool(ask)
+            else:
+                settle_left -= bool(ask)
             todo += ask
         if not todo:
             break

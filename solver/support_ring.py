@@ -131,6 +131,8 @@ class SupportRing:
         self.stance, self.noise, self.etol = stance, noise, etol
         # Contacts with friction: a frictionless one slides wherever it pushes, inside a piece too.
         self._rubbing = (stance.mu > FRICTIONLESS_MU).tolist()
+        self._frames = [(5 + 3 * c, nx, ny, nz) for c, (nx, ny, nz) in enumerate(stance.normals.tolist())]
+        self._slip: dict[tuple[int, int], bool] = {}  # slip_turns by pair of store rows (rows never change)
         self.order: list[int] = []  # store indices by angle
         self.sorted_ang: list[float] = []  # their angles, for bisection
         # By store index: of the point,
@@ -250,6 +252,29 @@ class SupportRing:
         if self.face(k) and (nxt[t] or back[t]) and states[t] == states[u] and self._on_line(u, s):
             return k
         return -1
+
+    def slip_turns(self, a: int, b: int) -> bool:
+        """Whether a contact's tangential force turns by more than a right angle from store row ``a`` to ``b``.
+
+        Along a type-3 curve every force stays on its cone's boundary and its slip direction
+        turns with the boundary's normal, a little per sampled chord. A face where one contact
+        sticks (type 2) between two all-sliding points takes that contact's force through its
+        cone's inside, from one side of the boundary to another: on random stances at 1e-2 of
+        the diameter, three such faces 16-30 tolerances long hid between two points whose
+        normals differed by 3 degrees, that contact's slip direction by 150.
+        """
+        out = self._slip.get((a, b))
+        if out is None:
+            ra, rb = self.rows[a], self.rows[b]
+            out = False
+            for i, nx, ny, nz in self._frames:
+                ax, ay, az, bx, by, bz = ra[i], ra[i + 1], ra[i + 2], rb[i], rb[i + 1], rb[i + 2]
+                # (f_a - p_a n) . (f_b - p_b n) = f_a . f_b - p_a p_b for a unit normal
+                if ax * bx + ay * by + az * bz - (ax * nx + ay * ny + az * nz) * (bx * nx + by * ny + bz * nz) < 0.0:
+                    out = True
+                    break
+            self._slip[a, b] = out
+        return out
 
     def _on_line(self, f: int, y: int) -> bool:
         p, q = self.rows[f], self.rows[y]

@@ -16,6 +16,7 @@ from solver.certified import BoundaryPiece
 from solver.crosscheck import crosscheck
 from solver.nearest import nearest_on_boundaries, nearest_on_segments
 from solver.polygon import area, canonical_polygon, hausdorff, support_difference
+from solver.support_ring import SupportRing
 from tests.stances import PAPER, random_stance
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
@@ -412,16 +413,52 @@ def test_cone_multipliers_tell_sliding_on_a_nearly_straight_curve(name, monkeypa
 def test_a_straight_face_between_two_points_of_one_state_is_found(monkeypatch):
     # A random tame stance (seed 202 of random_stance) where a type-2 face 0.13 m long lies between
     # two all-sliding support points: their chord's supporting lines cross near one end of it
-    # (refine._skewed), so settling asks along the chord's normal and lands on the face.
+    # (refine._skewed), so settling asks along the chord's normal and lands on the face. The
+    # sticking contact's slip direction turns across that chord too (SupportRing.slip_turns): either
+    # test alone finds the face.
     import solver.refine as refine
 
     data = json.loads((Path(__file__).parent / "cases" / "hidden_face.json").read_text())
     reg = compute_region(data)
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
     assert 2 in {p.type for p in reg.socp.boundary if len(p.points) and np.ptp(p.points[:, 0]) > 0.1}
-    monkeypatch.setattr(refine, "SKEW", math.inf)  # never skewed: the face stays hidden
+    monkeypatch.setattr(refine, "SKEW", math.inf)  # never skewed and no slip test: the face stays hidden
+    monkeypatch.setattr(SupportRing, "slip_turns", lambda *a: False)
     blind = compute_region(data)
     assert not blind.crosscheck.labels_agree
+
+
+@pytest.mark.parametrize("case", range(3))
+def test_a_face_hidden_where_a_slip_direction_turns_is_hunted_down(monkeypatch, case):
+    # Three random tame stances (random_tame, seed 24: numbers 7, 17 and 29) at 1e-2 of the
+    # diameter: a type-2 face 16-30 tolerances long lies between two all-sliding support points
+    # whose normals differ by 3 degrees, while the sticking contact's slip direction turns by
+    # 150 (SupportRing.slip_turns). Each query along a chord's normal lands beside the face, so
+    # finding it takes the rounds after settling (refine.HUNT_ROUNDS).
+    import solver.refine as refine
+
+    data = json.loads((Path(__file__).parent / "cases" / "hidden_faces_coarse.json").read_text())[case]
+    tol = 1e-2 * Stance.from_dict(data).diameter
+
+    def face_found(reg) -> bool:  # every analytic type-2 face over 10 tolerances long, by the SOCP
+        faces = [p for p in reg.analytic.boundary if p.type == 2 and np.linalg.norm(p.points[-1] - p.points[0]) > 10 * tol]
+        assert faces
+        return all(any(p.type == 2 and p.contact_states == want.contact_states and
+                       np.linalg.norm(p.points[0] - want.points[0]) < 3 * tol and
+                       np.linalg.norm(p.points[-1] - want.points[-1]) < 3 * tol for p in reg.socp.boundary)
+                   for want in faces)
+
+    reg = compute_region(data, tolerance=tol)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    assert face_found(reg)
+    monkeypatch.setattr(refine, "HUNT_ROUNDS", 0)  # settling alone runs out of rounds before the face
+    blind = compute_region(data, tolerance=tol)
+    assert not blind.crosscheck.labels_agree and not face_found(blind)
+    if case < 2:  # the other stance's chord is skewed as well: it is asked without the slip test
+        monkeypatch.setattr(refine, "HUNT_ROUNDS", 4)
+        monkeypatch.setattr(SupportRing, "slip_turns", lambda *a: False)
+        blind = compute_region(data, tolerance=tol)
+        assert not blind.crosscheck.labels_agree and not face_found(blind)
 
 
 def test_supporting_lines_of_a_circle_cross_mid_chord():
