@@ -25,6 +25,8 @@ __all__ = ["SupportRing", "certified_ring", "chord_gaps"]
 
 FloatArray = NDArray[np.float64]
 _TWO_PI = 2 * math.pi
+#: The squared tangential force (weights squared) below which :meth:`SupportRing.slip_turns` gives it no direction.
+_SLIP_MIN = 1e-8
 
 
 def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
@@ -131,7 +133,8 @@ class SupportRing:
         self.stance, self.noise, self.etol = stance, noise, etol
         # Contacts with friction: a frictionless one slides wherever it pushes, inside a piece too.
         self._rubbing = (stance.mu > FRICTIONLESS_MU).tolist()
-        self._frames = [(5 + 3 * c, nx, ny, nz) for c, (nx, ny, nz) in enumerate(stance.normals.tolist())]
+        self._frames = [(5 + 3 * c, nx, ny, nz) for c, ((nx, ny, nz), r) in
+                        enumerate(zip(stance.normals.tolist(), self._rubbing, strict=True)) if r]
         self._slip: dict[tuple[int, int], bool] = {}  # slip_turns by pair of store rows (rows never change)
         self.order: list[int] = []  # store indices by angle
         self.sorted_ang: list[float] = []  # their angles, for bisection
@@ -261,7 +264,9 @@ class SupportRing:
         sticks (type 2) between two all-sliding points takes that contact's force through its
         cone's inside, from one side of the boundary to another: on random stances at 1e-2 of
         the diameter, three such faces 16-30 tolerances long hid between two points whose
-        normals differed by 3 degrees, that contact's slip direction by 150.
+        normals differed by 3 degrees, that contact's slip direction by 150. Frictionless
+        contacts, and tangential forces below 1e-4 of the weight, have no slip direction to
+        turn: their rounding would turn every chord.
         """
         out = self._slip.get((a, b))
         if out is None:
@@ -269,8 +274,11 @@ class SupportRing:
             out = False
             for i, nx, ny, nz in self._frames:
                 ax, ay, az, bx, by, bz = ra[i], ra[i + 1], ra[i + 2], rb[i], rb[i + 1], rb[i + 2]
-                # (f_a - p_a n) . (f_b - p_b n) = f_a . f_b - p_a p_b for a unit normal
-                if ax * bx + ay * by + az * bz - (ax * nx + ay * ny + az * nz) * (bx * nx + by * ny + bz * nz) < 0.0:
+                # (f_a - p_a n) . (f_b - p_b n) = f_a . f_b - p_a p_b for a unit normal; a tangential
+                # force of rounding's size (a frictionless contact's, a lifting one's) has no direction
+                pa, pb = ax * nx + ay * ny + az * nz, bx * nx + by * ny + bz * nz
+                if (ax * bx + ay * by + az * bz - pa * pb < 0.0 and ax * ax + ay * ay + az * az - pa * pa > _SLIP_MIN
+                        and bx * bx + by * by + bz * bz - pb * pb > _SLIP_MIN):
                     out = True
                     break
             self._slip[a, b] = out

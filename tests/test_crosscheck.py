@@ -503,3 +503,25 @@ def test_a_junction_point_does_not_label_the_curve_beside_it(seed, index, relati
     blind = compute_region(st, tolerance=relative * st.diameter)
     assert not blind.crosscheck.labels_agree
     assert {m["method"] for m in blind.crosscheck.label_mismatches} == {"socp"}
+
+
+def test_the_slip_test_sees_a_turning_slip_and_not_rounding():
+    # SupportRing.slip_turns: a frictional contact whose tangential force turns by more than a right
+    # angle between two rows; not a frictionless contact's rounding-sized tangential force, nor a
+    # lifting contact's (with such noise every curved chord was asked, and a stance with one
+    # frictionless contact took 5x the solves at the default tolerance).
+    st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, [0.5, 0.0, 0.5])
+    ring = SupportRing(st, 1e-9, 1e-9)
+
+    def row(f):
+        return [0.0] * 5 + [float(v) for v in np.ravel(f)] + [0.0] * 5
+
+    base = [[0.1, 0.0, 0.4], [1e-9, 0.0, 0.3], [0.0, 0.1, 0.3]]
+    turned = [[-0.1, 0.02, 0.4], [-1e-9, 0.0, 0.3], [0.0, 0.1, 0.3]]  # contact 0's slip: 169 degrees
+    noise = [[0.1, 0.0, 0.4], [-1e-9, 1e-9, 0.3], [0.0, 0.1, 0.3]]  # only the frictionless one's "turns"
+    tiny = [[0.1, 0.0, 0.4], [1e-9, 0.0, 0.3], [0.0, -1e-5, 1e-5]]  # contact 2 nearly lifted
+    ring.rows = [row(base), row(turned), row(noise), row(tiny)]
+    assert ring.slip_turns(0, 1)
+    assert not ring.slip_turns(0, 2)
+    assert not ring.slip_turns(0, 3)
+    assert ring.slip_turns(1, 0)  # and either way round
