@@ -129,7 +129,7 @@ def _turn(span: float, length: float) -> float:
     return math.inf if span > 0 else math.nan
 
 
-def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: bool = False) -> list[float]:
+def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: bool) -> list[float]:
     """Normals of the long edges whose labels the sampling left open.
 
     That is a curved chord between points of different states (a transition, or a straight
@@ -148,11 +148,12 @@ def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: b
         nrm = ring.normal[s]
         if not (length[s] > slip_length and math.isfinite(nrm)):
             continue
-        r, t = order[i - 1], order[(i + 1) % n]
+        t = order[(i + 1) % n]
         if length[s] <= min_length:
             if ring.curved[s] and ring.slip_turns(s, t):
                 out.append(nrm)
             continue
+        r = order[i - 1]
         if nxt[s] or back[s]:  # exact: labelled only by a face point of its piece
             ask = not hunting and ring.face_source(i) < 0
         elif not ring.same[s]:
