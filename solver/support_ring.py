@@ -263,7 +263,7 @@ class SupportRing:
         turns with the boundary's normal, a little per sampled chord. A face where one contact
         sticks (type 2) between two all-sliding points takes that contact's force through its
         cone's inside, from one side of the boundary to another: on random stances at 1e-2 of
-        the diameter, three such faces 16-30 tolerances long hid between two points whose
+        the diameter, three such faces 16-29 tolerances long hid between two points whose
         normals differed by 3 degrees, that contact's slip direction by 150. Frictionless
         contacts, and tangential forces below 1e-4 of the weight, have no slip direction to
         turn: their rounding would turn every chord.

@@ -431,7 +431,7 @@ def test_a_straight_face_between_two_points_of_one_state_is_found(monkeypatch):
 @pytest.mark.parametrize("case", range(3))
 def test_a_face_hidden_where_a_slip_direction_turns_is_hunted_down(monkeypatch, case):
     # Three random tame stances (random_tame, seed 24: numbers 7, 17 and 29) at 1e-2 of the
-    # diameter: a type-2 face 16-30 tolerances long lies between two all-sliding support points
+    # diameter: a type-2 face 16-29 tolerances long lies between two all-sliding support points
     # whose normals differ by 3 degrees, while the sticking contact's slip direction turns by
     # 150 (SupportRing.slip_turns). Each query along a chord's normal lands beside the face, so
     # finding it takes the rounds after settling (refine.HUNT_ROUNDS).
