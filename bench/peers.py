@@ -18,7 +18,11 @@ What is compared, on ``examples/paper_stance.json`` and ``examples/uneven6.json`
 3. this project's ``compute_region(stance, tolerance=<that error>, method="socp")``, whose
    certified bound is then at most pypoman's measured error;
 4. medians of interleaved runs (every contender once per round, rounds repeated), and the ratio
-   pypoman time / ours at the matching tolerance (issue 11's target: >= 2 for pypoman-16).
+   pypoman time / ours at the matching tolerance (issue 11's target: >= 2 for pypoman-16);
+5. ``peer/floor``: pypoman's time over what no implementation of our region avoids at that
+   tolerance, the request parsed and Clarabel's solves at the directions our region queries
+   (conic data and solver built, no bookkeeping, certificate, labels or JSON): the most any
+   implementation of this region could gain on the peer.
 
 Conventions of the pypoman model built here (pypoman itself is a generic polytope projector:
 the stance model, gravity and pyramids are ours):
@@ -68,6 +72,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from solver import Stance, compute_region  # noqa: E402
+from solver.socp import SupportSolver  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from region import bare_loop_at  # noqa: E402
 
 INSTALL = """pypoman is not importable, so the peer benchmark cannot run. To install it (Debian):
     apt-get update && apt-get install -y libcdd-dev libgmp-dev   # pycddlib builds against them
@@ -165,6 +173,28 @@ def pypoman_region(data: dict[str, Any], edges: int, outer: bool) -> np.ndarray:
 # --- the run -----------------------------------------------------------------------------------
 
 
+def queried_angles(data: dict[str, Any], tolerance: float) -> list[float]:
+    """The angles the SOCP region of ``data`` at ``tolerance`` queries (recorded from one run)."""
+    seen: list[float] = []
+    original = SupportSolver.solve_angle
+
+    def record(self: SupportSolver, theta: float) -> object:
+        seen.append(theta)
+        return original(self, theta)
+
+    SupportSolver.solve_angle = record  # type: ignore[method-assign, assignment]
+    try:
+        compute_region(data, tolerance=tolerance, method="socp")
+    finally:
+        SupportSolver.solve_angle = original  # type: ignore[method-assign]
+    return seen
+
+
+def floor(data: dict[str, Any], angles: list[float]) -> None:
+    """What any implementation of our region pays: the request parsed, the solves at its directions."""
+    bare_loop_at(Stance.from_dict(data), angles)
+
+
 def interleaved_medians(fns: dict[str, Callable[[], object]], repeat: int) -> tuple[dict[str, float], dict[str, float]]:
     """Median wall and CPU ms of each function, timed in rounds that call every function once (after a warm-up)."""
     wall: dict[str, list[float]] = {name: [] for name in fns}
@@ -196,10 +226,12 @@ def run_case(name: str, data: dict[str, Any], repeat: int) -> list[float]:
         fns[label] = lambda m=m, outer=outer: pypoman_region(data, m, outer)
         fns["ours@" + label] = lambda tol=errors[label]: compute_region(data, tolerance=tol, method="socp")
         fns["ours+json@" + label] = lambda tol=errors[label]: compute_region(data, tolerance=tol, method="socp").to_dict()
+        angles = queried_angles(data, errors[label])
+        fns["floor@" + label] = lambda a=angles: floor(data, a)
     wall, cpu = interleaved_medians(fns, repeat)
     print("times: median CPU ms (median wall ms)")
     print(f"{'peer':18s} {'vertices':>8s} {'error mm':>8s} {'peer ms':>14s} | {'solves':>6s} {'bound mm':>8s} "
-          f"{'error mm':>8s} {'ours ms':>14s} {'+JSON ms':>14s} | {'peer/ours':>14s}")
+          f"{'error mm':>8s} {'ours ms':>14s} {'+JSON ms':>14s} | {'peer/ours':>14s} {'peer/floor':>10s}")
     ratios = []
     for label, (m, outer) in peers.items():
         mine = compute_region(data, tolerance=ours_tol[label], method="socp")
@@ -210,7 +242,7 @@ def run_case(name: str, data: dict[str, Any], repeat: int) -> list[float]:
         print(f"{label:18s} {len(pypoman_region(data, m, outer)):8d} {1e3 * errors[label]:8.3f} "
               f"{cpu[label]:6.3f} ({wall[label]:6.3f}) | {mine.socp.solves:6d} {1e3 * mine.socp.hausdorff_bound:8.4f} "
               f"{1e3 * hausdorff(mine.polygon, ref):8.4f} {cpu[ours]:6.3f} ({wall[ours]:6.3f}) "
-              f"{cpu[js]:6.3f} ({wall[js]:6.3f}) | {ratio:6.2f} ({ratio_wall:5.2f})")
+              f"{cpu[js]:6.3f} ({wall[js]:6.3f}) | {ratio:6.2f} ({ratio_wall:5.2f}) {cpu[label] / cpu['floor@' + label]:10.2f}")
     return ratios
 
 

@@ -8,6 +8,10 @@ is a median of interleaved runs (each round runs every variant once), and only t
   ``update(q)`` + ``solve()``), as ``../shared/tools/ratios.py`` measures it (issue 11: 1.3x), at
   uniform directions; ``x dirs`` divides by the same loop at the directions the region asked
   (face normals and junctions take the interior-point method more iterations than uniform ones);
+  the line under each row gives the mean iterations at both sets of directions and what the
+  region's irreducible parts cost against ``floor``: parsing the request, the loop at the region's
+  own directions and the JSON of the computed region, with no bookkeeping, certificate or labels
+  (what issue 11's 1.3x leaves for those is the difference);
 * ``analytic``, ``both``: the other method and both with their cross-check, with JSON (issue 8:
   analytic 0.3x and both 1.5x socp on the paper stance, both 3x socp up to 8 contacts), and the
   cross-check alone on the two computed regions (0.05x);
@@ -22,6 +26,7 @@ import math
 import statistics
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +34,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solver import Stance, compute_region  # noqa: E402
+from solver import Region, Stance, compute_region  # noqa: E402
 from solver.crosscheck import crosscheck  # noqa: E402
 from solver.socp import SupportSolver, _settings  # noqa: E402
 
@@ -83,6 +88,31 @@ def bare_loop_at(stance: Stance, angles: list[float]) -> None:
         q[-2], q[-1] = -math.cos(a), -math.sin(a)
         s.update(q=q)
         s.solve()
+
+
+def mean_iterations(stance: Stance, angles: list[float]) -> float:
+    """Clarabel's mean interior-point iterations over the support queries at ``angles``."""
+    import clarabel
+    import scipy.sparse as sp
+
+    A, b, cones = SupportSolver(stance).conic_data
+    n = A.shape[1]
+    q = np.zeros(n)
+    q[-2] = -1.0
+    s = clarabel.DefaultSolver(sp.csc_matrix((n, n)), q, A, b, cones, _settings(False))
+    total = 0
+    for a in angles:
+        q[-2], q[-1] = -math.cos(a), -math.sin(a)
+        s.update(q=q)
+        total += s.solve().iterations
+    return total / max(len(angles), 1)
+
+
+def parts(data: dict, stance: Stance, angles: list[float], region: Region) -> None:
+    """What no implementation of the SOCP region avoids: parse, the solves at its directions, its JSON."""
+    Stance.from_dict(data)
+    bare_loop_at(stance, angles)
+    replace(region, _json={}).to_dict()  # the dict of the typed region, built again (to_dict keeps it)
 
 
 def interleaved(fns: dict, repeat: int) -> dict:
@@ -141,6 +171,7 @@ def row(name: str, repeat: int, with_cvxpy: bool) -> None:
     coarse = compute_region(st, tolerance=2e-3, method="socp")
     n1, n2 = reg.socp.solves, coarse.socp.solves
     angles = queried_angles(data)
+    socp = compute_region(data, method="socp")
     fns = {
         "socp": lambda: compute_region(data, method="socp").to_dict(),
         "floor": lambda: bare_loop(st, n1),
@@ -150,6 +181,7 @@ def row(name: str, repeat: int, with_cvxpy: bool) -> None:
         "analytic": lambda: compute_region(data, method="analytic").to_dict(),
         "crosscheck": lambda: crosscheck(reg.socp, reg.analytic),
         "both": lambda: compute_region(data).to_dict(),
+        "parts": lambda: parts(data, st, angles, socp),
     }
     ms = interleaved(fns, repeat)
     full = len(json.dumps(reg.to_dict("full"))) / 1024
@@ -162,6 +194,10 @@ def row(name: str, repeat: int, with_cvxpy: bool) -> None:
           f"{ms['crosscheck'] / s:6.3f}x {ms['both'] / s:5.2f}x  "
           f"{reg.socp.hausdorff_bound / tol:14.2f} {reg.analytic.hausdorff_bound / tol:14.2f}  "
           f"{full:9.1f} / {summary:8.1f}")
+    uniform = [2 * math.pi * j / n1 for j in range(n1)]
+    print(f"{'':15s} iterations a solve: {mean_iterations(st, angles):.2f} at the region's directions, "
+          f"{mean_iterations(st, uniform):.2f} at uniform ones; parse + those solves + JSON: "
+          f"{ms['parts'] / ms['floor']:.2f}x floor")
     if with_cvxpy:
         t = cvxpy_ms(st, n1)
         print(f"{'':15s} cvxpy with a direction Parameter, {n1} solves: {t:.1f} ms = {t / s:.1f} x socp")
