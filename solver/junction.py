@@ -20,6 +20,13 @@ its cone to :data:`FEASIBLE`, the solver's accuracy, and balancing the body sinc
 affine too) and the face's supporting line. It is inserted in the ring, so *C*-*J* is labelled
 as the curve and *J*-*F* as the face; the ring stays a ring of boundary points with supporting
 lines, and its certificate is recomputed as before.
+
+The same straight stretch can hold *F* itself: *F* answers a direction just past the face's
+normal, so it is the face's end or a point beyond it, yet the solver may return a point of the
+stretch with the face's states. When the face's own equilibrium from the point *G* that answers
+the face's normal puts *F* past the face's end (:func:`_before`), the points between *G* and *C*
+give way to the junction of that model: *G*-*J* is the face, *J*-*C* the curve. Every line kept
+still supports the region, so the certificate holds with fewer of them.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.contact_state import SLIDING, STICKING, cone_margins, point_types, state_codes
+from solver.contact_state import SLIDE_ABS, SLIDE_TOL, SLIDING, STICKING, cone_margins, point_types, state_codes
 
 __all__ = ["place_junctions"]
 
@@ -67,6 +74,7 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         return ring
     types = point_types(codes) if types is None else types
     inserts: list[tuple[int, FloatArray, FloatArray, int]] = []  # after index, point, forces, face index
+    replaces: list[tuple[int, int, int, FloatArray, FloatArray]] = []  # deepest face point, curve point, step, J, forces
     for i in candidates.tolist():
         j = (i + 1) % n
         if types[i] == 3 and types[j] == 2:
@@ -77,7 +85,14 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
             continue
         if not np.array_equal(codes[face], estates[i]):
             continue
-        g = _far_end(p, nrm, h, etype, estates, exact, face, step, estates[i], etol)
+        run = _run(p, nrm, h, etype, estates, exact, face, step, estates[i], etol)
+        deep = _deepest(f, codes, run, face, normals, mu)
+        if deep is not None and _carries(p, nrm, h, deep, etol):
+            far = _before(p[deep], nrm[deep], f[deep], p[face], p[c_at], positions, codes[face], normals, mu)
+            if far is not None:  # the face's last points lie past its junction: replaced by it
+                replaces.append((deep, c_at, step, far[0], far[1]))
+                continue
+        g = run[-1] if run else None  # the farthest point on the face's line
         # G's forces are the face's when its states are; else (a curve point just past the face's
         # other end, or no G) the face's own equilibrium gives them
         model = None
@@ -91,9 +106,107 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
             continue
         if hit is not None:
             inserts.append((i, hit[0], hit[1], face))
+    if replaces:
+        ring, inserts = _replaced(ring, replaces, inserts, normals, mu)
     if not inserts:
         return ring
     return _inserted(ring, inserts, normals, mu)
+
+
+def _before(pg: FloatArray, ng: FloatArray, fg: FloatArray, pf: FloatArray, pc: FloatArray, positions: FloatArray,
+            states: Codes, normals: FloatArray, mu: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+    r"""The junction from the face point *G*, when the face's mechanics put it before the face's last point *F*.
+
+    *G* answers the query along the face's normal (its line carries both its neighbours), the
+    only direction whose support set is the whole face; *F* answers another, so it is the face's
+    end or a point past it, where the sticking contact's force is on its cone or the contact
+    slides. Next to a junction where the curve is straight to the solver's accuracy, that query
+    returns a point of the straight stretch with forces that hold it only to that accuracy: on a
+    random tame stance *F* lay 7.9 mm past the analytic junction with the face's states (its
+    sticking contact 1.5e-4 of the weight inside its cone), and the junction extrapolated through
+    it lay 11.5 mm past. The face's own equilibrium from *G* (:func:`_face_model`) puts it 0.2 mm
+    from the analytic one, and predicts the forces of the face's other point to 3e-5 of the
+    weight, *F*'s only to 5e-4. Returns that junction and its forces when the model's sticking
+    contact at *F* lies outside its cone by more than the state rule's resolution (so *F* is
+    past the face's end, not at a corner) and the junction balances the body as a support point
+    does, else None.
+    """
+    model = _face_model(pg, ng, fg, pc, positions, states)
+    if model is None:
+        return None
+    x0, f0, f1 = pg, model[1], model[2]
+    d = model[0] - x0
+    dd = float(d @ d)
+    if not dd > 0:
+        return None
+    lam = float((pf - x0) @ d) / dd
+    c = int(np.flatnonzero(states == STICKING)[0])
+    at_f = f0 + lam * (f1 - f0)
+    margin = cone_margins(at_f, normals, mu)[0][c]
+    if not margin < -max(SLIDE_TOL * float(np.linalg.norm(at_f[c])), SLIDE_ABS):
+        return None
+    hit = _junction(x0, model[0], f0, f1, pc, normals, mu, states)
+    if hit is None:
+        return None
+    # The model balances the body to FEASIBLE in metres (its moments' scale is at least 1 m): on a
+    # micrometre stance that is no balance at all. The junction must balance as a support point
+    # does, relative to the stance's size.
+    x, fj = hit
+    arms = positions - np.array([x[0], x[1], 0.0])
+    size = float(np.abs(arms).max())
+    big = max(1.0, float(np.abs(fj).max()))
+    force_res = float(np.abs(fj.sum(axis=0) - np.array([0.0, 0.0, 1.0])).max())
+    moment_res = float(np.abs(np.cross(arms, fj).sum(axis=0)).max())
+    if not (force_res <= FEASIBLE * big and moment_res <= FEASIBLE * big * size):
+        return None
+    return hit
+
+
+def _replaced(ring: Ring, replaces: list[tuple[int, int, int, FloatArray, FloatArray]],
+              inserts: list[tuple[int, FloatArray, FloatArray, int]], normals: FloatArray, mu: FloatArray
+              ) -> tuple[Ring, list[tuple[int, FloatArray, FloatArray, int]]]:
+    """The ring with each run of face points past a junction (between *G* and *C*) replaced by the junction.
+
+    The edge *G*-*J* keeps the face's label and exactness, *J*-*C* takes the curve's (or none when
+    the junction's states are not the curve point's); the other inserts' indices follow the rows.
+    """
+    p, nrm, h, f, codes, etype, estates, exact = ring
+    n = len(p)
+    drop: set[int] = set()
+    after: dict[int, tuple[FloatArray, FloatArray, int, bool, int]] = {}  # row -> junction, forces, G, face first, C
+    for g, c_at, step, x, fj in replaces:
+        at = (g - step) % n  # from G toward C, the run's points past the junction
+        while at != c_at:
+            drop.add(at)
+            at = (at - step) % n
+        first = g if step < 0 else c_at  # the row the junction follows
+        after[first] = (x, fj, g, step < 0, c_at)
+    keep = [r for r in range(n) if r not in drop]
+    rows: list[int] = []
+    new_at: dict[int, int] = {}
+    for r in keep:
+        new_at[r] = len(rows)
+        rows.append(r)
+        if r in after:
+            rows.append(-1 - r)  # the junction after row r
+    idx = np.array([r if r >= 0 else 0 for r in rows])
+    out_p, out_n, out_h, out_f = p[idx].copy(), nrm[idx].copy(), h[idx].copy(), f[idx].copy()
+    out_c, out_t, out_s, out_e = codes[idx].copy(), etype[idx].copy(), estates[idx].copy(), exact[idx].copy()
+    for at, r in enumerate(rows):
+        if r >= 0:
+            continue
+        x, fj, g, face_first, c_at = after[-1 - r]
+        cj = state_codes(fj[None], normals, mu)[0]
+        curve = (3, codes[c_at]) if np.array_equal(codes[c_at], cj) else (0, np.full_like(cj, -1))
+        face_edge = g if face_first else (g - 1) % n  # the run's edge beside G, the face's label
+        face = (etype[face_edge], estates[face_edge])
+        out_p[at], out_n[at], out_h[at], out_f[at], out_c[at] = x, nrm[g], h[g], fj, cj
+        (t0, s0, e0), (t1, s1, e1) = ((*face, True), (*curve, False)) if face_first else ((*curve, False), (*face, True))
+        out_t[at - 1], out_s[at - 1], out_e[at - 1] = t0, s0, e0  # the edge into the junction
+        out_t[at], out_s[at], out_e[at] = t1, s1, e1  # and out of it
+    moved = [(new_at[i], x, fj, new_at[face]) for i, x, fj, face in inserts
+             if i in new_at and face in new_at and (i + 1) % n in new_at and i not in after]
+    return (out_p, out_n, out_h, out_f, out_c, out_t, out_s, out_e), moved
 
 
 def _face_model(pf: FloatArray, nf: FloatArray, ff: FloatArray, pc: FloatArray, positions: FloatArray,
@@ -152,11 +265,11 @@ def _face_model(pf: FloatArray, nf: FloatArray, ff: FloatArray, pc: FloatArray, 
     return pf + along * t, out[0], out[1]
 
 
-def _far_end(p: FloatArray, nrm: FloatArray, h: FloatArray, etype: NDArray[np.int8], estates: Codes,
-             exact: NDArray[np.bool_], face: int, step: int, label: Codes, etol: float) -> int | None:
-    """The farthest point from ``face``, going ``step``, along its run of exact edges labelled ``label``, on its line."""
+def _run(p: FloatArray, nrm: FloatArray, h: FloatArray, etype: NDArray[np.int8], estates: Codes,
+         exact: NDArray[np.bool_], face: int, step: int, label: Codes, etol: float) -> list[int]:
+    """The points after ``face``, going ``step``, along its run of exact edges labelled ``label``, on its line."""
     n = len(p)
-    best, at = None, face
+    out, at = [], face
     for _ in range(n - 1):
         e = at if step > 0 else (at - 1) % n  # the edge from ``at`` to the next point that way
         if not (exact[e] and etype[e] == 2 and np.array_equal(estates[e], label)):
@@ -165,8 +278,30 @@ def _far_end(p: FloatArray, nrm: FloatArray, h: FloatArray, etype: NDArray[np.in
         # on one line: the face point's line carries it, or its line the face point (as exactness)
         if min(abs(float(nrm[face] @ p[at]) - h[face]), abs(float(nrm[at] @ p[face]) - h[at])) > etol:
             break
-        best = at
-    return best
+        out.append(at)
+    return out
+
+
+def _carries(p: FloatArray, nrm: FloatArray, h: FloatArray, at: int, etol: float) -> bool:
+    """Whether the line of ring point ``at`` carries both its neighbours: it answers the query along a face's normal."""
+    n = len(p)
+    return all(abs(float(nrm[at] @ p[(at + s) % n]) - h[at]) <= etol for s in (-1, 1))
+
+
+def _deepest(f: FloatArray, codes: Codes, run: list[int], face: int, normals: FloatArray, mu: FloatArray) -> int | None:
+    """Of the run's points with the face's states, the one whose sticking contact lies deepest in its cone, if not ``face``.
+
+    Its forces are the face's most surely: the farthest, in forces, from both of the face's ends.
+    """
+    same = [q for q in run if np.array_equal(codes[q], codes[face])]
+    if not same:
+        return None
+    c = int(np.flatnonzero(codes[face] == STICKING)[0]) if np.count_nonzero(codes[face] == STICKING) == 1 else -1
+    if c < 0:
+        return None
+    margins = cone_margins(f[[face, *same]], normals, mu)[0][:, c]
+    best = int(np.argmax(margins))
+    return None if best == 0 else same[best - 1]
 
 
 def _junction(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc: FloatArray, normals: FloatArray,

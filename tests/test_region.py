@@ -586,6 +586,43 @@ def test_a_face_with_one_support_point_ends_where_its_own_mechanics_say(monkeypa
     assert not old.crosscheck.labels_agree and face_ends(old) > 5e-4
 
 
+def test_face_points_past_a_flat_junction_give_way_to_the_junction_of_the_face(monkeypatch):
+    # A random tame stance (seed 26, draw 296 of ``bench/audit.py agree``): past a type-2 face the
+    # curve's radius of curvature is about 1 km. The face's last support point lies 7.9 mm past the
+    # analytic junction with the face's states, its sticking contact 1.5e-4 of the weight inside its
+    # cone (a point that near so flat a boundary has such forces, to the solver's accuracy), and
+    # the junction extrapolated through it lay 11.5 mm past. The face's own equilibrium from its
+    # deepest point puts it 0.2 mm from the analytic one; the points between are dropped.
+    import solver.junction as junction
+
+    data = json.loads((Path(__file__).parent / "cases" / "flat_junction.json").read_text())
+
+    def end_error(reg):  # the SOCP's face end against the analytic one, along the face
+        (want,) = [p for p in reg.analytic.boundary if p.type == 2]
+        u = (want.points[-1] - want.points[0]) / np.linalg.norm(want.points[-1] - want.points[0])
+        return max(abs(float((p.points[-1] - want.points[-1]) @ u)) for p in reg.socp.boundary
+                   if p.type == 2 and p.contact_states == want.contact_states)
+
+    reg = compute_region(data)
+    tol = reg.socp.tolerance
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    assert end_error(reg) < 0.5 * tol
+    assert reg.socp.converged and reg.socp.hausdorff_bound <= tol
+    r, st = reg.socp.ring, reg.stance
+    (face,) = [p for p in reg.socp.boundary if p.type == 2]
+    i = int(np.argmin(np.linalg.norm(r.points - face.points[-1], axis=1)))
+    check_certificate(st, r.points[i], r.forces[i])  # the junction balances, inside the cones
+    f = r.forces[i] / st.weight
+    fn = (f * st.normals).sum(axis=1)
+    margin = st.mu * fn - np.sqrt(np.maximum((f * f).sum(axis=1) - fn**2, 0))
+    assert np.all(np.abs(margin) <= SLIDE_TOL)  # every contact slides there: the face's end
+    turns = np.diff(np.unwrap(np.arctan2(r.normals[:, 1], r.normals[:, 0])))
+    assert np.all(turns >= -1e-12)  # the ring's normals still turn one way round
+    monkeypatch.setattr(junction, "_before", lambda *a, **k: None)  # through the face's last point
+    old = compute_region(data)
+    assert not old.crosscheck.labels_agree and end_error(old) > 10 * tol
+
+
 def test_a_straight_piece_stays_one_piece_across_a_short_edge_off_its_line_by_rounding():
     from solver.boundary_pieces import _collinear
 
