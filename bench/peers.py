@@ -72,10 +72,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from solver import Stance, compute_region  # noqa: E402
-from solver.socp import SupportSolver  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from region import bare_loop_at  # noqa: E402
+from region import bare_loop_at, queried_angles  # noqa: E402
 
 INSTALL = """pypoman is not importable, so the peer benchmark cannot run. To install it (Debian):
     apt-get update && apt-get install -y libcdd-dev libgmp-dev   # pycddlib builds against them
@@ -171,23 +170,6 @@ def pypoman_region(data: dict[str, Any], edges: int, outer: bool) -> np.ndarray:
 
 
 # --- the run -----------------------------------------------------------------------------------
-
-
-def queried_angles(data: dict[str, Any], tolerance: float) -> list[float]:
-    """The angles the SOCP region of ``data`` at ``tolerance`` queries (recorded from one run)."""
-    seen: list[float] = []
-    original = SupportSolver.solve_angle
-
-    def record(self: SupportSolver, theta: float) -> object:
-        seen.append(theta)
-        return original(self, theta)
-
-    SupportSolver.solve_angle = record  # type: ignore[method-assign, assignment]
-    try:
-        compute_region(data, tolerance=tolerance, method="socp")
-    finally:
-        SupportSolver.solve_angle = original  # type: ignore[method-assign]
-    return seen
 
 
 def floor(data: dict[str, Any], angles: list[float]) -> None:

@@ -57,8 +57,8 @@ def bare_loop(stance: Stance, m: int) -> None:
         s.solve()
 
 
-def queried_angles(data: dict) -> list[float]:
-    """The angles the SOCP region of ``data`` queries, in order (recorded from one run)."""
+def queried_angles(data: dict, tolerance: float | None = None) -> list[float]:
+    """The angles the SOCP region of ``data`` (at ``tolerance``) queries, in order (recorded from one run)."""
     seen: list[float] = []
     original = SupportSolver.solve_angle
 
@@ -68,30 +68,17 @@ def queried_angles(data: dict) -> list[float]:
 
     SupportSolver.solve_angle = record  # type: ignore[method-assign, assignment]
     try:
-        compute_region(data, method="socp")
+        compute_region(data, tolerance=tolerance, method="socp")
     finally:
         SupportSolver.solve_angle = original  # type: ignore[method-assign]
     return seen
 
 
-def bare_loop_at(stance: Stance, angles: list[float]) -> None:
-    """:func:`bare_loop` at the given angles (those the region queried) instead of uniform ones."""
-    import clarabel
-    import scipy.sparse as sp
+def bare_loop_at(stance: Stance, angles: list[float], count: bool = False) -> int:
+    """:func:`bare_loop` at the given angles (those the region queried) instead of uniform ones.
 
-    A, b, cones = SupportSolver(stance).conic_data
-    n = A.shape[1]
-    q = np.zeros(n)
-    q[-2] = -1.0
-    s = clarabel.DefaultSolver(sp.csc_matrix((n, n)), q, A, b, cones, _settings(False))
-    for a in angles:
-        q[-2], q[-1] = -math.cos(a), -math.sin(a)
-        s.update(q=q)
-        s.solve()
-
-
-def mean_iterations(stance: Stance, angles: list[float]) -> float:
-    """Clarabel's mean interior-point iterations over the support queries at ``angles``."""
+    With ``count``, the interior-point iterations of all the solves (0 without: not read while timed).
+    """
     import clarabel
     import scipy.sparse as sp
 
@@ -104,8 +91,16 @@ def mean_iterations(stance: Stance, angles: list[float]) -> float:
     for a in angles:
         q[-2], q[-1] = -math.cos(a), -math.sin(a)
         s.update(q=q)
-        total += s.solve().iterations
-    return total / max(len(angles), 1)
+        if count:
+            total += s.solve().iterations
+        else:
+            s.solve()
+    return total
+
+
+def mean_iterations(stance: Stance, angles: list[float]) -> float:
+    """Clarabel's mean interior-point iterations over the support queries at ``angles``."""
+    return bare_loop_at(stance, angles, count=True) / max(len(angles), 1)
 
 
 def parts(data: dict, stance: Stance, angles: list[float], region: Region) -> None:
