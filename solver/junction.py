@@ -294,12 +294,10 @@ def _deepest(f: FloatArray, codes: Codes, run: list[int], face: int, normals: Fl
     Its forces are the face's most surely: the farthest, in forces, from both of the face's ends.
     """
     same = [q for q in run if np.array_equal(codes[q], codes[face])]
-    if not same:
+    stick = np.flatnonzero(codes[face] == STICKING)
+    if not same or len(stick) != 1:
         return None
-    c = int(np.flatnonzero(codes[face] == STICKING)[0]) if np.count_nonzero(codes[face] == STICKING) == 1 else -1
-    if c < 0:
-        return None
-    margins = cone_margins(f[[face, *same]], normals, mu)[0][:, c]
+    margins = cone_margins(f[[face, *same]], normals, mu)[0][:, stick[0]]
     best = int(np.argmax(margins))
     return None if best == 0 else same[best - 1]
 

@@ -591,8 +591,9 @@ def test_face_points_past_a_flat_junction_give_way_to_the_junction_of_the_face(m
     # curve's radius of curvature is about 1 km. The face's last support point lies 7.9 mm past the
     # analytic junction with the face's states, its sticking contact 1.5e-4 of the weight inside its
     # cone (a point that near so flat a boundary has such forces, to the solver's accuracy), and
-    # the junction extrapolated through it lay 11.5 mm past. The face's own equilibrium from its
-    # deepest point puts it 0.2 mm from the analytic one; the points between are dropped.
+    # the junction extrapolated through it lay 11.5 mm past. The face's own equilibrium from the
+    # point that answers the face's normal puts it 0.2 mm from the analytic one; the points between
+    # give way to it.
     import solver.junction as junction
 
     data = json.loads((Path(__file__).parent / "cases" / "flat_junction.json").read_text())
