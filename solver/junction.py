@@ -196,14 +196,11 @@ def _replaced(ring: Ring, replaces: list[tuple[int, int, int, FloatArray, FloatA
         if r >= 0:
             continue
         x, fj, g, face_first, c_at = after[-1 - r]
-        cj = state_codes(fj[None], normals, mu)[0]
-        curve = (3, codes[c_at]) if np.array_equal(codes[c_at], cj) else (0, np.full_like(cj, -1))
         face_edge = g if face_first else (g - 1) % n  # the run's edge beside G, the face's label
-        face = (etype[face_edge], estates[face_edge])
+        cj, into, out_of = _halves(fj, codes[c_at], etype[face_edge], estates[face_edge], face_first, normals, mu)
         out_p[at], out_n[at], out_h[at], out_f[at], out_c[at] = x, nrm[g], h[g], fj, cj
-        (t0, s0, e0), (t1, s1, e1) = ((*face, True), (*curve, False)) if face_first else ((*curve, False), (*face, True))
-        out_t[at - 1], out_s[at - 1], out_e[at - 1] = t0, s0, e0  # the edge into the junction
-        out_t[at], out_s[at], out_e[at] = t1, s1, e1  # and out of it
+        out_t[at - 1], out_s[at - 1], out_e[at - 1] = into
+        out_t[at], out_s[at], out_e[at] = out_of
     moved = [(new_at[i], x, fj, new_at[face]) for i, x, fj, face in inserts
              if i in new_at and face in new_at and (i + 1) % n in new_at and i not in after]
     return (out_p, out_n, out_h, out_f, out_c, out_t, out_s, out_e), moved
@@ -351,6 +348,22 @@ def _junction(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc
     return None
 
 
+Half = tuple[int, Codes, bool]  # an edge's type, states and exactness
+
+
+def _halves(fj: FloatArray, curve_codes: Codes, face_type: int, face_states: Codes, face_first: bool,
+            normals: FloatArray, mu: FloatArray) -> tuple[Codes, Half, Half]:
+    """A junction's states and the labels of the edges into and out of it, in ring order.
+
+    The face's side keeps the face's label and is exact; the curve's side takes the curve point's
+    states as a curve where the junction has them, else none.
+    """
+    cj = state_codes(fj[None], normals, mu)[0]
+    curve: Half = (3, curve_codes, False) if np.array_equal(curve_codes, cj) else (0, np.full_like(cj, -1), False)
+    face: Half = (face_type, face_states, True)
+    return (cj, face, curve) if face_first else (cj, curve, face)
+
+
 def _inserted(ring: Ring, inserts: list[tuple[int, FloatArray, FloatArray, int]], normals: FloatArray,
               mu: FloatArray) -> Ring:
     """The ring with each junction inserted in edge ``i``: the face's side keeps the face's label, the curve's is the curve's."""
@@ -358,13 +371,8 @@ def _inserted(ring: Ring, inserts: list[tuple[int, FloatArray, FloatArray, int]]
     etype, estates, exact = etype.copy(), estates.copy(), exact.copy()
     n = len(p)
     for i, x, fj, face in sorted(inserts, key=lambda r: -r[0]):  # from the end: earlier indices stay valid
-        cj = state_codes(fj[None], normals, mu)[0]
         curve = (i + 1) % n if face == i else i  # the curve point's end of the edge
-        same = bool(np.array_equal(codes[curve], cj))
-        curve_t, curve_s = (3, codes[curve]) if same else (0, np.full_like(cj, -1))
-        face_t, face_s = etype[i], estates[i].copy()
-        first, second = ((face_t, face_s, True), (curve_t, curve_s, False)) if face == i else \
-            ((curve_t, curve_s, False), (face_t, face_s, True))
+        cj, first, second = _halves(fj, codes[curve], etype[i], estates[i].copy(), face == i, normals, mu)
         etype[i], estates[i], exact[i] = first
         at = i + 1  # a splice of one row into each array: a few microseconds, less than any vectorised gather
         p = np.concatenate((p[:at], x[None], p[at:]))
