@@ -74,7 +74,7 @@ sys.path.insert(0, str(ROOT))
 from solver import Stance, compute_region  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from region import bare_loop_at, queried_angles  # noqa: E402
+from region import parts, queried_angles  # noqa: E402
 
 INSTALL = """pypoman is not importable, so the peer benchmark cannot run. To install it (Debian):
     apt-get update && apt-get install -y libcdd-dev libgmp-dev   # pycddlib builds against them
@@ -172,11 +172,6 @@ def pypoman_region(data: dict[str, Any], edges: int, outer: bool) -> np.ndarray:
 # --- the run -----------------------------------------------------------------------------------
 
 
-def floor(data: dict[str, Any], angles: list[float]) -> None:
-    """What any implementation of our region pays: the request parsed, the solves at its directions."""
-    bare_loop_at(Stance.from_dict(data), angles)
-
-
 def interleaved_medians(fns: dict[str, Callable[[], object]], repeat: int) -> tuple[dict[str, float], dict[str, float]]:
     """Median wall and CPU ms of each function, timed in rounds that call every function once (after a warm-up)."""
     wall: dict[str, list[float]] = {name: [] for name in fns}
@@ -209,7 +204,7 @@ def run_case(name: str, data: dict[str, Any], repeat: int) -> list[float]:
         fns["ours@" + label] = lambda tol=errors[label]: compute_region(data, tolerance=tol, method="socp")
         fns["ours+json@" + label] = lambda tol=errors[label]: compute_region(data, tolerance=tol, method="socp").to_dict()
         angles = queried_angles(data, errors[label])
-        fns["floor@" + label] = lambda a=angles: floor(data, a)
+        fns["floor@" + label] = lambda a=angles: parts(data, a)  # parse and solves; ours is timed without JSON
     wall, cpu = interleaved_medians(fns, repeat)
     print("times: median CPU ms (median wall ms)")
     print(f"{'peer':18s} {'vertices':>8s} {'error mm':>8s} {'peer ms':>14s} | {'solves':>6s} {'bound mm':>8s} "

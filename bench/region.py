@@ -103,11 +103,11 @@ def mean_iterations(stance: Stance, angles: list[float]) -> float:
     return bare_loop_at(stance, angles, count=True) / max(len(angles), 1)
 
 
-def parts(data: dict, stance: Stance, angles: list[float], region: Region) -> None:
-    """What no implementation of the SOCP region avoids: parse, the solves at its directions, its JSON."""
-    Stance.from_dict(data)
-    bare_loop_at(stance, angles)
-    replace(region, _json={}).to_dict()  # the dict of the typed region, built again (to_dict keeps it)
+def parts(data: dict, angles: list[float], region: Region | None = None) -> None:
+    """What no implementation of the SOCP region avoids: parse, the solves at its directions, and its JSON if given."""
+    bare_loop_at(Stance.from_dict(data), angles)
+    if region is not None:
+        replace(region, _json={}).to_dict()  # the dict of the typed region, built again (to_dict keeps it)
 
 
 def interleaved(fns: dict, repeat: int) -> dict:
@@ -176,7 +176,7 @@ def row(name: str, repeat: int, with_cvxpy: bool) -> None:
         "analytic": lambda: compute_region(data, method="analytic").to_dict(),
         "crosscheck": lambda: crosscheck(reg.socp, reg.analytic),
         "both": lambda: compute_region(data).to_dict(),
-        "parts": lambda: parts(data, st, angles, socp),
+        "parts": lambda: parts(data, angles, socp),
     }
     ms = interleaved(fns, repeat)
     full = len(json.dumps(reg.to_dict("full"))) / 1024
