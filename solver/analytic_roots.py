@@ -158,8 +158,14 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     r2, c2, tol2 = r2[near], c2[near], tol[near]
     n1 = len(r1)
     rows, cols = np.concatenate([r1, r2]), np.concatenate([c1, c2])
-    fun = np.concatenate([coef[r1], dcoef[r2]])  # (R, 9): the function whose root we want
-    fd = np.ascontiguousarray(np.stack([fun.T, _derivative(fun.T)]))  # the function and its derivative
+    # The function whose root we want and its derivative, (2, 9, R): written row by row into one
+    # C-ordered buffer (stacking two transposed (9, R) views copied it across strides, a tenth of
+    # the whole on many rows); the same products as _derivative, so the same bits.
+    fd = np.empty((2, 9, len(rows)))
+    fd[0] = np.concatenate([coef[r1], dcoef[r2]]).T
+    fd[1, 0] = 0.0
+    fd[1, 1::2] = fd[0, 2::2] * _K14[:, None]
+    fd[1, 2::2] = -fd[0, 1::2] * _K14[:, None]
     lo = _PHI_GRID[cols]
     hi = lo + h
     nxt = (cols + 1) & (_GRID - 1)
