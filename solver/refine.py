@@ -67,7 +67,7 @@ NOISE = 1e-7
 #: Rounds of label settling, and the edge length (in tolerances) worth a query.
 SETTLE_ROUNDS = 4
 SETTLE_LENGTH = 10.0
-#: ... and down to this length, the chords a contact's slip direction turns across.
+#: ... and down to this length, the all-sliding chords that may hide a face (flat, skewed, a slip turning).
 SLIP_LENGTH = 3.0
 #: Settling starts once the widest gap is within this many tolerances (with the last refinements).
 SETTLE_START = 4.0
@@ -139,7 +139,8 @@ def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: b
     across it: :meth:`~solver.support_ring.SupportRing.slip_turns`). The query along its normal
     either lands on its face or finds a point between. ``hunting``: the last kind only (the
     rounds after settling). Edges from ``slip_length`` to ``min_length`` long are asked only
-    where a slip turns: the cross-check judges pieces from about 6 tolerances on.
+    for a face hidden between two all-sliding points (flat, skewed or a slip turning): the
+    cross-check judges pieces from about 6 tolerances on.
     """
     order, n = ring.order, len(ring.order)
     nxt, back, length, span = ring.carry_next, ring.carried_back, ring.length, ring.span
@@ -149,11 +150,16 @@ def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: b
         if not (length[s] > slip_length and math.isfinite(nrm)):
             continue
         t = order[(i + 1) % n]
+        r = order[i - 1]
         if length[s] <= min_length:
-            if ring.curved[s] and ring.slip_turns(s, t):
+            # A short all-sliding chord may hide a face as a long one may: a contact's slip turns
+            # across it, it turns far slower than both neighbours, or its ends' lines cross near
+            # one end (faces 6-9 tolerances long whose sticking contact's slip turns by 30-80
+            # degrees, at 1e-2 and 3e-2 of the diameter, showed only the last two).
+            if ring.curved[s] and (ring.slip_turns(s, t) or _flatter(span, length, r, s, t)
+                                   or _skewed(ring.crossing[s])):
                 out.append(nrm)
             continue
-        r = order[i - 1]
         if nxt[s] or back[s]:  # exact: labelled only by a face point of its piece
             ask = not hunting and ring.face_source(i) < 0
         elif not ring.same[s]:
@@ -165,12 +171,17 @@ def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: b
             # A straight edge between two junctions has the ends' states of the curves beyond, not its
             # own: only a face point (the answer along its normal) labels it. A sampled chord that turns
             # far less per length than its neighbours may hide such a face between two points of one curve.
-            before, after = _turn(span[r], length[r]), _turn(span[t], length[t])
-            ask = not (math.isnan(before) or math.isnan(after)) and span[s] / length[s] < FLAT * min(before, after)
+            ask = _flatter(span, length, r, s, t)
             ask = ask or _skewed(ring.crossing[s]) or (ring.curved[s] and ring.slip_turns(s, t))
         if ask:
             out.append(nrm)
     return out
+
+
+def _flatter(span: list[float], length: list[float], r: int, s: int, t: int) -> bool:
+    """Whether chord ``s`` turns per length less than :data:`FLAT` times both its neighbours ``r`` and ``t``."""
+    before, after = _turn(span[r], length[r]), _turn(span[t], length[t])
+    return not (math.isnan(before) or math.isnan(after)) and span[s] / length[s] < FLAT * min(before, after)
 
 
 def _skewed(u: float) -> bool:

@@ -12,7 +12,7 @@ from shapely.geometry import Point, Polygon
 
 import solver.crosscheck as xc
 from solver import Stance, compute_region
-from solver.certified import BoundaryPiece
+from solver.certified import STATE_NAMES, BoundaryPiece
 from solver.crosscheck import crosscheck
 from solver.nearest import nearest_on_boundaries, nearest_on_segments
 from solver.polygon import area, canonical_polygon, hausdorff, support_difference
@@ -459,6 +459,38 @@ def test_a_face_hidden_where_a_slip_direction_turns_is_hunted_down(monkeypatch, 
         monkeypatch.setattr(SupportRing, "slip_turns", lambda *a: False)
         blind = compute_region(data, tolerance=tol)
         assert not blind.crosscheck.labels_agree and not face_found(blind)
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_a_face_hidden_in_a_short_chord_is_found(monkeypatch, case):
+    # Four random tame stances (random_tame: seed 43 number 26 and seed 42 number 124 at 1e-2 of
+    # the diameter, seed 31 numbers 4 and 62 at 3e-2) where a type-2 face 6-9 tolerances long lies
+    # inside a chord of 7-10 tolerances between two all-sliding support points. The sticking
+    # contact's slip turns by 30-80 degrees across it, under the slip test's right angle, and the
+    # chord is shorter than the 10 tolerances from which settling also asks flat and skewed chords:
+    # it stayed hidden. Those two tests now ask such short chords too (refine._settle).
+    import solver.refine as refine
+
+    data = json.loads((Path(__file__).parent / "cases" / "hidden_faces_short.json").read_text())[case]
+    tol = data["relative_tolerance"] * Stance.from_dict(data["stance"]).diameter
+
+    def faces_found(reg) -> bool:
+        # every analytic type-2 face over 5 tolerances long has an SOCP support point with its states
+        # on it (within the two bounds of the segment)
+        faces = [p for p in reg.analytic.boundary if p.type == 2 and np.linalg.norm(p.points[-1] - p.points[0]) > 5 * tol]
+        assert faces
+        ring, near = reg.socp.ring, reg.socp.hausdorff_bound + reg.analytic.hausdorff_bound
+        names = [tuple(STATE_NAMES[c] for c in row) for row in ring.states.tolist()]
+        return all(any(d <= near and names[i] == p.contact_states for i, d in enumerate(
+            nearest_on_segments(ring.points, p.points[:1], p.points[-1:])[1].tolist())) for p in faces)
+
+    reg = compute_region(data["stance"], tolerance=tol)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    assert faces_found(reg)
+    monkeypatch.setattr(refine, "_flatter", lambda *a: False)  # no flat and no skew test: the face stays hidden
+    monkeypatch.setattr(refine, "_skewed", lambda *a: False)
+    blind = compute_region(data["stance"], tolerance=tol)
+    assert not blind.crosscheck.labels_agree and not faces_found(blind)
 
 
 def test_supporting_lines_of_a_circle_cross_mid_chord():
