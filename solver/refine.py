@@ -172,7 +172,10 @@ def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: b
             # own: only a face point (the answer along its normal) labels it. A sampled chord that turns
             # far less per length than its neighbours may hide such a face between two points of one curve.
             ask = _flatter(span, length, r, s, t)
-            ask = ask or _skewed(ring.crossing[s]) or (ring.curved[s] and ring.slip_turns(s, t))
+            # ... and one contact's force that dips to nearly nothing at both ends may lift between
+            # them: a tipping segment hidden between two points of one curve (SupportRing.dips).
+            ask = ask or _skewed(ring.crossing[s]) or (
+                ring.curved[s] and (ring.slip_turns(s, t) or ring.dips(r, s, t, order[(i + 2) % n])))
         if ask:
             out.append(nrm)
     return out

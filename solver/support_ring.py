@@ -27,6 +27,9 @@ FloatArray = NDArray[np.float64]
 _TWO_PI = 2 * math.pi
 #: The squared tangential force (weights squared) below which :meth:`SupportRing.slip_turns` gives it no direction.
 _SLIP_MIN = 1e-8
+#: A contact's force (weights) at both ends of a chord below which, rising beyond them, it may lift
+#: between them (:meth:`SupportRing.dips`).
+FADE = 0.01
 
 
 def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
@@ -283,6 +286,29 @@ class SupportRing:
                     break
             self._slip[a, b] = out
         return out
+
+    def dips(self, r: int, a: int, b: int, u: int) -> bool:
+        """Whether a contact's force dips below :data:`FADE` weights at store rows ``a`` and ``b``, rising beyond both.
+
+        ``r`` and ``u`` are the rows before ``a`` and after ``b``. Along a type-3 curve every force
+        is :math:`c_i u_i` with :math:`c_i > 0`; where the curve leaves the region for a tipping
+        segment on which contact *i* is lifted and comes back after it, :math:`c_i` falls to zero
+        at both junctions. Two all-sliding points near them show that contact's force nearly gone
+        at both, and larger at the points beyond (at 1e-2 of the diameter, a segment 13
+        tolerances long hid between two points where it carried 0.2% and 0.4% of the weight). A
+        force that falls towards one junction only (a curve meeting a segment) does not dip.
+        """
+        rr, ra, rb, ru = self.rows[r], self.rows[a], self.rows[b], self.rows[u]
+        for c in range(self.stance.k):
+            i = 5 + 3 * c
+            fa = ra[i] * ra[i] + ra[i + 1] * ra[i + 1] + ra[i + 2] * ra[i + 2]
+            fb = rb[i] * rb[i] + rb[i + 1] * rb[i + 1] + rb[i + 2] * rb[i + 2]
+            if fa < FADE * FADE and fb < FADE * FADE:
+                fr = rr[i] * rr[i] + rr[i + 1] * rr[i + 1] + rr[i + 2] * rr[i + 2]
+                fu = ru[i] * ru[i] + ru[i + 1] * ru[i + 1] + ru[i + 2] * ru[i + 2]
+                if fr > fa and fu > fb:
+                    return True
+        return False
 
     def _on_line(self, f: int, y: int) -> bool:
         p, q = self.rows[f], self.rows[y]

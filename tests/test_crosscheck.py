@@ -12,7 +12,7 @@ from shapely.geometry import Point, Polygon
 
 import solver.crosscheck as xc
 from solver import Stance, compute_region
-from solver.certified import STATE_NAMES, BoundaryPiece
+from solver.certified import LIFTED, STATE_NAMES, BoundaryPiece
 from solver.crosscheck import crosscheck
 from solver.nearest import nearest_on_boundaries, nearest_on_segments
 from solver.polygon import area, canonical_polygon, hausdorff, support_difference
@@ -461,6 +461,19 @@ def test_a_face_hidden_where_a_slip_direction_turns_is_hunted_down(monkeypatch, 
         assert not blind.crosscheck.labels_agree and not face_found(blind)
 
 
+def _found(reg, kind: int, longer: float) -> bool:
+    """Whether every analytic piece of ``kind`` longer than ``longer`` (m) has an SOCP support point with its states on it.
+
+    On it: within the two bounds of the piece's segment.
+    """
+    pieces = [p for p in reg.analytic.boundary if p.type == kind and np.linalg.norm(p.points[-1] - p.points[0]) > longer]
+    assert pieces
+    ring, near = reg.socp.ring, reg.socp.hausdorff_bound + reg.analytic.hausdorff_bound
+    names = [tuple(STATE_NAMES[c] for c in row) for row in ring.states.tolist()]
+    return all(any(d <= near and names[i] == p.contact_states for i, d in enumerate(
+        nearest_on_segments(ring.points, p.points[:1], p.points[-1:])[1].tolist())) for p in pieces)
+
+
 @pytest.mark.parametrize("case", range(4))
 def test_a_face_hidden_in_a_short_chord_is_found(monkeypatch, case):
     # Four random tame stances (random_tame: seed 43 number 26 and seed 42 number 124 at 1e-2 of
@@ -474,15 +487,8 @@ def test_a_face_hidden_in_a_short_chord_is_found(monkeypatch, case):
     data = json.loads((Path(__file__).parent / "cases" / "hidden_faces_short.json").read_text())[case]
     tol = data["relative_tolerance"] * Stance.from_dict(data["stance"]).diameter
 
-    def faces_found(reg) -> bool:
-        # every analytic type-2 face over 5 tolerances long has an SOCP support point with its states
-        # on it (within the two bounds of the segment)
-        faces = [p for p in reg.analytic.boundary if p.type == 2 and np.linalg.norm(p.points[-1] - p.points[0]) > 5 * tol]
-        assert faces
-        ring, near = reg.socp.ring, reg.socp.hausdorff_bound + reg.analytic.hausdorff_bound
-        names = [tuple(STATE_NAMES[c] for c in row) for row in ring.states.tolist()]
-        return all(any(d <= near and names[i] == p.contact_states for i, d in enumerate(
-            nearest_on_segments(ring.points, p.points[:1], p.points[-1:])[1].tolist())) for p in faces)
+    def faces_found(reg) -> bool:  # every analytic type-2 face over 5 tolerances long
+        return _found(reg, 2, 5 * tol)
 
     reg = compute_region(data["stance"], tolerance=tol)
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
@@ -491,6 +497,46 @@ def test_a_face_hidden_in_a_short_chord_is_found(monkeypatch, case):
     monkeypatch.setattr(refine, "_skewed", lambda *a: False)
     blind = compute_region(data["stance"], tolerance=tol)
     assert not blind.crosscheck.labels_agree and not faces_found(blind)
+
+
+def test_a_tipping_segment_hidden_between_two_points_of_one_curve_is_found(monkeypatch):
+    # A random tame stance (random_tame, seed 50 number 82) at 1e-2 of the diameter: a type-1
+    # segment 13 tolerances long, contact 0 lifted, lies inside a chord of 15 tolerances between two
+    # all-sliding support points where contact 0 carries 0.2% and 0.4% of the weight, against 8%
+    # and 2% at the points beyond. No chord there is flat, skewed or turns a slip; the dip of that
+    # force (SupportRing.dips) asks the chord's normal, which lands on the segment. The SOCP's
+    # support point there reads the other two contacts as sliding (it lies near the segment's
+    # end, where their forces reach their cones), so the edges beside it are transitions, unjudged.
+    data = json.loads((Path(__file__).parent / "cases" / "hidden_tipping_segment.json").read_text())
+    tol = data["relative_tolerance"] * Stance.from_dict(data["stance"]).diameter
+    def found(reg) -> bool:  # an SOCP support point with contact 0 lifted on the analytic segment that lifts it
+        seg = [p for p in reg.analytic.boundary if p.type == 1 and p.contact_states[0] == "lifted"]
+        assert len(seg) == 1
+        near = reg.socp.hausdorff_bound + reg.analytic.hausdorff_bound
+        dist = nearest_on_segments(reg.socp.ring.points, seg[0].points[:1], seg[0].points[-1:])[1]
+        return bool(np.any((dist <= near) & (reg.socp.ring.states[:, 0] == LIFTED)))
+
+    reg = compute_region(data["stance"], tolerance=tol)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    assert found(reg)
+    monkeypatch.setattr(SupportRing, "dips", lambda *a: False)
+    blind = compute_region(data["stance"], tolerance=tol)
+    assert not blind.crosscheck.labels_agree and not found(blind)
+
+
+def test_a_force_dip_is_seen_and_a_fall_to_one_junction_is_not():
+    # SupportRing.dips on hand-made rows: contact 0's force 0.3 -> 0.004 -> 0.003 -> 0.2 dips; 0.3 -> 0.1 ->
+    # 0.004 -> 0.003 (falling towards a junction) does not, nor does a dip above FADE.
+    from solver.support_ring import FADE
+
+    st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, 0.5)
+    ring = SupportRing(st, 1e-7, 1e-7)
+    def row(f0: float) -> list[float]:
+        return [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, f0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.5 - f0]
+    ring.rows = [row(v) for v in (0.3, 0.004, 0.003, 0.2, 0.1, 2 * FADE, 1.5 * FADE)]
+    assert ring.dips(0, 1, 2, 3)
+    assert not ring.dips(0, 4, 1, 2)  # 0.3, 0.1, 0.004, 0.003: no rise after
+    assert not ring.dips(0, 5, 6, 3)  # both ends above FADE
 
 
 def test_supporting_lines_of_a_circle_cross_mid_chord():
