@@ -454,11 +454,13 @@ def test_a_face_hidden_where_a_slip_direction_turns_is_hunted_down(monkeypatch, 
     monkeypatch.setattr(refine, "HUNT_ROUNDS", 0)  # settling alone runs out of rounds before the face
     blind = compute_region(data, tolerance=tol)
     assert not blind.crosscheck.labels_agree and not face_found(blind)
-    if case < 2:  # the other stance's chord is skewed as well: it is asked without the slip test
-        monkeypatch.setattr(refine, "HUNT_ROUNDS", 4)
-        monkeypatch.setattr(SupportRing, "slip_turns", lambda *a: False)
-        blind = compute_region(data, tolerance=tol)
-        assert not blind.crosscheck.labels_agree and not face_found(blind)
+    # With neither the slip test nor the skew test the face stays hidden (two of the three chords are
+    # also skewed, with refine.SKEW's middle of 0.7: either test finds those faces).
+    monkeypatch.setattr(refine, "HUNT_ROUNDS", 4)
+    monkeypatch.setattr(refine, "SKEW", math.inf)
+    monkeypatch.setattr(SupportRing, "slip_turns", lambda *a: False)
+    blind = compute_region(data, tolerance=tol)
+    assert not blind.crosscheck.labels_agree and not face_found(blind)
 
 
 def _found(reg, kind: int, longer: float) -> bool:
@@ -560,6 +562,39 @@ def test_supporting_lines_of_a_circle_cross_mid_chord():
     d0, d1 = np.array([0.0, -1.0]), np.array([np.sin(0.2), -np.cos(0.2)])
     p0, p1 = np.array([0.0, 0.0]), np.array([1.0, 0.01])
     assert refine._skewed(crossing([[*d0, d0 @ p0, *p0], [*d1, d1 @ p1, *p1]]))
+    # an arc whose curvature varies linearly along it, by any ratio, turning by up to 1 rad: the lines
+    # cross between 0.3 and 0.7 of the chord, inside refine.SKEW's middle
+    s = np.linspace(0.0, 1.0, 4001)
+    for _ in range(300):
+        k0 = 10 ** rng.uniform(-4, 0)
+        k1 = k0 * 10 ** rng.uniform(-3, 3)
+        if (k0 + k1) / 2 > 1.0:
+            continue
+        th = k0 * s + (k1 - k0) * s**2 / 2
+        x = np.concatenate([[0.0], np.cumsum(np.cos(th[:-1]) * np.diff(s))])
+        y = np.concatenate([[0.0], np.cumsum(np.sin(th[:-1]) * np.diff(s))])
+        rows = []
+        for i in (0, -1):
+            d, p = np.array([np.sin(th[i]), -np.cos(th[i])]), np.array([x[i], y[i]])
+            rows.append([d[0], d[1], float(d @ p), p[0], p[1]])
+        u = crossing(rows)
+        assert 0.3 < u < 0.7 and not refine._skewed(u)
+
+
+def test_a_face_beside_a_bend_is_found_where_the_lines_cross_near_one_end(monkeypatch):
+    # A random tame stance (random_tame, seed 62 number 60) at the default tolerance: a type-2 face
+    # 53 tolerances long, its sticking contact's slip turning by 31 degrees, lies in an all-sliding
+    # chord of 660 tolerances whose ends' lines cross at 0.105 of it: the curve bends at one end and
+    # runs straight to the other. refine.SKEW's middle of 0.7 asks it (0.8 did not).
+    import solver.refine as refine
+
+    data = json.loads((Path(__file__).parent / "cases" / "face_beside_a_bend.json").read_text())["stance"]
+    reg = compute_region(data)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    assert _found(reg, 2, 10 * reg.socp.tolerance)
+    monkeypatch.setattr(refine, "SKEW", 0.8)
+    blind = compute_region(data)
+    assert not blind.crosscheck.labels_agree and not _found(blind, 2, 10 * blind.socp.tolerance)
 
 
 @pytest.mark.parametrize("seed, index, relative", [(24, 51, 3e-7), (22, 34, 1e-6)])
