@@ -1,54 +1,41 @@
-r"""Where a straight type-2 face meets a curve smoothly: the junction, from the face's forces.
+r"""Where a straight type-2 face meets a curve smoothly: the ring's junction, from the face's own forces.
 
-On a type-2 face two contacts slide along fixed generators of their cones and the third sticks;
-the COM moves along a line and every force is affine in the position along it,
-:math:`f(\lambda) = f_F + \lambda (f_G - f_F)` between two points *F*, *G* of the face. The face
-ends where the sticking contact's force reaches its cone, :math:`\mu\, n\cdot f = \|f_t\|`: a
-quadratic in :math:`\lambda`, whose roots are the face's two ends. The forces at *G* come from
-the face's own equilibrium (:func:`_face_model`: the sliding contacts' directions at *F*, the
-position along the face) where the ring's far point on the face does not have the face's
-states, so one support point on the face is enough. (Through a ring point as *G*, a curve point
-just past the face's other end, whose forces are not the face's, put both ends of a 16 mm face
-0.7-0.9 mm off at a tolerance of 1e-6 of the diameter.)
-
-A support query cannot place that junction when the curve beyond it is straight to the solver's
-accuracy over a stretch (its normal turns by 1e-5 rad over millimetres): every direction in
-that range returns some point of the stretch, and the exact edge from a curve point *C* to the
-face point *F* would carry the face's label over the whole stretch. The root between *C* and *F*
-is the junction *J*, a point of the face with feasible forces (checked: every contact's force in
-its cone to :data:`FEASIBLE`, the solver's accuracy, and balancing the body since equilibrium is
-affine too) and the face's supporting line. It is inserted in the ring, so *C*-*J* is labelled
-as the curve and *J*-*F* as the face; the ring stays a ring of boundary points with supporting
-lines, and its certificate is recomputed as before.
+A face's forces are affine along it and it ends where its sticking contact's force reaches its cone
+(:mod:`solver.face_mechanics`). A support query cannot place that junction when the curve beyond
+it is straight to the solver's accuracy over a stretch (its normal turns by 1e-5 rad over
+millimetres): every direction in that range returns some point of the stretch, and the exact edge
+from a curve point *C* to the face point *F* would carry the face's label over the whole stretch.
+The root between *C* and *F* is the junction *J*, a point of the face with feasible forces
+(checked: every contact's force in its cone to :data:`~solver.face_mechanics.FEASIBLE`, the
+solver's accuracy, and balancing the body since equilibrium is affine too) and the face's
+supporting line. It is inserted in the ring, so *C*-*J* is labelled as the curve and *J*-*F* as
+the face; the ring stays a ring of boundary points with supporting lines, and its certificate is
+recomputed as before. (Through a ring point as *G*, a curve point just past the face's other end,
+whose forces are not the face's, put both ends of a 16 mm face 0.7-0.9 mm off at a tolerance of
+1e-6 of the diameter: the face's own equilibrium gives *G*'s forces there.)
 
 The same straight stretch can hold *F* itself: *F* answers a direction just past the face's
 normal, so it is the face's end or a point beyond it, yet the solver may return a point of the
 stretch with the face's states. When the face's own equilibrium from the point *G* that answers
 the face's normal puts *F* past the face's end (:func:`_before`), the points between *G* and *C*
-give way to the junction of that model: *G*-*J* is the face, *J*-*C* the curve. Every line kept
-still supports the region, so the certificate holds with fewer of them.
+give way to the junction of that model: *G*-*J* is the face, *J*-*C* the curve. So too where the
+edge from *C* to *F* is a transition (no exact edge: *F*'s states misread by a solve not accurate
+enough on that stretch). Every line kept still supports the region, so the certificate holds with
+fewer of them. A face's points dropped so are not used for its other junction.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.contact_state import SLIDE_ABS, SLIDE_TOL, SLIDING, STICKING, cone_margins, point_types, state_codes
+from solver.contact_state import SLIDE_ABS, SLIDE_TOL, STICKING, cone_margins, point_types, state_codes
+from solver.face_mechanics import FEASIBLE, face_end, face_model
 
 __all__ = ["place_junctions"]
 
 FloatArray = NDArray[np.float64]
 Codes = NDArray[np.int8]
-#: The junction is placed only within this many lengths ``|FG|`` of the face point *F*: the far
-#: point *G* may itself lie just past the face's other end, on a curve, and the error of its
-#: forces grows with the reach of the extrapolation.
-MAX_REACH = 1.0
-#: How far (in weights) a force of the placed point may lie outside its cone: the solver's
-#: accuracy, not the state rule's, so that the point is in the region as surely as a support point.
-FEASIBLE = 1e-7
 #: The arrays of a labelled ring: points, normals, values, forces (weights), states, edge types,
 #: edge states, edge exactness (as :class:`~solver.certified.BoundaryRing`, forces normalised).
 Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.int8], Codes, NDArray[np.bool_]]
@@ -60,10 +47,10 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
 
     ``normals``, ``mu`` and ``positions`` (m) are the contacts'; ``etol`` (m) is the distance within
     which a point lies on a supporting line; ``types`` are the points' boundary types when the
-    caller has them. The face's forces come from its own equilibrium (:func:`_face_model`) where
+    caller has them. The face's forces come from its own equilibrium (:func:`~solver.face_mechanics.face_model`) where
     the ring's far point on the face does not have the face's states, elsewhere from that point.
     Edges where no junction can be placed (neither way, no root between the ends within
-    :data:`MAX_REACH`, forces outside the cones) are left as they are.
+    :data:`~solver.face_mechanics.MAX_REACH`, forces outside the cones) are left as they are.
     """
     p, nrm, h, f, codes, etype, estates, exact = ring
     n = len(p)
@@ -75,6 +62,7 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     types = point_types(codes) if types is None else types
     inserts: list[tuple[int, FloatArray, FloatArray, int]] = []  # after index, point, forces, face index
     replaces: list[tuple[int, int, int, FloatArray, FloatArray]] = []  # deepest face point, curve point, step, J, forces
+    placing: list[tuple[int, int, int, list[int]]] = []  # the other C-F edges: edge, curve point, face point, run
     for i in candidates.tolist():
         j = (i + 1) % n
         if types[i] == 3 and types[j] == 2:
@@ -82,6 +70,15 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         elif types[j] == 3 and types[i] == 2:
             c_at, face, step = j, i, -1
         else:
+            # A face's end point F whose edge to the curve point is a transition, not exact: F is past
+            # the face's end when the face's model from its deepest point says so (only the replacement
+            # applies; there is no exact edge to place a junction in).
+            for c_at, face, step, e in (((i - 1) % n, i, 1, (i - 1) % n), ((j + 1) % n, j, -1, j)):
+                if (not exact[e] and types[c_at] == 3 and np.array_equal(codes[face], estates[i])):
+                    past = _beyond(p, nrm, h, f, codes, etype, estates, exact, face, c_at, step, i, etol,
+                                   positions, normals, mu)
+                    if past is not None:
+                        replaces.append(past)
             continue
         if not np.array_equal(codes[face], estates[i]):
             continue
@@ -92,16 +89,22 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
             if far is not None:  # the face's last points lie past its junction: replaced by it
                 replaces.append((deep, c_at, step, far[0], far[1]))
                 continue
-        g = run[-1] if run else None  # the farthest point on the face's line
+        placing.append((i, c_at, face, run))
+    # The junctions are placed once every replacement is known: a face's far points that lie past
+    # its other end (and leave the ring) do not carry the face's forces.
+    gone = _dropped(replaces, n)
+    for i, c_at, face, run in placing:
+        kept = [q for q in run if q not in gone]
+        g = kept[-1] if kept else None  # the farthest point on the face's line
         # G's forces are the face's when its states are; else (a curve point just past the face's
         # other end, or no G) the face's own equilibrium gives them
         model = None
         if g is None or not np.array_equal(codes[g], codes[face]):
-            model = _face_model(p[face], nrm[face], f[face], p[c_at], positions, codes[face])
+            model = face_model(p[face], nrm[face], f[face], p[c_at], positions, codes[face])
         if model is not None:
-            hit = _junction(p[face], model[0], model[1], model[2], p[c_at], normals, mu, codes[face])
+            hit = face_end(p[face], model[0], model[1], model[2], p[c_at], normals, mu, codes[face])
         elif g is not None:
-            hit = _junction(p[face], p[g], f[face], f[g], p[c_at], normals, mu, codes[face])
+            hit = face_end(p[face], p[g], f[face], f[g], p[c_at], normals, mu, codes[face])
         else:
             continue
         if hit is not None:
@@ -111,6 +114,30 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     if not inserts:
         return ring
     return _inserted(ring, inserts, normals, mu)
+
+
+def _dropped(replaces: list[tuple[int, int, int, FloatArray, FloatArray]], n: int) -> set[int]:
+    """The ring rows that the replacements drop: from each face point *G* towards its curve point *C*, both kept."""
+    out: set[int] = set()
+    for g, c_at, step, _, _ in replaces:
+        at = (g - step) % n
+        while at != c_at:
+            out.add(at)
+            at = (at - step) % n
+    return out
+
+
+def _beyond(p: FloatArray, nrm: FloatArray, h: FloatArray, f: FloatArray, codes: Codes, etype: NDArray[np.int8],
+            estates: Codes, exact: NDArray[np.bool_], face: int, c_at: int, step: int, edge: int, etol: float,
+            positions: FloatArray, normals: FloatArray, mu: FloatArray
+            ) -> tuple[int, int, int, FloatArray, FloatArray] | None:
+    """The replacement of the face's end point ``face`` by the junction of its model (:func:`_before`), if it is past it."""
+    run = _run(p, nrm, h, etype, estates, exact, face, step, estates[edge], etol)
+    deep = _deepest(f, codes, run, face, normals, mu)
+    if deep is None or not _carries(p, nrm, h, deep, etol):
+        return None
+    far = _before(p[deep], nrm[deep], f[deep], p[face], p[c_at], positions, codes[face], normals, mu)
+    return None if far is None else (deep, c_at, step, far[0], far[1])
 
 
 def _before(pg: FloatArray, ng: FloatArray, fg: FloatArray, pf: FloatArray, pc: FloatArray, positions: FloatArray,
@@ -124,14 +151,14 @@ def _before(pg: FloatArray, ng: FloatArray, fg: FloatArray, pf: FloatArray, pc: 
     returns a point of the straight stretch with forces that hold it only to that accuracy: on a
     random tame stance *F* lay 7.9 mm past the analytic junction with the face's states (its
     sticking contact 1.5e-4 of the weight inside its cone), and the junction extrapolated through
-    it lay 11.5 mm past. The face's own equilibrium from *G* (:func:`_face_model`) puts it 0.2 mm
+    it lay 11.5 mm past. The face's own equilibrium from *G* (:func:`~solver.face_mechanics.face_model`) puts it 0.2 mm
     from the analytic one, and predicts the forces of the face's other point to 3e-5 of the
     weight, *F*'s only to 5e-4. Returns that junction and its forces when the model's sticking
     contact at *F* lies outside its cone by more than the state rule's resolution (so *F* is
     past the face's end, not at a corner) and the junction balances the body as a support point
     does, else None.
     """
-    model = _face_model(pg, ng, fg, pc, positions, states)
+    model = face_model(pg, ng, fg, pc, positions, states)
     if model is None:
         return None
     x0, f0, f1 = pg, model[1], model[2]
@@ -145,7 +172,7 @@ def _before(pg: FloatArray, ng: FloatArray, fg: FloatArray, pf: FloatArray, pc: 
     margin = cone_margins(at_f, normals, mu)[0][c]
     if not margin < -max(SLIDE_TOL * float(np.linalg.norm(at_f[c])), SLIDE_ABS):
         return None
-    hit = _junction(x0, model[0], f0, f1, pc, normals, mu, states)
+    hit = face_end(x0, model[0], f0, f1, pc, normals, mu, states)
     if hit is None:
         return None
     # The model balances the body to FEASIBLE in metres (its moments' scale is at least 1 m): on a
@@ -206,62 +233,6 @@ def _replaced(ring: Ring, replaces: list[tuple[int, int, int, FloatArray, FloatA
     return (out_p, out_n, out_h, out_f, out_c, out_t, out_s, out_e), moved
 
 
-def _face_model(pf: FloatArray, nf: FloatArray, ff: FloatArray, pc: FloatArray, positions: FloatArray,
-                states: Codes) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-    r"""The face's forces at *F* and at *C*'s projection on the face's line, from the face's own mechanics.
-
-    On a type-2 face the two sliding contacts push along fixed generators :math:`u_i` of their
-    cones (the directions of their forces at *F*) and the sticking one with any force
-    :math:`f_c`: five unknowns :math:`(a_1, a_2, f_c)`, :math:`f_i = a_i u_i`, in the six
-    equations of equilibrium :math:`\sum f = e_z`, :math:`\sum r \times f = (y, -x, 0)` (weights,
-    moments about *F*, the COM at :math:`(x, y)` from *F*). Along the face's line they have one
-    solution, affine in the position. Returns the point *G*, the forces at *F* and at *G*; None when
-    the states are not a type-2 face's, the system is singular, or *F*'s own forces or the line
-    do not fit it (the point would not be on a face).
-    """
-    slide = np.flatnonzero(states == SLIDING)
-    stick = np.flatnonzero(states == STICKING)
-    if len(slide) != 2 or len(stick) != 1:
-        return None
-    t = np.array([-nf[1], nf[0]])  # along F's supporting line
-    along = float(t @ (pc - pf))
-    if along < 0:
-        t, along = -t, -along
-    if not along > 0:
-        return None
-    # the six equations' columns for the five unknowns, as plain floats (numpy's fixed cost per call
-    # on arrays of five would be most of the work), moments about F and scaled by the arms
-    ox, oy = float(pf[0]), float(pf[1])
-    x = positions.tolist()
-    arms = [(x[q][0] - ox, x[q][1] - oy, x[q][2]) for q in (int(slide[0]), int(slide[1]), int(stick[0]))]
-    big = max(1.0, *(abs(v) for a in arms for v in a))
-    forces = []
-    for q in slide.tolist():
-        fx, fy, fz = ff[q].tolist()
-        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
-        forces.append((fx / norm, fy / norm, fz / norm))
-    forces += [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)]
-    cols = []
-    for (ax, ay, az), (ux, uy, uz) in zip([arms[0], arms[1]] + [arms[2]] * 3, forces, strict=True):
-        cols.append((ux, uy, uz, (ay * uz - az * uy) / big, (az * ux - ax * uz) / big, (ax * uy - ay * ux) / big))
-    m = np.array(cols).T  # (6, 5)
-    rhs = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
-                    [0.0, 0.0, 1.0, along * float(t[1]) / big, -along * float(t[0]) / big, 0.0]]).T
-    try:
-        z = np.linalg.solve(m.T @ m, m.T @ rhs)  # the normal equations: the system has full column rank
-    except np.linalg.LinAlgError:
-        return None
-    u = np.array(forces[:2])
-    if not np.all(np.isfinite(z)) or np.abs(m @ z - rhs).max() > FEASIBLE or np.any(z[:2] < -FEASIBLE):
-        return None
-    out = np.zeros((2, *ff.shape))
-    out[:, slide] = z[:2].T[:, :, None] * u
-    out[:, stick[0]] = z[2:].T
-    if np.abs(out[0] - ff).max() > 1e3 * FEASIBLE:
-        return None
-    return pf + along * t, out[0], out[1]
-
-
 def _run(p: FloatArray, nrm: FloatArray, h: FloatArray, etype: NDArray[np.int8], estates: Codes,
          exact: NDArray[np.bool_], face: int, step: int, label: Codes, etol: float) -> list[int]:
     """The points after ``face``, going ``step``, along its run of exact edges labelled ``label``, on its line."""
@@ -297,55 +268,6 @@ def _deepest(f: FloatArray, codes: Codes, run: list[int], face: int, normals: Fl
     margins = cone_margins(f[[face, *same]], normals, mu)[0][:, stick[0]]
     best = int(np.argmax(margins))
     return None if best == 0 else same[best - 1]
-
-
-def _junction(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc: FloatArray, normals: FloatArray,
-              mu: FloatArray, states: Codes) -> tuple[FloatArray, FloatArray] | None:
-    r"""The point between ``pc`` and ``pf`` where the sticking contact's affine force reaches its cone.
-
-    With :math:`a = f_c(F)`, :math:`b = f_c(G) - f_c(F)`: :math:`\mu^2 (n\cdot(a + \lambda b))^2 =
-    \|(a + \lambda b)_t\|^2`, a quadratic :math:`A\lambda^2 + B\lambda + C = 0` (:math:`C > 0` at
-    the sticking point *F*). Returns the point and all forces there, or None.
-    """
-    stick = np.flatnonzero(states == STICKING)
-    if len(stick) != 1:
-        return None
-    c = int(stick[0])
-    nc, m = normals[c], float(mu[c])
-    a, b = ff[c], fg[c] - ff[c]
-    na, nb = float(nc @ a), float(nc @ b)
-    at, bt = a - na * nc, b - nb * nc
-    qa = m * m * nb * nb - float(bt @ bt)
-    qb = 2.0 * (m * m * na * nb - float(at @ bt))
-    qc = m * m * na * na - float(at @ at)
-    if not qc > 0:
-        return None
-    if abs(qa) <= 1e-15 * (abs(qb) + qc):
-        roots = [-qc / qb] if qb != 0 else []
-    else:
-        disc = qb * qb - 4.0 * qa * qc
-        if disc < 0:
-            return None
-        r = math.sqrt(disc)
-        q = -0.5 * (qb + math.copysign(r, qb))  # the stable pair of roots
-        roots = [q / qa, qc / q] if q != 0 else []
-    d = pg - pf
-    toward = pc - pf
-    span = float(toward @ toward)
-    if not span > 0:
-        return None
-    for lam in roots:
-        if abs(lam) > MAX_REACH:
-            continue  # far beyond the two points: the affine model is only as good as G's forces
-        x = pf + lam * d
-        t = float((x - pf) @ toward) / span
-        if not 0.0 < t < 1.0:
-            continue  # the face's other end, or beyond the curve point
-        forces = ff + lam * (fg - ff)
-        margin, fn, _ = cone_margins(forces, normals, mu)
-        if np.all(margin >= -FEASIBLE) and np.all(fn >= -FEASIBLE):
-            return x, forces
-    return None
 
 
 Half = tuple[int, Codes, bool]  # an edge's type, states and exactness

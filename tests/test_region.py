@@ -511,7 +511,7 @@ def test_a_type2_face_ends_where_its_affine_sticking_force_reaches_the_cone():
     # On a type-2 face every force is affine in the position along it; the sticking contact's
     # force t(x) = (0.3 + 0.2 x, 0, 1) under mu = 0.5 reaches its cone at x = 1, between the curve
     # point C = (1.5, 0) and the face point F = (0, 0); G = (-2, 0) is the face's far point.
-    from solver.junction import _junction
+    from solver.face_mechanics import face_end
 
     normals, mu = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]]), np.array([0.5, 0.5])
 
@@ -519,15 +519,15 @@ def test_a_type2_face_ends_where_its_affine_sticking_force_reaches_the_cone():
         return np.array([[0.3 + 0.2 * x, 0.0, 1.0], [0.0, 0.0, 0.0]])
 
     states = np.array([2, 0], np.int8)  # sticking, lifted
-    x, f = _junction(np.zeros(2), np.array([-2.0, 0.0]), forces(0.0), forces(-2.0), np.array([1.5, 0.0]),
-                     normals, mu, states)
+    x, f = face_end(np.zeros(2), np.array([-2.0, 0.0]), forces(0.0), forces(-2.0), np.array([1.5, 0.0]),
+                    normals, mu, states)
     np.testing.assert_allclose(x, [1.0, 0.0], atol=1e-14)
     np.testing.assert_allclose(f, forces(1.0), atol=1e-14)
     # no root between F and C, or one beyond the reach of the two points: nothing placed
-    assert _junction(np.zeros(2), np.array([-2.0, 0.0]), forces(0.0), forces(-2.0), np.array([0.5, 0.0]),
-                     normals, mu, states) is None
-    assert _junction(np.zeros(2), np.array([-0.2, 0.0]), forces(0.0), forces(-0.2), np.array([1.5, 0.0]),
-                     normals, mu, states) is None
+    assert face_end(np.zeros(2), np.array([-2.0, 0.0]), forces(0.0), forces(-2.0), np.array([0.5, 0.0]),
+                    normals, mu, states) is None
+    assert face_end(np.zeros(2), np.array([-0.2, 0.0]), forces(0.0), forces(-0.2), np.array([1.5, 0.0]),
+                    normals, mu, states) is None
 
 
 def test_a_smooth_junction_on_a_straight_stretch_of_curve_is_placed_from_the_face(monkeypatch):
@@ -581,7 +581,7 @@ def test_a_face_with_one_support_point_ends_where_its_own_mechanics_say(monkeypa
     for end in [p for p in reg.socp.boundary if p.type == 2][0].points[[0, -1]]:
         i = int(np.argmin(np.linalg.norm(r.points - end, axis=1)))
         check_certificate(st, r.points[i], r.forces[i])  # the placed junction balances, inside the cones
-    monkeypatch.setattr(junction, "_face_model", lambda *a, **k: None)  # the old rule: through G only
+    monkeypatch.setattr(junction, "face_model", lambda *a, **k: None)  # the old rule: through G only
     old = compute_region(data, tolerance=tol)
     assert not old.crosscheck.labels_agree and face_ends(old) > 5e-4
 
@@ -622,6 +622,42 @@ def test_face_points_past_a_flat_junction_give_way_to_the_junction_of_the_face(m
     monkeypatch.setattr(junction, "_before", lambda *a, **k: None)  # through the face's last point
     old = compute_region(data)
     assert not old.crosscheck.labels_agree and end_error(old) > 10 * tol
+
+
+def test_a_face_point_misread_beside_a_transition_gives_way_to_the_junction_of_the_face(monkeypatch):
+    # A random tame stance (random_tame, seed 63 number 155) at the default tolerance: beside the
+    # smooth junction of a 3.3 m type-2 face and a curve, the SOCP's first face point lies 12 mm
+    # (22 tolerances) before the analytic junction, read with the face's states (its sticking
+    # contact 6.9e-5 of the weight inside its cone, where Clarabel at 1e-12 finds every contact on
+    # its cone), and its edge to the curve point is a transition, not exact. The face's model from
+    # its deepest point puts it past the face's end: it gives way to the model's junction. The
+    # face's other junction, placed from a point that stays, lands within a tolerance of the
+    # analytic one too.
+    import solver.junction as junction
+
+    data = json.loads((Path(__file__).parent / "cases" / "misread_face_point.json").read_text())
+
+    def end_errors(reg):  # both SOCP face ends against the analytic ones, along the face
+        (want,) = [p for p in reg.analytic.boundary if p.contact_states == ("sliding", "sliding", "sticking")]
+        u = (want.points[-1] - want.points[0]) / np.linalg.norm(want.points[-1] - want.points[0])
+        got = [p for p in reg.socp.boundary if p.type == 2 and p.contact_states == want.contact_states]
+        return (min(abs(float((p.points[0] - want.points[0]) @ u)) for p in got),
+                min(abs(float((p.points[-1] - want.points[-1]) @ u)) for p in got))
+
+    reg = compute_region(data)
+    tol = reg.socp.tolerance
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    assert max(end_errors(reg)) < tol
+    r, st = reg.socp.ring, reg.stance
+    for p in [q for q in reg.socp.boundary if q.contact_states == ("sliding", "sliding", "sticking")]:
+        for end in p.points[[0, -1]]:
+            i = int(np.argmin(np.linalg.norm(r.points - end, axis=1)))
+            check_certificate(st, r.points[i], r.forces[i])  # the junctions balance, inside the cones
+    turns = np.diff(np.unwrap(np.arctan2(r.normals[:, 1], r.normals[:, 0])))
+    assert np.all(turns >= -1e-12)  # the ring's normals still turn one way round
+    monkeypatch.setattr(junction, "_beyond", lambda *a, **k: None)  # no replacement beside a transition
+    old = compute_region(data)
+    assert not old.crosscheck.labels_agree and max(end_errors(old)) > 10 * tol
 
 
 def test_a_straight_piece_stays_one_piece_across_a_short_edge_off_its_line_by_rounding():

@@ -1,0 +1,137 @@
+r"""A type-2 face's own mechanics: its affine forces along its line, and where they leave the cones.
+
+On a type-2 face two contacts slide along fixed generators of their cones and the third sticks;
+the COM moves along a line and every force is affine in the position along it,
+:math:`f(\lambda) = f_F + \lambda (f_G - f_F)` between two points *F*, *G* of the face. The face
+ends where the sticking contact's force reaches its cone, :math:`\mu\, n\cdot f = \|f_t\|`: a
+quadratic in :math:`\lambda` (:func:`face_end`). The forces at *G* come from the face's own
+equilibrium (:func:`face_model`: the sliding contacts' directions at *F*, the position along the
+face), so one support point on the face is enough. :mod:`solver.junction` places the ring's
+junctions with them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solver.contact_state import SLIDING, STICKING, cone_margins
+
+__all__ = ["FEASIBLE", "MAX_REACH", "face_end", "face_model"]
+
+FloatArray = NDArray[np.float64]
+Codes = NDArray[np.int8]
+#: The junction is placed only within this many lengths ``|FG|`` of the face point *F*: the far
+#: point *G* may itself lie just past the face's other end, on a curve, and the error of its
+#: forces grows with the reach of the extrapolation.
+MAX_REACH = 1.0
+#: How far (in weights) a force of the placed point may lie outside its cone: the solver's
+#: accuracy, not the state rule's, so that the point is in the region as surely as a support point.
+FEASIBLE = 1e-7
+
+
+def face_model(pf: FloatArray, nf: FloatArray, ff: FloatArray, pc: FloatArray, positions: FloatArray,
+                states: Codes) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    r"""The face's forces at *F* and at *C*'s projection on the face's line, from the face's own mechanics.
+
+    On a type-2 face the two sliding contacts push along fixed generators :math:`u_i` of their
+    cones (the directions of their forces at *F*) and the sticking one with any force
+    :math:`f_c`: five unknowns :math:`(a_1, a_2, f_c)`, :math:`f_i = a_i u_i`, in the six
+    equations of equilibrium :math:`\sum f = e_z`, :math:`\sum r \times f = (y, -x, 0)` (weights,
+    moments about *F*, the COM at :math:`(x, y)` from *F*). Along the face's line they have one
+    solution, affine in the position. Returns the point *G*, the forces at *F* and at *G*; None when
+    the states are not a type-2 face's, the system is singular, or *F*'s own forces or the line
+    do not fit it (the point would not be on a face).
+    """
+    slide = np.flatnonzero(states == SLIDING)
+    stick = np.flatnonzero(states == STICKING)
+    if len(slide) != 2 or len(stick) != 1:
+        return None
+    t = np.array([-nf[1], nf[0]])  # along F's supporting line
+    along = float(t @ (pc - pf))
+    if along < 0:
+        t, along = -t, -along
+    if not along > 0:
+        return None
+    # the six equations' columns for the five unknowns, as plain floats (numpy's fixed cost per call
+    # on arrays of five would be most of the work), moments about F and scaled by the arms
+    ox, oy = float(pf[0]), float(pf[1])
+    x = positions.tolist()
+    arms = [(x[q][0] - ox, x[q][1] - oy, x[q][2]) for q in (int(slide[0]), int(slide[1]), int(stick[0]))]
+    big = max(1.0, *(abs(v) for a in arms for v in a))
+    forces = []
+    for q in slide.tolist():
+        fx, fy, fz = ff[q].tolist()
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        forces.append((fx / norm, fy / norm, fz / norm))
+    forces += [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)]
+    cols = []
+    for (ax, ay, az), (ux, uy, uz) in zip([arms[0], arms[1]] + [arms[2]] * 3, forces, strict=True):
+        cols.append((ux, uy, uz, (ay * uz - az * uy) / big, (az * ux - ax * uz) / big, (ax * uy - ay * ux) / big))
+    m = np.array(cols).T  # (6, 5)
+    rhs = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+                    [0.0, 0.0, 1.0, along * float(t[1]) / big, -along * float(t[0]) / big, 0.0]]).T
+    try:
+        z = np.linalg.solve(m.T @ m, m.T @ rhs)  # the normal equations: the system has full column rank
+    except np.linalg.LinAlgError:
+        return None
+    u = np.array(forces[:2])
+    if not np.all(np.isfinite(z)) or np.abs(m @ z - rhs).max() > FEASIBLE or np.any(z[:2] < -FEASIBLE):
+        return None
+    out = np.zeros((2, *ff.shape))
+    out[:, slide] = z[:2].T[:, :, None] * u
+    out[:, stick[0]] = z[2:].T
+    if np.abs(out[0] - ff).max() > 1e3 * FEASIBLE:
+        return None
+    return pf + along * t, out[0], out[1]
+
+
+def face_end(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc: FloatArray, normals: FloatArray,
+              mu: FloatArray, states: Codes) -> tuple[FloatArray, FloatArray] | None:
+    r"""The point between ``pc`` and ``pf`` where the sticking contact's affine force reaches its cone.
+
+    With :math:`a = f_c(F)`, :math:`b = f_c(G) - f_c(F)`: :math:`\mu^2 (n\cdot(a + \lambda b))^2 =
+    \|(a + \lambda b)_t\|^2`, a quadratic :math:`A\lambda^2 + B\lambda + C = 0` (:math:`C > 0` at
+    the sticking point *F*). Returns the point and all forces there, or None.
+    """
+    stick = np.flatnonzero(states == STICKING)
+    if len(stick) != 1:
+        return None
+    c = int(stick[0])
+    nc, m = normals[c], float(mu[c])
+    a, b = ff[c], fg[c] - ff[c]
+    na, nb = float(nc @ a), float(nc @ b)
+    at, bt = a - na * nc, b - nb * nc
+    qa = m * m * nb * nb - float(bt @ bt)
+    qb = 2.0 * (m * m * na * nb - float(at @ bt))
+    qc = m * m * na * na - float(at @ at)
+    if not qc > 0:
+        return None
+    if abs(qa) <= 1e-15 * (abs(qb) + qc):
+        roots = [-qc / qb] if qb != 0 else []
+    else:
+        disc = qb * qb - 4.0 * qa * qc
+        if disc < 0:
+            return None
+        r = math.sqrt(disc)
+        q = -0.5 * (qb + math.copysign(r, qb))  # the stable pair of roots
+        roots = [q / qa, qc / q] if q != 0 else []
+    d = pg - pf
+    toward = pc - pf
+    span = float(toward @ toward)
+    if not span > 0:
+        return None
+    for lam in roots:
+        if abs(lam) > MAX_REACH:
+            continue  # far beyond the two points: the affine model is only as good as G's forces
+        x = pf + lam * d
+        t = float((x - pf) @ toward) / span
+        if not 0.0 < t < 1.0:
+            continue  # the face's other end, or beyond the curve point
+        forces = ff + lam * (fg - ff)
+        margin, fn, _ = cone_margins(forces, normals, mu)
+        if np.all(margin >= -FEASIBLE) and np.all(fn >= -FEASIBLE):
+            return x, forces
+    return None
