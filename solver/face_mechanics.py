@@ -33,7 +33,7 @@ FEASIBLE = 1e-7
 
 
 def face_model(pf: FloatArray, nf: FloatArray, ff: FloatArray, pc: FloatArray, positions: FloatArray,
-                states: Codes) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+               states: Codes) -> tuple[FloatArray, FloatArray, FloatArray] | None:
     r"""The face's forces at *F* and at *C*'s projection on the face's line, from the face's own mechanics.
 
     On a type-2 face the two sliding contacts push along fixed generators :math:`u_i` of their
@@ -89,7 +89,7 @@ def face_model(pf: FloatArray, nf: FloatArray, ff: FloatArray, pc: FloatArray, p
 
 
 def face_end(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc: FloatArray, normals: FloatArray,
-              mu: FloatArray, states: Codes) -> tuple[FloatArray, FloatArray] | None:
+             mu: FloatArray, states: Codes) -> tuple[FloatArray, FloatArray] | None:
     r"""The point between ``pc`` and ``pf`` where the sticking contact's affine force reaches its cone.
 
     With :math:`a = f_c(F)`, :math:`b = f_c(G) - f_c(F)`: :math:`\mu^2 (n\cdot(a + \lambda b))^2 =

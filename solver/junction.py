@@ -47,8 +47,9 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
 
     ``normals``, ``mu`` and ``positions`` (m) are the contacts'; ``etol`` (m) is the distance within
     which a point lies on a supporting line; ``types`` are the points' boundary types when the
-    caller has them. The face's forces come from its own equilibrium (:func:`~solver.face_mechanics.face_model`) where
-    the ring's far point on the face does not have the face's states, elsewhere from that point.
+    caller has them. The face's forces come from its own equilibrium
+    (:func:`~solver.face_mechanics.face_model`) where the ring's far point on the face does not have
+    the face's states or leaves the ring, elsewhere from that point.
     Edges where no junction can be placed (neither way, no root between the ends within
     :data:`~solver.face_mechanics.MAX_REACH`, forces outside the cones) are left as they are.
     """
@@ -70,25 +71,14 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         elif types[j] == 3 and types[i] == 2:
             c_at, face, step = j, i, -1
         else:
-            # A face's end point F whose edge to the curve point is a transition, not exact: F is past
-            # the face's end when the face's model from its deepest point says so (only the replacement
-            # applies; there is no exact edge to place a junction in).
-            for c_at, face, step, e in (((i - 1) % n, i, 1, (i - 1) % n), ((j + 1) % n, j, -1, j)):
-                if (not exact[e] and types[c_at] == 3 and np.array_equal(codes[face], estates[i])):
-                    past = _beyond(p, nrm, h, f, codes, etype, estates, exact, face, c_at, step, i, etol,
-                                   positions, normals, mu)
-                    if past is not None:
-                        replaces.append(past)
+            replaces += _misread(ring, types, i, etol, positions, normals, mu)
             continue
         if not np.array_equal(codes[face], estates[i]):
             continue
-        run = _run(p, nrm, h, etype, estates, exact, face, step, estates[i], etol)
-        deep = _deepest(f, codes, run, face, normals, mu)
-        if deep is not None and _carries(p, nrm, h, deep, etol):
-            far = _before(p[deep], nrm[deep], f[deep], p[face], p[c_at], positions, codes[face], normals, mu)
-            if far is not None:  # the face's last points lie past its junction: replaced by it
-                replaces.append((deep, c_at, step, far[0], far[1]))
-                continue
+        past, run = _beyond(ring, face, c_at, step, i, etol, positions, normals, mu)
+        if past is not None:  # the face's last points lie past its junction: replaced by it
+            replaces.append(past)
+            continue
         placing.append((i, c_at, face, run))
     # The junctions are placed once every replacement is known: a face's far points that lie past
     # its other end (and leave the ring) do not carry the face's forces.
@@ -127,17 +117,41 @@ def _dropped(replaces: list[tuple[int, int, int, FloatArray, FloatArray]], n: in
     return out
 
 
-def _beyond(p: FloatArray, nrm: FloatArray, h: FloatArray, f: FloatArray, codes: Codes, etype: NDArray[np.int8],
-            estates: Codes, exact: NDArray[np.bool_], face: int, c_at: int, step: int, edge: int, etol: float,
-            positions: FloatArray, normals: FloatArray, mu: FloatArray
-            ) -> tuple[int, int, int, FloatArray, FloatArray] | None:
-    """The replacement of the face's end point ``face`` by the junction of its model (:func:`_before`), if it is past it."""
+def _misread(ring: Ring, types: NDArray[np.int8], i: int, etol: float, positions: FloatArray, normals: FloatArray,
+             mu: FloatArray) -> list[tuple[int, int, int, FloatArray, FloatArray]]:
+    """The replacements at the ends of face edge ``i`` (both its points on the face) beside a transition.
+
+    A face's end point *F* whose edge to the curve point is a transition, not exact, is past the
+    face's end when the face's model from its deepest point says so (:func:`_beyond`); there is no
+    exact edge to place a junction in, so only the replacement applies.
+    """
+    p, nrm, h, f, codes, etype, estates, exact = ring
+    n = len(p)
+    j = (i + 1) % n
+    out = []
+    for c_at, face, step, e in (((i - 1) % n, i, 1, (i - 1) % n), ((j + 1) % n, j, -1, j)):
+        if not exact[e] and types[c_at] == 3 and np.array_equal(codes[face], estates[i]):
+            past, _ = _beyond(ring, face, c_at, step, i, etol, positions, normals, mu)
+            if past is not None:
+                out.append(past)
+    return out
+
+
+def _beyond(ring: Ring, face: int, c_at: int, step: int, edge: int, etol: float, positions: FloatArray,
+            normals: FloatArray, mu: FloatArray) -> tuple[tuple[int, int, int, FloatArray, FloatArray] | None, list[int]]:
+    """The replacement of the face's points from ``face`` to the curve point ``c_at`` by the junction, if past it; the run.
+
+    The face's run of points on its line goes from ``face`` away from ``c_at`` (``step``) along
+    exact edges labelled as ``edge``; its deepest point, if its line carries both neighbours, gives
+    the face's model (:func:`_before`). The replacement is ``(G, C, step, J, forces at J)``.
+    """
+    p, nrm, h, f, codes, etype, estates, exact = ring
     run = _run(p, nrm, h, etype, estates, exact, face, step, estates[edge], etol)
     deep = _deepest(f, codes, run, face, normals, mu)
     if deep is None or not _carries(p, nrm, h, deep, etol):
-        return None
+        return None, run
     far = _before(p[deep], nrm[deep], f[deep], p[face], p[c_at], positions, codes[face], normals, mu)
-    return None if far is None else (deep, c_at, step, far[0], far[1])
+    return (None if far is None else (deep, c_at, step, far[0], far[1])), run
 
 
 def _before(pg: FloatArray, ng: FloatArray, fg: FloatArray, pf: FloatArray, pc: FloatArray, positions: FloatArray,
@@ -151,12 +165,12 @@ def _before(pg: FloatArray, ng: FloatArray, fg: FloatArray, pf: FloatArray, pc: 
     returns a point of the straight stretch with forces that hold it only to that accuracy: on a
     random tame stance *F* lay 7.9 mm past the analytic junction with the face's states (its
     sticking contact 1.5e-4 of the weight inside its cone), and the junction extrapolated through
-    it lay 11.5 mm past. The face's own equilibrium from *G* (:func:`~solver.face_mechanics.face_model`) puts it 0.2 mm
-    from the analytic one, and predicts the forces of the face's other point to 3e-5 of the
-    weight, *F*'s only to 5e-4. Returns that junction and its forces when the model's sticking
-    contact at *F* lies outside its cone by more than the state rule's resolution (so *F* is
-    past the face's end, not at a corner) and the junction balances the body as a support point
-    does, else None.
+    it lay 11.5 mm past. The face's own equilibrium from *G*
+    (:func:`~solver.face_mechanics.face_model`) puts it 0.2 mm from the analytic one, and predicts
+    the forces of the face's other point to 3e-5 of the weight, *F*'s only to 5e-4. Returns that
+    junction and its forces when the model's sticking contact at *F* lies outside its cone by more
+    than the state rule's resolution (so *F* is past the face's end, not at a corner) and the
+    junction balances the body as a support point does, else None.
     """
     model = face_model(pg, ng, fg, pc, positions, states)
     if model is None:

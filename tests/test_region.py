@@ -655,7 +655,7 @@ def test_a_face_point_misread_beside_a_transition_gives_way_to_the_junction_of_t
             check_certificate(st, r.points[i], r.forces[i])  # the junctions balance, inside the cones
     turns = np.diff(np.unwrap(np.arctan2(r.normals[:, 1], r.normals[:, 0])))
     assert np.all(turns >= -1e-12)  # the ring's normals still turn one way round
-    monkeypatch.setattr(junction, "_beyond", lambda *a, **k: None)  # no replacement beside a transition
+    monkeypatch.setattr(junction, "_misread", lambda *a, **k: [])  # no replacement beside a transition
     old = compute_region(data)
     assert not old.crosscheck.labels_agree and max(end_errors(old)) > 10 * tol
 
