@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import json
 import sys
 import time
 import traceback
@@ -35,7 +36,7 @@ class Budget(Exception):
     pass
 
 
-def run(target: str, examples: int, seconds: float, rng_seed: int, cheap: bool) -> int:
+def run(target: str, examples: int, seconds: float, rng_seed: int, cheap: bool, save: list[dict] | None = None) -> int:
     outcomes: collections.Counter[str] = collections.Counter()
     failures: list[str] = []
     end = time.monotonic() + seconds
@@ -63,6 +64,8 @@ def run(target: str, examples: int, seconds: float, rng_seed: int, cheap: bool) 
             opts = {key: req.get(key) for key in ("method", "tolerance", "directions", "mu", "weight")}
             failures.append(f"{type(exc).__name__}: {str(exc)[:300]}\n  k={k} {opts}\n  request: {str(req)[:400]}"
                             + "\n  " + traceback.format_exc().strip().splitlines()[-3])
+            if save is not None:
+                save.append({"target": target, "error": f"{type(exc).__name__}: {exc}", "request": req})
 
     t0 = time.monotonic()
     try:
@@ -87,12 +90,17 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--target", choices=["library", "http", "both"], default="both")
     ap.add_argument("--cheap", action="store_true", help="the restriction of make test (costly options: <= 4 contacts)")
+    ap.add_argument("--save", type=Path, default=None, help="write each failing request here (JSON), to replay it")
     args = ap.parse_args()
     targets = ["library", "http"] if args.target == "both" else [args.target]
     print(f"python bench/fuzz.py --examples {args.examples} --seconds {args.seconds:g} --seed {args.seed}"
           f" --target {args.target}{' --cheap' if args.cheap else ''}")
-    failed = sum(run(t, args.examples, args.seconds, args.seed, args.cheap) for t in targets)
+    saved: list[dict] = []
+    failed = sum(run(t, args.examples, args.seconds, args.seed, args.cheap, saved) for t in targets)
     print(f"failures: {failed}")
+    if args.save is not None and saved:
+        args.save.write_text(json.dumps(saved, indent=1))
+        print(f"failing requests: {args.save}")
     return 1 if failed else 0
 
 

@@ -97,7 +97,7 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
             hit = face_end(p[face], p[g], f[face], f[g], p[c_at], normals, mu, codes[face])
         else:
             continue
-        if hit is not None:
+        if hit is not None and _balances(hit[0], hit[1], positions):
             inserts.append((i, hit[0], hit[1], face))
     if replaces:
         ring, inserts = _replaced(ring, replaces, inserts, normals, mu)
@@ -187,20 +187,26 @@ def _before(pg: FloatArray, ng: FloatArray, fg: FloatArray, pf: FloatArray, pc: 
     if not margin < -max(SLIDE_TOL * float(np.linalg.norm(at_f[c])), SLIDE_ABS):
         return None
     hit = face_end(x0, model[0], f0, f1, pc, normals, mu, states)
-    if hit is None:
-        return None
-    # The model balances the body to FEASIBLE in metres (its moments' scale is at least 1 m): on a
-    # micrometre stance that is no balance at all. The junction must balance as a support point
-    # does, relative to the stance's size.
-    x, fj = hit
-    arms = positions - np.array([x[0], x[1], 0.0])
+    return hit if hit is not None and _balances(hit[0], hit[1], positions) else None
+
+
+def _balances(x: FloatArray, fj: FloatArray, positions: FloatArray) -> bool:
+    """Whether forces ``fj`` (weights) hold the body at the point ``x`` (m) as a support point's do.
+
+    The face's model balances the body to :data:`~solver.face_mechanics.FEASIBLE` in metres (its
+    moments' scale is at least 1 m): on a micrometre stance that is no balance at all. A junction
+    must balance relative to the stance's size, as :func:`tests.stances.check_certificate` checks a
+    support point in the stance's own frame: the moments are taken about the point of the COM's
+    vertical line at the contacts' mean height (gravity has none there), so that the arms are the
+    stance's own size, not its height above the origin. On a stance of 16 contacts within 1 um at a
+    height of 1 m, a junction interpolated on a face held the body only to 1.5e-5 of its size.
+    """
+    arms = positions - np.array([x[0], x[1], float(positions[:, 2].mean())])
     size = float(np.abs(arms).max())
     big = max(1.0, float(np.abs(fj).max()))
     force_res = float(np.abs(fj.sum(axis=0) - np.array([0.0, 0.0, 1.0])).max())
     moment_res = float(np.abs(np.cross(arms, fj).sum(axis=0)).max())
-    if not (force_res <= FEASIBLE * big and moment_res <= FEASIBLE * big * size):
-        return None
-    return hit
+    return force_res <= FEASIBLE * big and moment_res <= FEASIBLE * big * size
 
 
 def _replaced(ring: Ring, replaces: list[tuple[int, int, int, FloatArray, FloatArray]],

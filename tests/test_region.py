@@ -660,6 +660,26 @@ def test_a_face_point_misread_beside_a_transition_gives_way_to_the_junction_of_t
     assert not old.crosscheck.labels_agree and max(end_errors(old)) > 10 * tol
 
 
+def test_a_junction_on_a_micrometre_stance_high_above_the_origin_balances_in_the_stance_s_frame(monkeypatch):
+    # Found by bench/fuzz.py (seed 81): 16 quasi-flat contacts within 1 um of (1, 1, 1) m, weight
+    # 1e-3 N. A face's junction, interpolated on it, balanced the body to 1e-7 of the metre-sized
+    # arms that the contacts' height above the origin gives, and only to 1.5e-5 of the stance's own
+    # size: its vertex failed the certificate in the stance's frame. Junctions now balance about
+    # the COM's vertical line at the contacts' mean height (junction._balances), and that one is
+    # not placed.
+    import solver.junction as junction
+    from tests.contract import check_vertices
+
+    data = json.loads((Path(__file__).parent / "cases" / "micro_high_stance.json").read_text())
+    st = Stance.from_dict({k: data[k] for k in ("contacts", "mu", "weight")})
+    region = compute_region(data).to_dict()
+    assert region["status"] == "bounded"
+    assert check_vertices(st, region) > 0
+    monkeypatch.setattr(junction, "_balances", lambda *a: True)
+    with pytest.raises(AssertionError, match="moment balance"):
+        check_vertices(st, compute_region(data).to_dict())
+
+
 def test_a_straight_piece_stays_one_piece_across_a_short_edge_off_its_line_by_rounding():
     from solver.boundary_pieces import _collinear
 
