@@ -201,11 +201,19 @@ def _balances(x: FloatArray, fj: FloatArray, positions: FloatArray) -> bool:
     stance's own size, not its height above the origin. On a stance of 16 contacts within 1 um at a
     height of 1 m, a junction interpolated on a face held the body only to 1.5e-5 of its size.
     """
-    arms = positions - np.array([x[0], x[1], float(positions[:, 2].mean())])
-    size = float(np.abs(arms).max())
-    big = max(1.0, float(np.abs(fj).max()))
-    force_res = float(np.abs(fj.sum(axis=0) - np.array([0.0, 0.0, 1.0])).max())
-    moment_res = float(np.abs(np.cross(arms, fj).sum(axis=0)).max())
+    # plain floats: a few contacts, where numpy's fixed cost per call would be most of the work
+    pos, forces = positions.tolist(), fj.tolist()
+    ox, oy, oz = float(x[0]), float(x[1]), sum(q[2] for q in pos) / len(pos)
+    sx = sy = sz = mx = my = mz = size = big = 0.0
+    for (px, py, pz), (fx, fy, fz) in zip(pos, forces, strict=True):
+        ax, ay, az = px - ox, py - oy, pz - oz
+        sx, sy, sz = sx + fx, sy + fy, sz + fz
+        mx, my, mz = mx + (ay * fz - az * fy), my + (az * fx - ax * fz), mz + (ax * fy - ay * fx)
+        size = max(size, abs(ax), abs(ay), abs(az))
+        big = max(big, abs(fx), abs(fy), abs(fz))
+    big = max(1.0, big)
+    force_res = max(abs(sx), abs(sy), abs(sz - 1.0))
+    moment_res = max(abs(mx), abs(my), abs(mz))
     return force_res <= FEASIBLE * big and moment_res <= FEASIBLE * big * size
 
 

@@ -146,6 +146,7 @@ class SupportRing:
         self.ang: list[float] = []
         self.states: list[tuple[int, ...]] = []
         self.sliding: list[bool] = []  # every contact sliding
+        self._faint: dict[int, tuple[int, ...]] = {}  # by store row, once asked: contacts carrying under FADE weights
         self.kinds: list[int] = []  # boundary types
         # and of the edge from it to the next point.
         self.gap: list[float] = []
@@ -298,17 +299,38 @@ class SupportRing:
         tolerances long hid between two points where it carried 0.2% and 0.4% of the weight). A
         force that falls towards one junction only (a curve meeting a segment) does not dip.
         """
+        faint_a = self._faint.get(a)
+        if faint_a is None:
+            faint_a = self._faint_at(a)
+        if not faint_a:  # the usual case, one dict lookup: no contact nearly unloaded
+            return False
+        faint_b = self._faint.get(b)
+        if faint_b is None:
+            faint_b = self._faint_at(b)
         rr, ra, rb, ru = self.rows[r], self.rows[a], self.rows[b], self.rows[u]
-        for c in range(self.stance.k):
+        for c in faint_a:
+            if c not in faint_b:
+                continue
             i = 5 + 3 * c
             fa = ra[i] * ra[i] + ra[i + 1] * ra[i + 1] + ra[i + 2] * ra[i + 2]
             fb = rb[i] * rb[i] + rb[i + 1] * rb[i + 1] + rb[i + 2] * rb[i + 2]
-            if fa < FADE * FADE and fb < FADE * FADE:
-                fr = rr[i] * rr[i] + rr[i + 1] * rr[i + 1] + rr[i + 2] * rr[i + 2]
-                fu = ru[i] * ru[i] + ru[i + 1] * ru[i + 1] + ru[i + 2] * ru[i + 2]
-                if fr > fa and fu > fb:
-                    return True
+            fr = rr[i] * rr[i] + rr[i + 1] * rr[i + 1] + rr[i + 2] * rr[i + 2]
+            fu = ru[i] * ru[i] + ru[i + 1] * ru[i + 1] + ru[i + 2] * ru[i + 2]
+            if fr > fa and fu > fb:
+                return True
         return False
+
+    def _faint_at(self, a: int) -> tuple[int, ...]:
+        """The contacts whose force at store row ``a`` is below :data:`FADE` weights (computed once a row)."""
+        out = self._faint.get(a)
+        if out is None:
+            r, fade2 = self.rows[a], FADE * FADE
+            faint = []
+            for i in range(5, 5 + 3 * self.stance.k, 3):
+                if r[i] * r[i] + r[i + 1] * r[i + 1] + r[i + 2] * r[i + 2] < fade2:
+                    faint.append((i - 5) // 3)
+            out = self._faint[a] = tuple(faint)
+        return out
 
     def _on_line(self, f: int, y: int) -> bool:
         p, q = self.rows[f], self.rows[y]

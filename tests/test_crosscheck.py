@@ -533,9 +533,14 @@ def test_a_force_dip_is_seen_and_a_fall_to_one_junction_is_not():
 
     st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, 0.5)
     ring = SupportRing(st, 1e-7, 1e-7)
-    def row(f0: float) -> list[float]:
-        return [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, f0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.5 - f0]
-    ring.rows = [row(v) for v in (0.3, 0.004, 0.003, 0.2, 0.1, 2 * FADE, 1.5 * FADE)]
+
+    def row(j: int, f0: float) -> list[float]:  # direction j of 7 round the circle, contact 0 carrying f0
+        a = 2 * np.pi * j / 7
+        d, p = [np.cos(a), np.sin(a)], [0.3 + 0.2 * np.cos(a), 0.3 + 0.2 * np.sin(a)]
+        forces = [0.0, 0.0, f0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.5 - f0]
+        return [*d, d[0] * p[0] + d[1] * p[1], *p, *forces, *p, 0.0, 0.0, 0.0]
+
+    ring.add([row(j, v) for j, v in enumerate((0.3, 0.004, 0.003, 0.2, 0.1, 2 * FADE, 1.5 * FADE))])
     assert ring.dips(0, 1, 2, 3)
     assert not ring.dips(0, 4, 1, 2)  # 0.3, 0.1, 0.004, 0.003: no rise after
     assert not ring.dips(0, 5, 6, 3)  # both ends above FADE
