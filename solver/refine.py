@@ -78,7 +78,7 @@ FLAT = 0.5
 #: a crossing outside it asks the chord's normal while settling (:func:`_skewed`). On an arc whose
 #: curvature varies linearly along it they cross between 0.3 and 0.7 of the chord (turns up to 1
 #: rad, any ratio of end curvatures), past that only where the curvature is bunched at one end, as
-#: beside a straight face: a type-2 face 53 tolerances long hid in a chord whose lines cross at 0.105.
+#: beside a straight face: a type-2 face 53 tolerances long hid in a chord whose lines cross at 0.104.
 SKEW = 0.7
 #: Rounds after label settling that hunt only hidden faces: a query along a chord's normal lands
 #: beside such a face, not on it, and the chords it leaves close in on the face's normal round by round.

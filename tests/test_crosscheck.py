@@ -589,7 +589,7 @@ def test_supporting_lines_of_a_circle_cross_mid_chord():
 def test_a_face_beside_a_bend_is_found_where_the_lines_cross_near_one_end(monkeypatch):
     # A random tame stance (random_tame, seed 62 number 60) at the default tolerance: a type-2 face
     # 53 tolerances long, its sticking contact's slip turning by 31 degrees, lies in an all-sliding
-    # chord of 660 tolerances whose ends' lines cross at 0.105 of it: the curve bends at one end and
+    # chord of 660 tolerances whose ends' lines cross at 0.104 of it: the curve bends at one end and
     # runs straight to the other. refine.SKEW's middle of 0.7 asks it (0.8 did not).
     import solver.refine as refine
 
