@@ -321,15 +321,13 @@ class SupportRing:
         return False
 
     def _faint_at(self, a: int) -> tuple[int, ...]:
-        """The contacts whose force at store row ``a`` is below :data:`FADE` weights (computed once a row)."""
-        out = self._faint.get(a)
-        if out is None:
-            r, fade2 = self.rows[a], FADE * FADE
-            faint = []
-            for i in range(5, 5 + 3 * self.stance.k, 3):
-                if r[i] * r[i] + r[i + 1] * r[i + 1] + r[i + 2] * r[i + 2] < fade2:
-                    faint.append((i - 5) // 3)
-            out = self._faint[a] = tuple(faint)
+        """The contacts whose force at store row ``a`` is below :data:`FADE` weights, kept (callers look first)."""
+        r, fade2 = self.rows[a], FADE * FADE
+        faint = []
+        for i in range(5, 5 + 3 * self.stance.k, 3):
+            if r[i] * r[i] + r[i + 1] * r[i + 1] + r[i + 2] * r[i + 2] < fade2:
+                faint.append((i - 5) // 3)
+        out = self._faint[a] = tuple(faint)
         return out
 
     def _on_line(self, f: int, y: int) -> bool:
