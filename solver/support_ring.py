@@ -365,6 +365,7 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     edge_states = np.frombuffer(bytearray(chain.from_iterable(states[x] if x >= 0 else unknown for x in src)),
                                 np.int8).reshape(n, k)
     edge_type = np.frombuffer(bytearray(kinds[x] if x >= 0 else 0 for x in src), np.int8)
+    _tipping_runs(states, exact, edge_type, edge_states)
     if clip_box is not None:
         j = np.arange(1, n + 1) % n
         p, q = a[:, 3:5], a[j, 3:5]
@@ -387,6 +388,36 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     outer = [c for c in corners if c is not None]
     return out, np.array(gaps, np.float64), np.frombuffer(struct.pack(f"{2 * len(outer)}d", *chain.from_iterable(outer))
                                                          ).reshape(-1, 2)
+
+
+def _tipping_runs(states: list[tuple[int, ...]], exact: list[bool], edge_type: NDArray[np.int8],
+                  edge_states: NDArray[np.int8]) -> None:
+    r"""Label each run of exact edges between two contacts' own points as those contacts' tipping segment (type 1).
+
+    At contact *a*'s own point it holds the body alone (:math:`f_a = e`, the others lifted), and so
+    does *b* at its own. Every COM between them is held by :math:`\lambda e` at *a* and
+    :math:`(1 - \lambda) e` at *b*, the others lifted: type 1, whatever other forces hold it too.
+    Where several do, the interior-point solver returns a central one, not this: on a random tame
+    stance a face point between two own points had the third contact carrying 7e-5 of the weight
+    and a second one sliding, and read type 2 where the analytic method (and the paper's
+    classification, whose candidates these are) reads type 1. The states are each contact's at
+    its own point (sticking, or sliding where ``e`` is on its cone), the others lifted.
+    """
+    n = len(states)
+    own = [(i, row) for i, row in enumerate(states) if len(row) - row.count(LIFTED) == 1]
+    if len(own) < 2:
+        return
+    for (i, row_a), (j, row_b) in zip(own, own[1:] + own[:1], strict=True):
+        a = next(c for c, v in enumerate(row_a) if v != LIFTED)
+        b = next(c for c, v in enumerate(row_b) if v != LIFTED)
+        run = range(i, j if j > i else j + n)
+        if a == b or not all(exact[q % n] for q in run):
+            continue  # one contact's point twice, or a curve between
+        label = [LIFTED] * len(row_a)
+        label[a], label[b] = row_a[a], row_b[b]
+        for q in run:
+            edge_type[q % n] = 1
+            edge_states[q % n] = label
 
 
 def _spliced(ring: SupportRing, old: list[list[float]], rows: list[list[float]]

@@ -680,6 +680,29 @@ def test_a_junction_on_a_micrometre_stance_high_above_the_origin_balances_in_the
         check_vertices(st, compute_region(data).to_dict())
 
 
+def test_an_edge_between_two_contacts_own_points_is_their_tipping_segment(monkeypatch):
+    # A random tame stance (random_tame, seed 57 number 57), three quasi-flat contacts: the region's
+    # edge from contact 1's own point (it holds the body alone) to contact 2's is held by
+    # lambda e at 1 and (1 - lambda) e at 2, contact 0 lifted (type 1, the analytic label), and
+    # also by the forces the solver returned at its face point (contact 0 carrying 7e-5 of the
+    # weight, contact 1 sliding: type 2). The SOCP labels such a run as the tipping segment.
+    import solver.support_ring as support_ring
+
+    data = json.loads((Path(__file__).parent / "cases" / "tipping_between_own_points.json").read_text())
+    reg = compute_region(data)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    st, ring = reg.stance, reg.socp.ring
+    own = {int(np.flatnonzero(row != 0)[0]): i for i, row in enumerate(ring.states) if np.count_nonzero(row) == 1}
+    a, b = own[1], own[2]  # contacts 1 and 2's own points
+    assert all(ring.edge_type[q % len(ring.points)] == 1 for q in range(a, b if b > a else b + len(ring.points)))
+    e = np.array([0.0, 0.0, st.weight])
+    for lam in (0.25, 0.5, 0.75):  # the tipping forces hold every COM between the two own points
+        com = lam * ring.points[a] + (1 - lam) * ring.points[b]
+        check_certificate(st, com, np.array([0 * e, lam * e, (1 - lam) * e]))
+    monkeypatch.setattr(support_ring, "_tipping_runs", lambda *a: None)
+    assert not compute_region(data).crosscheck.labels_agree
+
+
 def test_a_straight_piece_stays_one_piece_across_a_short_edge_off_its_line_by_rounding():
     from solver.boundary_pieces import _collinear
 
