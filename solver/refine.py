@@ -152,8 +152,7 @@ def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: b
         nrm = ring.normal[s]
         if not (length[s] > slip_length and math.isfinite(nrm)):
             continue
-        t = order[(i + 1) % n]
-        r = order[i - 1]
+        r, t = order[i - 1], order[(i + 1) % n]
         if length[s] <= min_length:
             # A short all-sliding chord may hide a face as a long one may: a contact's slip turns
             # across it, it turns far slower than both neighbours, or its ends' lines cross near
