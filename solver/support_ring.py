@@ -30,6 +30,10 @@ _SLIP_MIN = 1e-8
 #: A contact's force (weights) at both ends of a chord below which, rising beyond them, it may lift
 #: between them (:meth:`SupportRing.dips`).
 FADE = 0.01
+#: The turn (degrees) of a contact's slip direction across an all-sliding chord at which the chord
+#: may hide a face where that contact sticks (:meth:`SupportRing.slip_turns`).
+SLIP_TURN = 25.0
+_SLIP_COS2 = math.cos(math.radians(SLIP_TURN)) ** 2
 
 
 def chord_gaps(a: list[list[float]], b: list[list[float]], noise: float
@@ -261,16 +265,19 @@ class SupportRing:
         return -1
 
     def slip_turns(self, a: int, b: int) -> bool:
-        """Whether a contact's tangential force turns by more than a right angle from store row ``a`` to ``b``.
+        """Whether a contact's tangential force turns by more than :data:`SLIP_TURN` from store row ``a`` to ``b``.
 
         Along a type-3 curve every force stays on its cone's boundary and its slip direction
         turns with the boundary's normal, a little per sampled chord. A face where one contact
         sticks (type 2) between two all-sliding points takes that contact's force through its
-        cone's inside, from one side of the boundary to another: on random stances at 1e-2 of
-        the diameter, three such faces 16-29 tolerances long hid between two points whose
-        normals differed by 3 degrees, that contact's slip direction by 150. Frictionless
-        contacts, and tangential forces below 1e-4 of the weight, have no slip direction to
-        turn: their rounding would turn every chord.
+        cone's inside, from one side of the boundary to another: three faces 16-29 tolerances
+        long hid between two points whose normals differed by 3 degrees, that contact's slip
+        direction by 150 (random stances, 1e-2 of the diameter); others, 6 to 220 tolerances
+        long, between points where it turned by 29-89 degrees (1e-4 to 3e-2 of the diameter).
+        Asking every chord whose slip turns by 25 degrees costs 0.3-0.5% more solves at the
+        default tolerance and 2-7% at 1e-3 to 1e-2 of the diameter. Frictionless contacts, and
+        tangential forces below 1e-4 of the weight, have no slip direction to turn: their
+        rounding would turn every chord.
         """
         out = self._slip.get((a, b))
         if out is None:
@@ -281,8 +288,9 @@ class SupportRing:
                 # (f_a - p_a n) . (f_b - p_b n) = f_a . f_b - p_a p_b for a unit normal; a tangential
                 # force of rounding's size (a frictionless contact's, a lifting one's) has no direction
                 pa, pb = ax * nx + ay * ny + az * nz, bx * nx + by * ny + bz * nz
-                if (ax * bx + ay * by + az * bz - pa * pb < 0.0 and ax * ax + ay * ay + az * az - pa * pa > _SLIP_MIN
-                        and bx * bx + by * by + bz * bz - pb * pb > _SLIP_MIN):
+                dot = ax * bx + ay * by + az * bz - pa * pb
+                ta, tb = ax * ax + ay * ay + az * az - pa * pa, bx * bx + by * by + bz * bz - pb * pb
+                if ta > _SLIP_MIN and tb > _SLIP_MIN and (dot < 0.0 or dot * dot < _SLIP_COS2 * ta * tb):
                     out = True
                     break
             self._slip[a, b] = out

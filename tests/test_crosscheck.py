@@ -11,6 +11,7 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 import solver.crosscheck as xc
+import solver.support_ring as support_ring
 from solver import Stance, compute_region
 from solver.certified import LIFTED, STATE_NAMES, BoundaryPiece
 from solver.crosscheck import crosscheck
@@ -497,16 +498,54 @@ def test_a_face_hidden_in_a_short_chord_is_found(monkeypatch, case):
     assert faces_found(reg)
     monkeypatch.setattr(refine, "_flatter", lambda *a: False)  # no flat and no skew test: the face stays hidden
     monkeypatch.setattr(refine, "_skewed", lambda *a: False)
+    monkeypatch.setattr(support_ring, "_SLIP_COS2", 0.0)  # ... with the slip test's right angle of then
     blind = compute_region(data["stance"], tolerance=tol)
     assert not blind.crosscheck.labels_agree and not faces_found(blind)
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_a_face_whose_sticking_contact_s_slip_turns_by_less_than_a_right_angle_is_found(monkeypatch, case):
+    # Random tame stances (random_tame: seed 64 number 203 at the default tolerance, seed 69 numbers
+    # 28 and 91 at 1e-3 of the diameter, seed 54 number 107 at the default), none of them tuned on
+    # before: a type-2 face 18-220 tolerances long lies in an all-sliding chord of 31-378 tolerances
+    # that turns no slower than its neighbours and whose lines cross at 0.16-0.30 of it (not
+    # skewed). Across it the sticking contact's slip turns by 29-89 degrees, under the right angle
+    # the slip test asked for; SLIP_TURN (25 degrees) asks the chord's normal. In the first and
+    # third the face is then labelled. In the second a hunting round closes in on the face's two
+    # junctions, and no face point labels the exact edge between them (asking such edges in the
+    # hunt labels it, at 21% more solves at 3e-7: not done). In the last the sticking contact's
+    # force stays within the state rule's tolerance of its cone along the whole face: every point
+    # found on it reads all-sliding. Both leave the face unlabelled (a transition, not judged)
+    # instead of calling it type 3.
+    data = json.loads((Path(__file__).parent / "cases" / "hidden_faces_slip.json").read_text())[case]
+    tol = data["relative_tolerance"] * Stance.from_dict(data["stance"]).diameter
+    labelled = case in (0, 2)
+
+    def found(reg) -> bool:  # the SOCP piece through each analytic face's middle: the face's label, or none
+        near = reg.socp.hausdorff_bound + reg.analytic.hausdorff_bound
+        for p in (p for p in reg.analytic.boundary if p.type == 2):
+            mid = 0.5 * (p.points[:1] + p.points[-1:])
+            dist = [nearest_on_segments(mid, q.points[:-1], q.points[1:])[1][0] for q in reg.socp.boundary]
+            q = reg.socp.boundary[int(np.argmin(dist))]
+            assert min(dist) <= near
+            if (q.type, q.contact_states) != (2, p.contact_states) and (labelled or q.type in (1, 2, 3)):
+                return False
+        return True
+
+    reg = compute_region(data["stance"], tolerance=tol)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    assert found(reg)
+    monkeypatch.setattr(support_ring, "_SLIP_COS2", 0.0)  # the right angle
+    blind = compute_region(data["stance"], tolerance=tol)
+    assert not blind.crosscheck.labels_agree and not found(blind)
 
 
 def test_a_tipping_segment_hidden_between_two_points_of_one_curve_is_found(monkeypatch):
     # A random tame stance (random_tame, seed 50 number 82) at 1e-2 of the diameter: a type-1
     # segment 13 tolerances long, contact 0 lifted, lies inside a chord of 15 tolerances between two
     # all-sliding support points where contact 0 carries 0.2% and 0.4% of the weight, against 8%
-    # and 2% at the points beyond. No chord there is flat, skewed or turns a slip; the dip of that
-    # force (SupportRing.dips) asks the chord's normal, which lands on the segment. The SOCP's
+    # and 2% at the points beyond. No chord there is flat or skewed, and no slip turned by a right
+    # angle; the dip of that force (SupportRing.dips) asks the chord's normal, which lands on the segment. The SOCP's
     # support point there reads the other two contacts as sliding (it lies near the segment's
     # end, where their forces reach their cones), so the edges beside it are transitions, unjudged.
     data = json.loads((Path(__file__).parent / "cases" / "hidden_tipping_segment.json").read_text())
@@ -522,6 +561,9 @@ def test_a_tipping_segment_hidden_between_two_points_of_one_curve_is_found(monke
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
     assert found(reg)
     monkeypatch.setattr(SupportRing, "dips", lambda *a: False)
+    # across that chord the other two contacts' slips turn by 56 and 64 degrees (they stick on the
+    # segment), which the slip test sees since its angle is SLIP_TURN; it was a right angle then
+    monkeypatch.setattr(support_ring, "_SLIP_COS2", 0.0)
     blind = compute_region(data["stance"], tolerance=tol)
     assert not blind.crosscheck.labels_agree and not found(blind)
 
@@ -598,6 +640,7 @@ def test_a_face_beside_a_bend_is_found_where_the_lines_cross_near_one_end(monkey
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
     assert _found(reg, 2, 10 * reg.socp.tolerance)
     monkeypatch.setattr(refine, "SKEW", 0.8)
+    monkeypatch.setattr(support_ring, "_SLIP_COS2", 0.0)  # the slip test's right angle of then: 31 degrees pass
     blind = compute_region(data)
     assert not blind.crosscheck.labels_agree and not _found(blind, 2, 10 * blind.socp.tolerance)
 
