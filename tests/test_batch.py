@@ -37,8 +37,14 @@ def cli(*args: str, stdin: bytes | None = None) -> subprocess.CompletedProcess[b
                           timeout=120, cwd=ROOT)
 
 
+#: ``python -m app.cli`` with Ctrl-C's usual handler: a test run started in the background (``make
+#: test &``) ignores SIGINT, the CLI inherits that, and an interrupted run would then go on to the end.
+_CLI_WITH_SIGINT = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                    "sys.argv[0] = 'app.cli'; runpy.run_module('app.cli', run_name='__main__', alter_sys=True)")
+
+
 def popen(*args: str) -> subprocess.Popen[bytes]:
-    return subprocess.Popen([sys.executable, "-m", "app.cli", "batch", *args], stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-c", _CLI_WITH_SIGINT, "batch", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, cwd=ROOT)
 
 
