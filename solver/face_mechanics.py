@@ -89,12 +89,13 @@ def face_model(pf: FloatArray, nf: FloatArray, ff: FloatArray, pc: FloatArray, p
 
 
 def face_end(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc: FloatArray, normals: FloatArray,
-             mu: FloatArray, states: Codes) -> tuple[FloatArray, FloatArray] | None:
+             mu: FloatArray, states: Codes, beyond: float = 1.0) -> tuple[FloatArray, FloatArray] | None:
     r"""The point between ``pc`` and ``pf`` where the sticking contact's affine force reaches its cone.
 
     With :math:`a = f_c(F)`, :math:`b = f_c(G) - f_c(F)`: :math:`\mu^2 (n\cdot(a + \lambda b))^2 =
     \|(a + \lambda b)_t\|^2`, a quadratic :math:`A\lambda^2 + B\lambda + C = 0` (:math:`C > 0` at
-    the sticking point *F*). Returns the point and all forces there, or None.
+    the sticking point *F*). Returns the point and all forces there, or None. ``beyond`` > 1 looks
+    past ``pc`` instead, from 1 to ``beyond`` times its projection's distance from ``pf``.
     """
     stick = np.flatnonzero(states == STICKING)
     if len(stick) != 1:
@@ -124,12 +125,12 @@ def face_end(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc:
     if not span > 0:
         return None
     for lam in roots:
-        if abs(lam) > MAX_REACH:
+        if abs(lam) > max(MAX_REACH, beyond):
             continue  # far beyond the two points: the affine model is only as good as G's forces
         x = pf + lam * d
         t = float((x - pf) @ toward) / span
-        if not 0.0 < t < 1.0:
-            continue  # the face's other end, or beyond the curve point
+        if not (0.0 < t < 1.0 if beyond <= 1.0 else 1.0 < t < beyond):
+            continue  # the face's other end, or beyond the curve point (before it)
         forces = ff + lam * (fg - ff)
         margin, fn, _ = cone_margins(forces, normals, mu)
         if np.all(margin >= -FEASIBLE) and np.all(fn >= -FEASIBLE):

@@ -22,6 +22,11 @@ give way to the junction of that model: *G*-*J* is the face, *J*-*C* the curve. 
 edge from *C* to *F* is a transition (no exact edge: *F*'s states misread by a solve not accurate
 enough on that stretch). Every line kept still supports the region, so the certificate holds with
 fewer of them. A face's points dropped so are not used for its other junction.
+
+The other way round, *C* may lie on the face short of its end, read as a curve point: the model's
+root then lies past *C*, between it and the next curve point *D* (:func:`_after`). The junction is
+inserted there, *C* joins the face (taking the face's line, which carries it) and *J*-*D* is the
+curve.
 """
 
 from __future__ import annotations
@@ -39,6 +44,9 @@ Codes = NDArray[np.int8]
 #: The arrays of a labelled ring: points, normals, values, forces (weights), states, edge types,
 #: edge states, edge exactness (as :class:`~solver.certified.BoundaryRing`, forces normalised).
 Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.int8], Codes, NDArray[np.bool_]]
+#: A junction to insert: after ring index ``i``, its point and forces, the face's end of the edge, and
+#: its supporting line (the face's: normal and value).
+Insert = tuple[int, FloatArray, FloatArray, int, FloatArray, float]
 
 
 def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float, positions: FloatArray,
@@ -61,9 +69,10 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     if len(candidates) == 0:
         return ring
     types = point_types(codes) if types is None else types
-    inserts: list[tuple[int, FloatArray, FloatArray, int]] = []  # after index, point, forces, face index
+    inserts: list[Insert] = []  # after index, point, forces, face end, line
     replaces: list[tuple[int, int, int, FloatArray, FloatArray]] = []  # deepest face point, curve point, step, J, forces
     placing: list[tuple[int, int, int, list[int]]] = []  # the other C-F edges: edge, curve point, face point, run
+    misread: list[tuple[int, int, FloatArray, FloatArray, int]] = []  # curve points on their face (_after)
     for i in candidates.tolist():
         j = (i + 1) % n
         if types[i] == 3 and types[j] == 2:
@@ -93,17 +102,85 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
             model = face_model(p[face], nrm[face], f[face], p[c_at], positions, codes[face])
         if model is not None:
             hit = face_end(p[face], model[0], model[1], model[2], p[c_at], normals, mu, codes[face])
+            if hit is None and c_at not in gone:  # no root before C: perhaps one past it
+                late = _after(ring, face, c_at, 1 if c_at == i else -1, model, etol, positions, normals, mu)
+                if late is not None:
+                    misread.append((*late, face))
+                continue
         elif g is not None:
             hit = face_end(p[face], p[g], f[face], f[g], p[c_at], normals, mu, codes[face])
         else:
             continue
         if hit is not None and _balances(hit[0], hit[1], positions):
-            inserts.append((i, hit[0], hit[1], face))
+            inserts.append((i, hit[0], hit[1], face, nrm[face], float(h[face])))
+    if misread:
+        ring, late_inserts = _on_face(ring, misread, {x[0] for x in inserts})
+        inserts += late_inserts
     if replaces:
         ring, inserts = _replaced(ring, replaces, inserts, normals, mu)
     if not inserts:
         return ring
     return _inserted(ring, inserts, normals, mu)
+
+
+def _after(ring: Ring, face: int, c_at: int, step: int, model: tuple[FloatArray, FloatArray, FloatArray],
+           etol: float, positions: FloatArray, normals: FloatArray, mu: FloatArray
+           ) -> tuple[int, int, FloatArray, FloatArray] | None:
+    r"""The junction past the curve point *C* when the face's model puts the face's end beyond it.
+
+    *C* answers a direction just past the face's normal; where the curve beyond the junction is
+    straight to the solver's accuracy, the solver may return a point of the face short of its
+    end, all its forces read sliding (the sticking one within the state rule's resolution of its
+    cone). The face's model (``model``: *C*'s projection *G* on the face's line, the face's forces
+    at *F* and *G*) then has its root past *C*: on a random tame stance at 1e-6 of the diameter
+    *C* lay 4.9 mm (390 tolerances) short of the analytic junction on a 4.9 m face, the root
+    0.15 mm past it. Returns the edge from *C* to the next curve point *D*, *C*'s index, and the
+    junction with its forces when *C* lies on the face's line (within ``etol``), the root between
+    *C* and *D*'s projection, feasible and balancing the body; else None. The junction is moved
+    off the face's line as far as *C* is, so that the two lie on one line with the face's points.
+    """
+    p, nrm, h, f, codes, etype, estates, exact = ring
+    n = len(p)
+    d_at = (c_at - step) % n  # the next point of the curve, away from the face
+    e = d_at if step > 0 else c_at  # the edge between C and D
+    if d_at == face or exact[e] or etype[e] != 3 or abs(float(nrm[face] @ p[c_at]) - h[face]) > etol:
+        return None
+    pf, toward = p[face], p[c_at] - p[face]
+    reach = float((p[d_at] - pf) @ toward) / float(toward @ toward)  # D's projection, in lengths FC
+    if not reach > 1.0:
+        return None
+    hit = face_end(pf, model[0], model[1], model[2], p[c_at], normals, mu, codes[face], beyond=reach)
+    if hit is None:
+        return None
+    # on C's parallel to the face's line (C lies within etol of it): one straight piece with C
+    x = hit[0] + (p[c_at] - model[0])
+    return (e, c_at, x, hit[1]) if _balances(x, hit[1], positions) else None
+
+
+def _on_face(ring: Ring, late: list[tuple[int, int, FloatArray, FloatArray, int]], taken: set[int]
+             ) -> tuple[Ring, list[Insert]]:
+    """The ring with each edge *C*-*D* of :func:`_after` labelled as the face, and the junctions to insert in them.
+
+    *C* keeps its forces and states (they are the solver's) but takes the face's supporting line,
+    which carries it, in place of its own: a ring's lines turn one way, and the junction between
+    *C* and *D*, on the face's line, comes before *C*'s own direction. The edge from *C* to *D*
+    becomes the face's, exact, so that the junction inserted there splits it into the face's
+    *C*-*J* and the curve's *J*-*D*. Fewer lines bound the region no tighter: the certificate is
+    recomputed on the edges beside *C* and *J*.
+    """
+    p, nrm, h, f, codes, etype, estates, exact = ring
+    nrm, h, etype, estates, exact = nrm.copy(), h.copy(), etype.copy(), estates.copy(), exact.copy()
+    out: list[Insert] = []
+    n = len(p)
+    for e, c_at, x, fj, face in late:
+        if e in taken:
+            continue
+        face_edge = face if (face + 1) % n == c_at else c_at  # the exact edge between F and C
+        etype[e], estates[e], exact[e] = etype[face_edge], estates[face_edge], True
+        nrm[c_at], h[c_at] = nrm[face], h[face]
+        out.append((e, x, fj, c_at, nrm[face], float(h[face])))
+        taken.add(e)
+    return (p, nrm, h, f, codes, etype, estates, exact), out
 
 
 def _dropped(replaces: list[tuple[int, int, int, FloatArray, FloatArray]], n: int) -> set[int]:
@@ -218,8 +295,7 @@ def _balances(x: FloatArray, fj: FloatArray, positions: FloatArray) -> bool:
 
 
 def _replaced(ring: Ring, replaces: list[tuple[int, int, int, FloatArray, FloatArray]],
-              inserts: list[tuple[int, FloatArray, FloatArray, int]], normals: FloatArray, mu: FloatArray
-              ) -> tuple[Ring, list[tuple[int, FloatArray, FloatArray, int]]]:
+              inserts: list[Insert], normals: FloatArray, mu: FloatArray) -> tuple[Ring, list[Insert]]:
     """The ring with each run of face points past a junction (between *G* and *C*) replaced by the junction.
 
     The edge *G*-*J* keeps the face's label and exactness, *J*-*C* takes the curve's (or none when
@@ -256,7 +332,7 @@ def _replaced(ring: Ring, replaces: list[tuple[int, int, int, FloatArray, FloatA
         out_p[at], out_n[at], out_h[at], out_f[at], out_c[at] = x, nrm[g], h[g], fj, cj
         out_t[at - 1], out_s[at - 1], out_e[at - 1] = into
         out_t[at], out_s[at], out_e[at] = out_of
-    moved = [(new_at[i], x, fj, new_at[face]) for i, x, fj, face in inserts
+    moved = [(new_at[i], x, fj, new_at[face], ln, lh) for i, x, fj, face, ln, lh in inserts
              if i in new_at and face in new_at and (i + 1) % n in new_at and i not in after]
     return (out_p, out_n, out_h, out_f, out_c, out_t, out_s, out_e), moved
 
@@ -314,20 +390,19 @@ def _halves(fj: FloatArray, curve_codes: Codes, face_type: int, face_states: Cod
     return (cj, face, curve) if face_first else (cj, curve, face)
 
 
-def _inserted(ring: Ring, inserts: list[tuple[int, FloatArray, FloatArray, int]], normals: FloatArray,
-              mu: FloatArray) -> Ring:
+def _inserted(ring: Ring, inserts: list[Insert], normals: FloatArray, mu: FloatArray) -> Ring:
     """The ring with each junction inserted in edge ``i``: the face's side keeps the face's label, the curve's is the curve's."""
     p, nrm, h, f, codes, etype, estates, exact = ring
     etype, estates, exact = etype.copy(), estates.copy(), exact.copy()
     n = len(p)
-    for i, x, fj, face in sorted(inserts, key=lambda r: -r[0]):  # from the end: earlier indices stay valid
+    for i, x, fj, face, ln, lh in sorted(inserts, key=lambda r: -r[0]):  # from the end: earlier indices stay valid
         curve = (i + 1) % n if face == i else i  # the curve point's end of the edge
         cj, first, second = _halves(fj, codes[curve], etype[i], estates[i].copy(), face == i, normals, mu)
         etype[i], estates[i], exact[i] = first
         at = i + 1  # a splice of one row into each array: a few microseconds, less than any vectorised gather
         p = np.concatenate((p[:at], x[None], p[at:]))
-        nrm = np.concatenate((nrm[:at], nrm[face][None], nrm[at:]))
-        h = np.concatenate((h[:at], h[face : face + 1], h[at:]))
+        nrm = np.concatenate((nrm[:at], ln[None], nrm[at:]))
+        h = np.concatenate((h[:at], np.array([lh]), h[at:]))
         f = np.concatenate((f[:at], fj[None], f[at:]))
         codes = np.concatenate((codes[:at], cj[None], codes[at:]))
         etype = np.concatenate((etype[:at], np.array([second[0]], np.int8), etype[at:]))

@@ -430,7 +430,7 @@ def _tipping_runs(states: list[tuple[int, ...]], exact: list[bool], edge_type: N
 
 def _spliced(ring: SupportRing, old: list[list[float]], rows: list[list[float]]
              ) -> tuple[list[float], list[tuple[float, float] | None]]:
-    """Gaps and outer vertices of the ring ``rows`` (``(dx, dy, h, px, py)``): the ring's ``old`` with points inserted.
+    """Gaps and outer vertices of the ring ``rows`` (``(dx, dy, h, px, py)``): the ring's ``old`` with points inserted or changed.
 
     An edge between two of the ring's points that were neighbours keeps what :func:`chord_gaps`
     gave it (the rows are the same to the bit); the others, on either side of an inserted point,
@@ -442,6 +442,9 @@ def _spliced(ring: SupportRing, old: list[list[float]], rows: list[list[float]]
         if i < n and r == old[i][:5]:
             src.append(i)
             i += 1
+        elif i + 1 < n and r == old[i + 1][:5]:  # the ring's point i has changed (taken a face's line)
+            src.append(i + 1)
+            i += 2
         else:
             src.append(-1)
     redo = [j for j in range(m) if src[j] < 0 or src[(j + 1) % m] != (src[j] + 1) % n]

@@ -660,6 +660,41 @@ def test_a_face_point_misread_beside_a_transition_gives_way_to_the_junction_of_t
     assert not old.crosscheck.labels_agree and max(end_errors(old)) > 10 * tol
 
 
+def test_a_curve_point_short_of_the_face_s_end_gives_way_to_the_junction_past_it(monkeypatch):
+    # A random tame stance (random_tame, seed 66 number 128) at 1e-6 of the diameter: the SOCP's
+    # first curve point after a 4.9 m type-2 face lies on the face's line 4.9 mm (390 tolerances)
+    # short of the analytic junction, every force read sliding (the sticking one within the state
+    # rule's resolution of its cone). Clarabel at 1e-13, 1e-7 rad past the face's normal, lands
+    # 7 um past the analytic junction. The face's model from its face point has its root past that
+    # curve point, 0.15 mm from the analytic junction: the junction goes there (junction._after),
+    # and the curve point joins the face.
+    import solver.junction as junction
+
+    data = json.loads((Path(__file__).parent / "cases" / "curve_point_on_face.json").read_text())
+    st = Stance.from_dict(data["stance"])
+    tol = data["relative_tolerance"] * st.diameter
+
+    def end_error(reg):  # the SOCP face's end against the analytic one's, along the face
+        (want,) = [p for p in reg.analytic.boundary if p.type == 2]
+        u = (want.points[-1] - want.points[0]) / np.linalg.norm(want.points[-1] - want.points[0])
+        got = [p for p in reg.socp.boundary if p.type == 2 and p.contact_states == want.contact_states]
+        return min(abs(float((p.points[-1] - want.points[-1]) @ u)) for p in got)
+
+    reg = compute_region(data["stance"], tolerance=tol)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    assert end_error(reg) < 20 * tol
+    assert reg.socp.hausdorff_bound <= tol
+    r = reg.socp.ring
+    (face,) = [q for q in reg.socp.boundary if q.type == 2]
+    i = int(np.argmin(np.linalg.norm(r.points - face.points[-1], axis=1)))
+    check_certificate(reg.stance, r.points[i], r.forces[i])  # the junction balances, inside the cones
+    turns = np.diff(np.unwrap(np.arctan2(r.normals[:, 1], r.normals[:, 0])))
+    assert np.all(turns >= -1e-12)  # the ring's normals still turn one way round
+    monkeypatch.setattr(junction, "_after", lambda *a: None)
+    old = compute_region(data["stance"], tolerance=tol)
+    assert not old.crosscheck.labels_agree and end_error(old) > 300 * tol
+
+
 def test_a_junction_on_a_micrometre_stance_high_above_the_origin_balances_in_the_stance_s_frame(monkeypatch):
     # Found by bench/fuzz.py (seed 81): 16 quasi-flat contacts within 1 um of (1, 1, 1) m, weight
     # 1e-3 N. A face's junction, interpolated on it, balanced the body to 1e-7 of the metre-sized
