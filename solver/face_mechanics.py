@@ -6,8 +6,8 @@ the COM moves along a line and every force is affine in the position along it,
 ends where the sticking contact's force reaches its cone, :math:`\mu\, n\cdot f = \|f_t\|`: a
 quadratic in :math:`\lambda` (:func:`face_end`). The forces at *G* come from the face's own
 equilibrium (:func:`face_model`: the sliding contacts' directions at *F*, the position along the
-face), so one support point on the face is enough. :mod:`solver.junction` places the ring's
-junctions with them.
+face), so one support point on the face is enough; :func:`balances` checks that a point's forces
+hold the body as a support point's do. :mod:`solver.junction` places the ring's junctions with them.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from solver.contact_state import SLIDING, STICKING, cone_margins
 
-__all__ = ["FEASIBLE", "MAX_REACH", "face_end", "face_model"]
+__all__ = ["FEASIBLE", "MAX_REACH", "balances", "face_end", "face_model"]
 
 FloatArray = NDArray[np.float64]
 Codes = NDArray[np.int8]
@@ -136,3 +136,30 @@ def face_end(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc:
         if np.all(margin >= -FEASIBLE) and np.all(fn >= -FEASIBLE):
             return x, forces
     return None
+
+
+def balances(x: FloatArray, fj: FloatArray, positions: FloatArray) -> bool:
+    """Whether forces ``fj`` (weights) hold the body at the point ``x`` (m) as a support point's do.
+
+    The face's model balances the body to :data:`FEASIBLE` in metres (its
+    moments' scale is at least 1 m): on a micrometre stance that is no balance at all. A junction
+    must balance relative to the stance's size, as :func:`tests.stances.check_certificate` checks a
+    support point in the stance's own frame: the moments are taken about the point of the COM's
+    vertical line at the contacts' mean height (gravity has none there), so that the arms are the
+    stance's own size, not its height above the origin. On a stance of 16 contacts within 1 um at a
+    height of 1 m, a junction interpolated on a face held the body only to 1.5e-5 of its size.
+    """
+    # plain floats: a few contacts, where numpy's fixed cost per call would be most of the work
+    pos, forces = positions.tolist(), fj.tolist()
+    ox, oy, oz = float(x[0]), float(x[1]), sum(q[2] for q in pos) / len(pos)
+    sx = sy = sz = mx = my = mz = size = big = 0.0
+    for (px, py, pz), (fx, fy, fz) in zip(pos, forces, strict=True):
+        ax, ay, az = px - ox, py - oy, pz - oz
+        sx, sy, sz = sx + fx, sy + fy, sz + fz
+        mx, my, mz = mx + (ay * fz - az * fy), my + (az * fx - ax * fz), mz + (ax * fy - ay * fx)
+        size = max(size, abs(ax), abs(ay), abs(az))
+        big = max(big, abs(fx), abs(fy), abs(fz))
+    big = max(1.0, big)
+    force_res = max(abs(sx), abs(sy), abs(sz - 1.0))
+    moment_res = max(abs(mx), abs(my), abs(mz))
+    return force_res <= FEASIBLE * big and moment_res <= FEASIBLE * big * size

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.contact_state import SLIDE_ABS, SLIDE_TOL, STICKING, cone_margins, point_types, state_codes
-from solver.face_mechanics import FEASIBLE, face_end, face_model
+from solver.face_mechanics import balances, face_end, face_model
 
 __all__ = ["place_junctions"]
 
@@ -111,7 +111,7 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
             hit = face_end(p[face], p[g], f[face], f[g], p[c_at], normals, mu, codes[face])
         else:
             continue
-        if hit is not None and _balances(hit[0], hit[1], positions):
+        if hit is not None and balances(hit[0], hit[1], positions):
             inserts.append((i, hit[0], hit[1], face, nrm[face], float(h[face])))
     if misread:
         ring, late_inserts = _on_face(ring, misread, {x[0] for x in inserts})
@@ -154,7 +154,7 @@ def _after(ring: Ring, face: int, c_at: int, step: int, model: tuple[FloatArray,
         return None
     # on C's parallel to the face's line (C lies within etol of it): one straight piece with C
     x = hit[0] + (p[c_at] - model[0])
-    return (e, c_at, x, hit[1]) if _balances(x, hit[1], positions) else None
+    return (e, c_at, x, hit[1]) if balances(x, hit[1], positions) else None
 
 
 def _on_face(ring: Ring, late: list[tuple[int, int, FloatArray, FloatArray, int]], taken: set[int]
@@ -264,34 +264,7 @@ def _before(pg: FloatArray, ng: FloatArray, fg: FloatArray, pf: FloatArray, pc: 
     if not margin < -max(SLIDE_TOL * float(np.linalg.norm(at_f[c])), SLIDE_ABS):
         return None
     hit = face_end(x0, model[0], f0, f1, pc, normals, mu, states)
-    return hit if hit is not None and _balances(hit[0], hit[1], positions) else None
-
-
-def _balances(x: FloatArray, fj: FloatArray, positions: FloatArray) -> bool:
-    """Whether forces ``fj`` (weights) hold the body at the point ``x`` (m) as a support point's do.
-
-    The face's model balances the body to :data:`~solver.face_mechanics.FEASIBLE` in metres (its
-    moments' scale is at least 1 m): on a micrometre stance that is no balance at all. A junction
-    must balance relative to the stance's size, as :func:`tests.stances.check_certificate` checks a
-    support point in the stance's own frame: the moments are taken about the point of the COM's
-    vertical line at the contacts' mean height (gravity has none there), so that the arms are the
-    stance's own size, not its height above the origin. On a stance of 16 contacts within 1 um at a
-    height of 1 m, a junction interpolated on a face held the body only to 1.5e-5 of its size.
-    """
-    # plain floats: a few contacts, where numpy's fixed cost per call would be most of the work
-    pos, forces = positions.tolist(), fj.tolist()
-    ox, oy, oz = float(x[0]), float(x[1]), sum(q[2] for q in pos) / len(pos)
-    sx = sy = sz = mx = my = mz = size = big = 0.0
-    for (px, py, pz), (fx, fy, fz) in zip(pos, forces, strict=True):
-        ax, ay, az = px - ox, py - oy, pz - oz
-        sx, sy, sz = sx + fx, sy + fy, sz + fz
-        mx, my, mz = mx + (ay * fz - az * fy), my + (az * fx - ax * fz), mz + (ax * fy - ay * fx)
-        size = max(size, abs(ax), abs(ay), abs(az))
-        big = max(big, abs(fx), abs(fy), abs(fz))
-    big = max(1.0, big)
-    force_res = max(abs(sx), abs(sy), abs(sz - 1.0))
-    moment_res = max(abs(mx), abs(my), abs(mz))
-    return force_res <= FEASIBLE * big and moment_res <= FEASIBLE * big * size
+    return hit if hit is not None and balances(hit[0], hit[1], positions) else None
 
 
 def _replaced(ring: Ring, replaces: list[tuple[int, int, int, FloatArray, FloatArray]],

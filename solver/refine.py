@@ -39,9 +39,10 @@ from numpy.typing import NDArray
 from solver.certified import LIFTED, CertifiedRegion, finish
 from solver.degenerate import mark_degenerate
 from solver.errors import Cancelled, SolverFailure
+from solver.labelled_ring import certified_ring
 from solver.socp import SupportSolver, SupportStatus
 from solver.stance import Stance
-from solver.support_ring import SupportRing, certified_ring
+from solver.support_ring import SupportRing
 
 __all__ = ["support_region", "INITIAL_DIRECTIONS", "MAX_SOLVES", "CLIP_DIAMETERS"]
 

@@ -2,26 +2,24 @@
 
 :class:`SupportRing` keeps what the next round of :mod:`solver.refine` needs of every edge (its
 gap, chord normal, exactness, end states) and recomputes only the edges a round changes;
-:func:`certified_ring` turns it into the labelled :class:`~solver.certified.BoundaryRing`.
+:func:`solver.labelled_ring.certified_ring` turns it into the labelled
+:class:`~solver.certified.BoundaryRing`.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
-import struct
-from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.certified import CLIP, LIFTED, SLIDING, BoundaryRing
+from solver.certified import LIFTED, SLIDING
 from solver.contact_state import point_type, row_states
-from solver.junction import place_junctions
 from solver.stance import Stance
 from solver.support_problem import FRICTIONLESS_MU
 
-__all__ = ["SupportRing", "certified_ring", "chord_gaps"]
+__all__ = ["SupportRing", "chord_gaps"]
 
 FloatArray = NDArray[np.float64]
 _TWO_PI = 2 * math.pi
@@ -341,116 +339,3 @@ class SupportRing:
     def _on_line(self, f: int, y: int) -> bool:
         p, q = self.rows[f], self.rows[y]
         return p[2] - (p[0] * q[3] + p[1] * q[4]) <= self.etol
-
-def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, float, float, float] | None
-                   ) -> tuple[BoundaryRing, FloatArray, FloatArray]:
-    """The certified ring of the support results (rows of :class:`SupportRing`), with edge labels, and its certificate.
-
-    An exact edge takes the states of a face point (a support point whose line carries both
-    its neighbours: the answer to a query along that face's normal); otherwise it is straight
-    but unlabelled, since its ends are junctions that carry the states of the pieces beyond. A
-    sampled edge takes the states of its two ends when they agree, else it is a transition
-    (unlabelled). Where a curve meets a type-2 face smoothly, the junction is placed from the
-    face's forces (:func:`~solver.junction.place_junctions`).
-
-    Returns the ring and what :func:`~solver.certified.certify` would give for it (gaps, outer
-    polygon), to the bit: the gaps and outer vertices of the ring's edges are those :func:`chord_gaps` kept for them;
-    only the edges on either side of a placed junction are computed again.
-    """
-    order, n, k = ring.order, len(ring.order), stance.k
-    rows = [ring.rows[s] for s in order]
-    width = len(rows[0]) if rows else 5 + 4 * k + 2
-    # Packed, not np.array(rows): numpy's discovery of a nested list's shape costs more than the floats.
-    a = np.frombuffer(struct.pack(f"{n * width}d", *chain.from_iterable(rows))).reshape(n, width)
-    states = [ring.states[s] for s in order]
-    kinds = [ring.kinds[s] for s in order]
-    codes = np.frombuffer(bytearray(chain.from_iterable(states)), np.int8).reshape(n, k)
-    types = np.frombuffer(bytearray(kinds), np.int8)
-    nxt, back, same = ring.carry_next, ring.carried_back, ring.same
-    exact = [nxt[s] or back[s] for s in order]
-    src = [ring.face_source(i) if exact[i] else i if same[s] else -1 for i, s in enumerate(order)]
-    unknown = (255,) * k  # -1 as a byte
-    edge_states = np.frombuffer(bytearray(chain.from_iterable(states[x] if x >= 0 else unknown for x in src)),
-                                np.int8).reshape(n, k)
-    edge_type = np.frombuffer(bytearray(kinds[x] if x >= 0 else 0 for x in src), np.int8)
-    _tipping_runs(states, exact, edge_type, edge_states)
-    if clip_box is not None:
-        j = np.arange(1, n + 1) % n
-        p, q = a[:, 3:5], a[j, 3:5]
-        tol = 1e-9 * max(1.0, abs(clip_box[2] - clip_box[0]))
-        on = np.zeros(n, bool)
-        for axis, value in ((0, clip_box[0]), (0, clip_box[2]), (1, clip_box[1]), (1, clip_box[3])):
-            on |= (np.abs(p[:, axis] - value) <= tol) & (np.abs(q[:, axis] - value) <= tol)
-        edge_type = np.where(on, CLIP, edge_type).astype(np.int8)
-        edge_states[on] = -1
-    forces = a[:, 5 : 5 + 3 * k].reshape(n, k, 3)
-    arrays = place_junctions((a[:, 3:5].copy(), a[:, 0:2].copy(), a[:, 2].copy(), forces, codes, edge_type,
-                              edge_states, np.frombuffer(bytearray(exact), np.bool_)), stance.normals, stance.mu,
-                             ring.etol, stance.positions, types)
-    p, nrm, h, f, c, et, es, ex = arrays
-    out = BoundaryRing(p, nrm, h, f * stance.weight, c, et, es, ex)
-    if len(p) == n:
-        gaps, corners = [ring.gap[s] for s in order], [ring.corner[s] for s in order]
-    else:
-        gaps, corners = _spliced(ring, rows, np.column_stack((nrm, h, p)).tolist())
-    outer = [c for c in corners if c is not None]
-    return out, np.array(gaps, np.float64), np.frombuffer(struct.pack(f"{2 * len(outer)}d", *chain.from_iterable(outer))
-                                                         ).reshape(-1, 2)
-
-
-def _tipping_runs(states: list[tuple[int, ...]], exact: list[bool], edge_type: NDArray[np.int8],
-                  edge_states: NDArray[np.int8]) -> None:
-    r"""Label each run of exact edges between two contacts' own points as those contacts' tipping segment (type 1).
-
-    At contact *a*'s own point it holds the body alone (:math:`f_a = e`, the others lifted), and so
-    does *b* at its own. Every COM between them is held by :math:`\lambda e` at *a* and
-    :math:`(1 - \lambda) e` at *b*, the others lifted: type 1, whatever other forces hold it too.
-    Where several do, the interior-point solver returns a central one, not this: on a random tame
-    stance a face point between two own points had the third contact carrying 7e-5 of the weight
-    and a second one sliding, and read type 2 where the analytic method (and the paper's
-    classification, whose candidates these are) reads type 1. The states are each contact's at
-    its own point (sticking, or sliding where ``e`` is on its cone), the others lifted.
-    """
-    n = len(states)
-    own = [(i, row) for i, row in enumerate(states) if len(row) - row.count(LIFTED) == 1]
-    if len(own) < 2:
-        return
-    for (i, row_a), (j, row_b) in zip(own, own[1:] + own[:1], strict=True):
-        a = next(c for c, v in enumerate(row_a) if v != LIFTED)
-        b = next(c for c, v in enumerate(row_b) if v != LIFTED)
-        run = range(i, j if j > i else j + n)
-        if a == b or not all(exact[q % n] for q in run):
-            continue  # one contact's point twice, or a curve between
-        label = [LIFTED] * len(row_a)
-        label[a], label[b] = row_a[a], row_b[b]
-        for q in run:
-            edge_type[q % n] = 1
-            edge_states[q % n] = label
-
-
-def _spliced(ring: SupportRing, old: list[list[float]], rows: list[list[float]]
-             ) -> tuple[list[float], list[tuple[float, float] | None]]:
-    """Gaps and outer vertices of the ring ``rows`` (``(dx, dy, h, px, py)``): the ring's ``old`` with points inserted or changed.
-
-    An edge between two of the ring's points that were neighbours keeps what :func:`chord_gaps`
-    gave it (the rows are the same to the bit); the others, on either side of an inserted point,
-    are computed again.
-    """
-    order, n, m = ring.order, len(ring.order), len(rows)
-    src, i = [], 0
-    for r in rows:  # the ring's points come in order, the inserted ones between them
-        if i < n and r == old[i][:5]:
-            src.append(i)
-            i += 1
-        elif i + 1 < n and r == old[i + 1][:5]:  # the ring's point i has changed (taken a face's line)
-            src.append(i + 1)
-            i += 2
-        else:
-            src.append(-1)
-    redo = [j for j in range(m) if src[j] < 0 or src[(j + 1) % m] != (src[j] + 1) % n]
-    fresh = chord_gaps([rows[j] for j in redo], [rows[(j + 1) % m] for j in redo], ring.noise)
-    gaps = [ring.gap[order[x]] if x >= 0 else math.nan for x in src]
-    corners = [ring.corner[order[x]] if x >= 0 else None for x in src]
-    for j, g, c in zip(redo, fresh[0], fresh[4], strict=True):
-        gaps[j], corners[j] = g, c
-    return gaps, corners

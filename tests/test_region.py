@@ -534,7 +534,7 @@ def test_a_smooth_junction_on_a_straight_stretch_of_curve_is_placed_from_the_fac
     # A random tame stance (seed 101 of random_stance): the type-3 curve is straight to 1e-8 over
     # millimetres before it meets a type-2 face, so support queries put the junction 7 mm off; the
     # face's affine forces put it within a millimetre of the analytic one and the labels agree.
-    import solver.support_ring as ring
+    import solver.labelled_ring as ring
 
     data = json.loads((Path(__file__).parent / "cases" / "smooth_junction.json").read_text())
     reg = compute_region(data)
@@ -700,7 +700,7 @@ def test_a_junction_on_a_micrometre_stance_high_above_the_origin_balances_in_the
     # 1e-3 N. A face's junction, interpolated on it, balanced the body to 1e-7 of the metre-sized
     # arms that the contacts' height above the origin gives, and only to 1.5e-5 of the stance's own
     # size: its vertex failed the certificate in the stance's frame. Junctions now balance about
-    # the COM's vertical line at the contacts' mean height (junction._balances), and that one is
+    # the COM's vertical line at the contacts' mean height (face_mechanics.balances), and that one is
     # not placed.
     import solver.junction as junction
     from tests.contract import check_vertices
@@ -710,7 +710,7 @@ def test_a_junction_on_a_micrometre_stance_high_above_the_origin_balances_in_the
     region = compute_region(data).to_dict()
     assert region["status"] == "bounded"
     assert check_vertices(st, region) > 0
-    monkeypatch.setattr(junction, "_balances", lambda *a: True)
+    monkeypatch.setattr(junction, "balances", lambda *a: True)
     with pytest.raises(AssertionError, match="moment balance"):
         check_vertices(st, compute_region(data).to_dict())
 
@@ -721,7 +721,7 @@ def test_an_edge_between_two_contacts_own_points_is_their_tipping_segment(monkey
     # lambda e at 1 and (1 - lambda) e at 2, contact 0 lifted (type 1, the analytic label), and
     # also by the forces the solver returned at its face point (contact 0 carrying 7e-5 of the
     # weight, contact 1 sliding: type 2). The SOCP labels such a run as the tipping segment.
-    import solver.support_ring as support_ring
+    import solver.labelled_ring as labelled_ring
 
     data = json.loads((Path(__file__).parent / "cases" / "tipping_between_own_points.json").read_text())
     reg = compute_region(data)
@@ -734,7 +734,7 @@ def test_an_edge_between_two_contacts_own_points_is_their_tipping_segment(monkey
     for lam in (0.25, 0.5, 0.75):  # the tipping forces hold every COM between the two own points
         com = lam * ring.points[a] + (1 - lam) * ring.points[b]
         check_certificate(st, com, np.array([0 * e, lam * e, (1 - lam) * e]))
-    monkeypatch.setattr(support_ring, "_tipping_runs", lambda *a: None)
+    monkeypatch.setattr(labelled_ring, "_tipping_runs", lambda *a: None)
     assert not compute_region(data).crosscheck.labels_agree
 
 
