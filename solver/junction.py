@@ -31,6 +31,8 @@ curve.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -49,8 +51,12 @@ Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.i
 Insert = tuple[int, FloatArray, FloatArray, int, FloatArray, float]
 
 
+#: A precise answer along a face's normal: its point (m), forces (weights) and states, or None.
+Precise = Callable[[FloatArray], "tuple[FloatArray, FloatArray, Codes] | None"]
+
+
 def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float, positions: FloatArray,
-                    types: NDArray[np.int8] | None = None) -> Ring:
+                    types: NDArray[np.int8] | None = None, precise: Precise | None = None) -> Ring:
     """Insert the junction of every exact edge between a curve point and a type-2 face point.
 
     ``normals``, ``mu`` and ``positions`` (m) are the contacts'; ``etol`` (m) is the distance within
@@ -60,6 +66,9 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     the face's states or leaves the ring, elsewhere from that point.
     Edges where no junction can be placed (neither way, no root between the ends within
     :data:`~solver.face_mechanics.MAX_REACH`, forces outside the cones) are left as they are.
+    ``precise``, when given, answers the face's normal again to a tighter accuracy for the model
+    (:meth:`~solver.socp.SupportSolver.precise_row`): the model starts from that face point
+    instead, when it has the face's states and lies on its line.
     """
     p, nrm, h, f, codes, etype, estates, exact = ring
     n = len(p)
@@ -98,12 +107,14 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         # G's forces are the face's when its states are; else (a curve point just past the face's
         # other end, or no G) the face's own equilibrium gives them
         model = None
+        pf = p[face]
         if g is None or not np.array_equal(codes[g], codes[face]):
-            model = face_model(p[face], nrm[face], f[face], p[c_at], positions, codes[face])
+            pf, ff = _face_point(ring, face, etol, precise)
+            model = face_model(pf, nrm[face], ff, p[c_at], positions, codes[face])
         if model is not None:
-            hit = face_end(p[face], model[0], model[1], model[2], p[c_at], normals, mu, codes[face])
+            hit = face_end(pf, model[0], model[1], model[2], p[c_at], normals, mu, codes[face])
             if hit is None and c_at not in gone:  # no root before C: perhaps one past it
-                late = _after(ring, face, c_at, 1 if c_at == i else -1, model, etol, positions, normals, mu)
+                late = _after(ring, face, pf, c_at, 1 if c_at == i else -1, model, etol, positions, normals, mu)
                 if late is not None:
                     misread.append((*late, face))
                 continue
@@ -123,9 +134,20 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     return _inserted(ring, inserts, normals, mu)
 
 
-def _after(ring: Ring, face: int, c_at: int, step: int, model: tuple[FloatArray, FloatArray, FloatArray],
-           etol: float, positions: FloatArray, normals: FloatArray, mu: FloatArray
-           ) -> tuple[int, int, FloatArray, FloatArray] | None:
+def _face_point(ring: Ring, face: int, etol: float, precise: Precise | None) -> tuple[FloatArray, FloatArray]:
+    """The face point *F* and its forces for the face's model: ``precise``'s answer along its normal where it is on the face."""
+    p, nrm, h, f, codes = ring[:5]
+    if precise is not None:
+        again = precise(nrm[face])
+        if again is not None and np.array_equal(again[2], codes[face]) and abs(
+                float(nrm[face] @ again[0]) - h[face]) <= etol:
+            return again[0], again[1]
+    return p[face], f[face]
+
+
+def _after(ring: Ring, face: int, pf: FloatArray, c_at: int, step: int,
+           model: tuple[FloatArray, FloatArray, FloatArray], etol: float, positions: FloatArray, normals: FloatArray,
+           mu: FloatArray) -> tuple[int, int, FloatArray, FloatArray] | None:
     r"""The junction past the curve point *C* when the face's model puts the face's end beyond it.
 
     *C* answers a direction just past the face's normal; where the curve beyond the junction is
@@ -145,7 +167,7 @@ def _after(ring: Ring, face: int, c_at: int, step: int, model: tuple[FloatArray,
     e = d_at if step > 0 else c_at  # the edge between C and D
     if d_at == face or exact[e] or etype[e] != 3 or abs(float(nrm[face] @ p[c_at]) - h[face]) > etol:
         return None
-    pf, toward = p[face], p[c_at] - p[face]
+    toward = p[c_at] - pf
     reach = float((p[d_at] - pf) @ toward) / float(toward @ toward)  # D's projection, in lengths FC
     if not reach > 1.0:
         return None

@@ -37,8 +37,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.certified import LIFTED, CertifiedRegion, finish
+from solver.contact_state import row_states
 from solver.degenerate import mark_degenerate
 from solver.errors import Cancelled, SolverFailure
+from solver.junction import Precise
 from solver.labelled_ring import certified_ring
 from solver.socp import SupportSolver, SupportStatus
 from solver.stance import Stance
@@ -86,6 +88,25 @@ SKEW = 0.7
 HUNT_ROUNDS = 4
 #: Most directions one arc is split into in one round.
 MAX_SPLIT = 16
+#: Below this tolerance (stance scales) a face's junction is placed from a precise answer along its
+#: normal (:meth:`~solver.socp.SupportSolver.precise_row`): from a default one, the model's root lay
+#: 0.6 mm off, 600 tolerances at 1e-6 of the diameter; at the default tolerance a junction that far
+#: off moves by a few tolerances, within the labels' margin.
+PRECISE_BELOW = 1e-5
+
+
+def _precise(solver: SupportSolver, stance: Stance) -> Precise:
+    """A face normal's precise answer for the junction rule: its point, forces (weights) and states."""
+    k = stance.k
+
+    def answer(normal: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.int8]] | None:
+        row = solver.precise_row(math.atan2(float(normal[1]), float(normal[0])))
+        if row is None:
+            return None
+        codes = np.array(row_states([row], stance.normals, stance.mu, 5, 7 + 3 * k)[0], np.int8)
+        return np.array(row[3:5]), np.array(row[5 : 5 + 3 * k]).reshape(k, 3), codes
+
+    return answer
 
 
 def _query(solver: SupportSolver, theta: float) -> tuple[SupportStatus, list[float] | None, FloatArray | None]:
@@ -353,7 +374,9 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
         out.warnings.append(
             f"R~ is unbounded and does not meet the clip box of half-width {(box[2] - box[0]) / 2:.3g} m round the "
             "contacts' centroid: no polygon; the recession directions say where it extends")
-    out.ring, gaps, outer = certified_ring(stance, ring, box)
+    fine = tol < PRECISE_BELOW * scale  # where a face's model from a default answer is off by tolerances
+    out.ring, gaps, outer = certified_ring(stance, ring, box, _precise(solver, stance) if fine else None)
+    out.extras["solves"] = solver.solves + spent
     limit = f"the cap of {cap} support queries" if capped else f"{n0} uniform directions" if directions else ""
     finish(out, gaps, outer, 3 * noise, noise, limit)
     if box is None:

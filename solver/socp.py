@@ -44,6 +44,17 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
+#: Clarabel's gap and feasibility tolerances for a precise re-solve (:meth:`SupportSolver.precise_row`):
+#: along a face's normal 1e-12 ended ``AlmostSolved``, with or without iterative refinement.
+PRECISE_TOL = 1e-11
+
+
+def _precise_settings() -> Any:
+    s = _settings(False)
+    s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = PRECISE_TOL
+    return s
+
+
 def _settings(retry: bool) -> Any:
     s = clarabel.DefaultSettings()
     s.verbose = False
@@ -83,21 +94,24 @@ class SupportSolver(SupportProblem):
     def __init__(self, stance: Stance, box: float | None = None, com: FloatArray | None = None) -> None:
         super().__init__(stance, box, com)
         self._solvers: dict[bool, Any] = {}
+        self._precise: Any = None
         self._q = np.zeros(self.n_vars)
         self.solves = 0
+
+    def _new_solver(self, q: FloatArray, settings: Any) -> Any:
+        try:
+            try:
+                return clarabel.DefaultSolver(self._P, q, self._A, self._b, self._cones, settings)
+            except (AttributeError, TypeError):  # a Clarabel that wants more of scipy than CscArrays has
+                self._P, self._A = self._P.to_scipy(), self._A.to_scipy()
+                return clarabel.DefaultSolver(self._P, q, self._A, self._b, self._cones, settings)
+        except BaseException as exc:  # a Rust panic surfaces as BaseException
+            raise SolverFailure(f"Clarabel rejected the conic data of this stance: {exc}") from exc
 
     def _solver(self, retry: bool, q: FloatArray) -> Any:
         solver = self._solvers.get(retry)
         if solver is None:
-            try:
-                try:
-                    solver = clarabel.DefaultSolver(self._P, q, self._A, self._b, self._cones, _settings(retry))
-                except (AttributeError, TypeError):  # a Clarabel that wants more of scipy than CscArrays has
-                    self._P, self._A = self._P.to_scipy(), self._A.to_scipy()
-                    solver = clarabel.DefaultSolver(self._P, q, self._A, self._b, self._cones, _settings(retry))
-            except BaseException as exc:  # a Rust panic surfaces as BaseException
-                raise SolverFailure(f"Clarabel rejected the conic data of this stance: {exc}") from exc
-            self._solvers[retry] = solver
+            solver = self._solvers[retry] = self._new_solver(q, _settings(retry))
         else:
             solver.update(q=q)
         return solver
@@ -144,7 +158,7 @@ class SupportSolver(SupportProblem):
         if com is not None:
             self.com = np.asarray(com, dtype=np.float64)
             self._b[self._pin_rows : self._pin_rows + 2] = (self.com - self.origin) / self.scale
-            for solver in self._solvers.values():
+            for solver in [*self._solvers.values(), *([self._precise] if self._precise is not None else [])]:
                 solver.update(b=self._b)
         return self._run(np.zeros(self.n_vars), 0.0, 0.0)
 
@@ -184,18 +198,44 @@ class SupportSolver(SupportProblem):
         else:
             status, sol = self._solve(q)
         if status is SupportStatus.OPTIMAL:
-            z = sol.x
-            px = self._ox + self.scale * z[-2]
-            py = self._oy + self.scale * z[-1]
-            dual = sol.z
-            dual.append(0.0)  # what a frictionless contact's missing cone reads (index -1)
-            return status, [dx, dy, dx * px + dy * py, px, py, *z, *[dual[j] * c for j, c in self._dual_pairs]], None
+            return status, self._row(sol, dx, dy), None
         if status is SupportStatus.UNBOUNDED:
             rx, ry = sol.x[-2], sol.x[-1]
             norm = math.hypot(rx, ry)
             ok = norm > 0 and dx * rx + dy * ry > 0
             return status, None, np.array((rx / norm, ry / norm)) if ok else None
         return status, None, None
+
+    def _row(self, sol: Any, dx: float, dy: float) -> list[float]:
+        z = sol.x
+        px = self._ox + self.scale * z[-2]
+        py = self._oy + self.scale * z[-1]
+        dual = sol.z
+        dual.append(0.0)  # what a frictionless contact's missing cone reads (index -1)
+        return [dx, dy, dx * px + dy * py, px, py, *z, *[dual[j] * c for j, c in self._dual_pairs]]
+
+    def precise_row(self, theta: float) -> list[float] | None:
+        """The support query at angle ``theta`` solved to Clarabel's tolerances of :data:`PRECISE_TOL`.
+
+        For the few answers whose forces are extrapolated rather than read: a face's junction is
+        the root of the face's affine forces built from one face point, and at Clarabel's
+        default accuracy the sliding contacts' directions there carry errors that moved a
+        junction by 0.6 mm (600 tolerances at 1e-6 of the diameter). Another solver of the same
+        data, built on first use. Returns the row of :meth:`solve_angle`, or None when that solve
+        is not optimal (the caller keeps its default answer; no retry).
+        """
+        dx, dy = math.cos(theta), math.sin(theta)
+        q = self._q
+        q[-2], q[-1] = -dx, -dy
+        if self._precise is None:
+            self._precise = self._new_solver(q, _precise_settings())
+        else:
+            self._precise.update(q=q)
+        sol = self._precise.solve()
+        self.solves += 1
+        if _STATUS_MAP.get(str(sol.status), SupportStatus.FAILED) is not SupportStatus.OPTIMAL:
+            return None
+        return self._row(sol, dx, dy)
 
     def _run(self, q: FloatArray, dx: float, dy: float) -> SupportResult:
         status, sol = self._solve(q)

@@ -695,6 +695,38 @@ def test_a_curve_point_short_of_the_face_s_end_gives_way_to_the_junction_past_it
     assert not old.crosscheck.labels_agree and end_error(old) > 300 * tol
 
 
+def test_a_junction_at_a_fine_tolerance_is_placed_from_a_precise_face_point(monkeypatch):
+    # A random tame stance (random_tame, seed 58 number 92) at 1e-6 of the diameter: the junction
+    # of a type-2 face with a curve is the root of the face's model, built from the face's one
+    # support point 0.28 m away. From that point's default-accuracy forces the root lay 0.6 mm
+    # (600 tolerances) short of the analytic junction, and the SOCP labelled that stretch as the
+    # curve. Below refine.PRECISE_BELOW the face's normal is asked again to Clarabel's tolerances of
+    # 1e-11 (SupportSolver.precise_row), and the root lands within a few micrometres of it.
+    import solver.refine as refine
+
+    data = json.loads((Path(__file__).parent / "cases" / "precise_junction.json").read_text())
+    st = Stance.from_dict(data["stance"])
+    tol = data["relative_tolerance"] * st.diameter
+    assert tol < refine.PRECISE_BELOW * st.scale
+
+    def end_error(reg):  # the SOCP face's junction against the analytic one, along the face
+        (want,) = [p for p in reg.analytic.boundary if p.type == 2 and p.contact_states[1] == "sticking"]
+        u = (want.points[-1] - want.points[0]) / np.linalg.norm(want.points[-1] - want.points[0])
+        got = [p for p in reg.socp.boundary if p.type == 2 and p.contact_states == want.contact_states]
+        return min(abs(float((p.points[0] - want.points[0]) @ u)) for p in got)
+
+    reg = compute_region(data["stance"], tolerance=tol)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    assert end_error(reg) < 20 * tol
+    r = reg.socp.ring
+    for q in [q for q in reg.socp.boundary if q.type == 2]:
+        i = int(np.argmin(np.linalg.norm(r.points - q.points[0], axis=1)))
+        check_certificate(reg.stance, r.points[i], r.forces[i])  # the junction balances, inside the cones
+    monkeypatch.setattr(refine, "PRECISE_BELOW", 0.0)  # the model from the default answer
+    old = compute_region(data["stance"], tolerance=tol)
+    assert not old.crosscheck.labels_agree and end_error(old) > 300 * tol
+
+
 def test_a_junction_on_a_micrometre_stance_high_above_the_origin_balances_in_the_stance_s_frame(monkeypatch):
     # Found by bench/fuzz.py (seed 81): 16 quasi-flat contacts within 1 um of (1, 1, 1) m, weight
     # 1e-3 N. A face's junction, interpolated on it, balanced the body to 1e-7 of the metre-sized

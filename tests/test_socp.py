@@ -59,6 +59,47 @@ def test_hand_built_data_matches_cvxpy_on_120_random_stances():
     assert compared >= 100 and optimal >= 40, (compared, optimal)
 
 
+def test_a_precise_answer_balances_the_body_a_hundred_times_closer_than_a_default_one():
+    # SupportSolver.precise_row: the same query on another solver of the same data, at Clarabel's
+    # tolerances of PRECISE_TOL; its forces re-checked in numpy against equilibrium and the cones.
+    from solver.socp import PRECISE_TOL
+
+    rng = np.random.default_rng(77)
+    worst_default = worst_precise = 0.0
+    for _ in range(20):
+        st = Stance.from_dict(random_stance(rng, k=3, max_tilt_deg=30.0, mu=(0.3, 1.0)))
+        solver = SupportSolver(st)
+        th = float(rng.uniform(0, 2 * np.pi))
+        status, row, _ = solver.solve_angle(th)
+        if status is not SupportStatus.OPTIMAL:
+            continue
+        before = solver.solves
+        precise = solver.precise_row(th)
+        assert precise is not None and solver.solves == before + 1  # a solve, and counted
+        assert abs(precise[2] - row[2]) <= 1e-7 * st.scale  # the same support value
+        k = st.k
+        for r, worst in ((row, "default"), (precise, "precise")):
+            forces = np.array(r[5 : 5 + 3 * k]).reshape(k, 3) * st.weight
+            com = np.array(r[3:5])
+            res = max(_residual(st, com, forces), 0.0)
+            if worst == "default":
+                worst_default = max(worst_default, res)
+            else:
+                worst_precise = max(worst_precise, res)
+            check_certificate(st, com, forces, tol=1e-6 if worst == "default" else 100 * PRECISE_TOL)
+    assert worst_precise * 100 <= worst_default, (worst_precise, worst_default)
+
+
+def _residual(st, com, forces):
+    """The largest equilibrium or cone residual of ``forces`` at ``com``, relative to the weight."""
+    x, w = np.asarray(st.positions), st.weight
+    moment = np.cross(x, forces).sum(axis=0) - w * np.array([com[1], -com[0], 0.0])
+    fn = np.einsum("ij,ij->i", forces, st.normals)
+    ft = np.linalg.norm(forces - fn[:, None] * st.normals, axis=1)
+    return max(float(np.abs(forces.sum(axis=0) - [0, 0, w]).max()), float(np.abs(moment).max()) / st.scale,
+               float(np.max(ft - st.mu * fn))) / w
+
+
 def test_conic_data_rows_have_the_documented_shape():
     st = Stance([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 1]] * 3, [0.5, 0.0, 0.5])
     A, b, cones = SupportSolver(st).conic_data
