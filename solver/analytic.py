@@ -39,14 +39,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.analytic_hull import Hull, flatten, hull_ring, lift_rule
+from solver.analytic_hull import Hull, flatten, hull_ring, lift_rule, pair
 from solver.analytic_many import many_pieces
 from solver.analytic_outer import TripletOuter
 from solver.analytic_pieces import Curves, Piece, triplet_pieces, with_tangents
 from solver.analytic_reach import _edges as polygon_edges
 from solver.analytic_reach import triplet_reach
+from solver.analytic_refine import ATTEMPTS, refine
 from solver.analytic_refine import MAX_SPLIT as _MAX_SPLIT
-from solver.analytic_refine import refine
 from solver.certified import STATE_NAMES, CertifiedRegion, finish
 from solver.degenerate import mark_degenerate
 from solver.stance import Stance
@@ -264,14 +264,16 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> t
     new: list[Piece] = []
     triplets = [idx for _, idx in curves]
     prove = False  # whether the ring proves corners' normals and skips vertices without one (hull_ring)
-    for _ in range(_MAX_ROUNDS):
+    checked: set[tuple[int, int]] = set()
+    for round_ in range(_MAX_ROUNDS):
         flat = _extend(flat, new, st.k)  # the rows so far stay where they are: ``tried`` keys on them
         new = []
         hull = hull_ring(st, flat, prove, triplets)
         if hull is None:
             break
         open_ = (hull.edge_gap > target) & ~hull.edge_exact
-        if not np.any(open_):
+        verify = _arcs_to_verify(hull, flat, open_, tried, checked, round_ == 0)
+        if not np.any(open_ | verify):
             break
         # Straight to the target when the arcs' splits (gap ~ length^2, so sqrt(gap / target)
         # pieces each) fit the point budget: one round, and the next hull certifies it. Else in
@@ -281,7 +283,7 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> t
         worst = float(np.max(gaps, where=np.isfinite(gaps), initial=0.0))
         fits = len(flat["points"]) + 3 * need <= _MAX_POINTS
         level = target if fits else max(target, worst / 16)
-        todo = np.flatnonzero(open_ & ~(hull.edge_gap <= level)).tolist()
+        todo = np.flatnonzero((open_ & ~(hull.edge_gap <= level)) | verify).tolist()
         before = sum(tried.values())
         new = refine(flat, hull, todo, level, curves, tried, st.k)
         if sum(len(q.points) for q in pieces) > _MAX_POINTS:
@@ -324,6 +326,29 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> t
     finish(out, scale * (gaps + hull.slack), scale * hull.outer + st.centroid[:2], 2 * FLOOR * scale,
            1e-12 * scale, limit)
     return out, flat
+
+
+def _arcs_to_verify(hull: Hull, flat: dict[str, Any], open_: NDArray[np.bool_], tried: dict[tuple[int, int], int],
+                    checked: set[tuple[int, int]], first: bool) -> NDArray[np.bool_]:
+    r"""The first hull's type-3 arcs already within the target, each split once all the same.
+
+    An arc's gap is certified by its ends' tangent lines, which support the region only where its
+    ends are boundary points of it. A type-3 candidate can lie inside the region, on a branch of
+    the curve the boundary does not follow: on a random tame stance at 1e-2 of the diameter the
+    first samples missed the boundary's branch between two such points 0.28 m apart, whose lines
+    then gave the arc a gap under the target, and the polygon lay 1.8 tolerances inside R~ there.
+    A point of the curve between them, found or not, tests those lines; the arcs of the first
+    hull (both ends on one triplet's curve) are asked so until the refinement's tries run out.
+    """
+    verify = np.zeros(len(open_), bool)
+    closed = ~hull.edge_exact & (hull.edge_gap > 0) & ~open_
+    trip = flat["triplet"]
+    for j in np.flatnonzero(closed).tolist():
+        key = pair(hull, j, flat)
+        if first and trip[key[0]] == trip[key[1]] >= 0:
+            checked.add(key)
+        verify[j] = key in checked and tried.get(key, 0) < ATTEMPTS
+    return verify
 
 
 def _extend(flat: dict[str, Any], new: list[Piece], k: int) -> dict[str, Any]:

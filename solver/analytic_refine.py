@@ -19,13 +19,13 @@ from solver.analytic_hull import Hull, pair
 from solver.analytic_pieces import Curves, Piece, type3_piece
 from solver.analytic_type3 import Type3Curve
 
-__all__ = ["MAX_SPLIT", "arc_pieces", "projected", "refine"]
+__all__ = ["ATTEMPTS", "MAX_SPLIT", "arc_pieces", "projected", "refine"]
 
 FloatArray = NDArray[np.float64]
 #: Most pieces one arc is split into per round.
 MAX_SPLIT = 24
 #: Tries at one edge (even split, then guesses crowded towards the ends).
-_ATTEMPTS = 3
+ATTEMPTS = 3
 #: Gap over chord past which a two-piece split takes three (see :func:`refine`).
 _TIGHT = 0.01
 #: Offsets (rad) from a segment end's angles at which a bridge looks for its triplet's curve.
@@ -57,7 +57,7 @@ def refine(flat: dict[str, Any], hull: Hull, todo: list[int], target: float, cur
     for j in todo:
         ra, rb = pair(hull, j, flat)
         attempt = tried.get((ra, rb), 0)
-        if attempt >= _ATTEMPTS or (trip[ra] < 0 and trip[rb] < 0):
+        if attempt >= ATTEMPTS or (trip[ra] < 0 and trip[rb] < 0):
             continue
         tried[(ra, rb)] = attempt + 1
         a, b = phi[ra], phi[rb]

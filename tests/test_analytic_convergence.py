@@ -176,3 +176,32 @@ def test_k_gt_3_bound_covers_every_triplets_region(index, monkeypatch):
     monkeypatch.setattr(analytic, "_triplet_reach", lambda *a: None)
     blind = analytic_region(st)
     assert _triplet_hull_excess(st, blind, dirs) > 2 * blind.hausdorff_bound
+
+
+def test_an_arc_whose_end_lines_do_not_support_the_region_is_split_all_the_same(monkeypatch):
+    # A random tame stance (random_tame, seed 80 number 217) at 1e-2 of the diameter: the first
+    # samples of its type-3 curve held a point inside R~, on a branch the boundary does not follow,
+    # and missed the boundary's branch between it and the next hull vertex, 0.28 m away. The two
+    # points' tangent lines gave that arc a gap under the target, so it was never split, and the
+    # analytic polygon lay 0.034 m (1.8 tolerances) inside R~ with a bound of 0.011 m; the cross-check
+    # said agree: false. Every arc of the first hull is now split once all the same
+    # (analytic._arcs_to_verify): the point between tests the lines, and the boundary's branch is found.
+    import solver.analytic as analytic
+
+    data = json.loads((Path(__file__).parent / "cases" / "missed_branch.json").read_text())
+    st = Stance.from_dict(data["stance"])
+    tol = data["relative_tolerance"] * st.diameter
+    solver = SupportSolver(st)
+    dirs = np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 240, endpoint=False)), np.sin(a)], axis=1)
+    true_h = np.array([solver.query(d).value for d in dirs])  # R~'s support function, by the SOCP
+
+    def shortfall(r):  # how far R~ reaches beyond the analytic polygon, over the directions
+        return float(np.max(true_h - (dirs @ r.polygon.T).max(axis=1)))
+
+    r = analytic_region(st, tolerance=tol)
+    assert shortfall(r) <= r.hausdorff_bound + 1e-7 * st.scale, (shortfall(r), r.hausdorff_bound)
+    assert crosscheck(support_region(st, tolerance=tol), r).agree
+    monkeypatch.setattr(analytic, "_arcs_to_verify", lambda hull, *a: np.zeros(len(hull.edge_gap), bool))
+    blind = analytic_region(st, tolerance=tol)
+    assert shortfall(blind) > 2 * blind.hausdorff_bound
+    assert not crosscheck(support_region(st, tolerance=tol), blind).agree
