@@ -28,7 +28,8 @@ FloatArray = NDArray[np.float64]
 
 
 def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, float, float, float] | None,
-                   precise: Precise | None = None) -> tuple[BoundaryRing, FloatArray, FloatArray]:
+                   precise: Precise | None = None, doubtful: float = math.inf
+                   ) -> tuple[BoundaryRing, FloatArray, FloatArray]:
     """The certified ring of the support results (rows of :class:`SupportRing`), with edge labels, and its certificate.
 
     An exact edge takes the states of a face point (a support point whose line carries both
@@ -36,7 +37,10 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     but unlabelled, since its ends are junctions that carry the states of the pieces beyond. A
     sampled edge takes the states of its two ends when they agree, else it is a transition
     (unlabelled). Where a curve meets a type-2 face smoothly, the junction is placed from the
-    face's forces (:func:`~solver.junction.place_junctions`).
+    face's forces (:func:`~solver.junction.place_junctions`). An all-sliding chord longer than
+    ``doubtful`` (m) across which a contact's slip still turns
+    (:meth:`~solver.support_ring.SupportRing.slip_turns`) is left unlabelled too: the hunt for
+    a face hidden there ended without finding it, and a type-3 label would be a guess.
 
     Returns the ring and what :func:`~solver.certified.certify` would give for it (gaps, outer
     polygon), to the bit: the gaps and outer vertices of the ring's edges are those :func:`chord_gaps` kept for them;
@@ -54,6 +58,10 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     nxt, back, same = ring.carry_next, ring.carried_back, ring.same
     exact = [nxt[s] or back[s] for s in order]
     src = [ring.face_source(i) if exact[i] else i if same[s] else -1 for i, s in enumerate(order)]
+    length, curved = ring.length, ring.curved
+    for i, s in enumerate(order):
+        if src[i] == i and curved[s] and length[s] > doubtful and ring.slip_turns(s, order[(i + 1) % n]):
+            src[i] = -1
     unknown = (255,) * k  # -1 as a byte
     edge_states = np.frombuffer(bytearray(chain.from_iterable(states[x] if x >= 0 else unknown for x in src)),
                                 np.int8).reshape(n, k)

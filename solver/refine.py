@@ -375,7 +375,8 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
             f"R~ is unbounded and does not meet the clip box of half-width {(box[2] - box[0]) / 2:.3g} m round the "
             "contacts' centroid: no polygon; the recession directions say where it extends")
     fine = tol < PRECISE_BELOW * scale  # where a face's model from a default answer is off by tolerances
-    out.ring, gaps, outer = certified_ring(stance, ring, box, _precise(solver, stance) if fine else None)
+    out.ring, gaps, outer = certified_ring(stance, ring, box, _precise(solver, stance) if fine else None,
+                                           SLIP_LENGTH * tol)
     out.extras["solves"] = solver.solves + spent
     limit = f"the cap of {cap} support queries" if capped else f"{n0} uniform directions" if directions else ""
     finish(out, gaps, outer, 3 * noise, noise, limit)

@@ -454,6 +454,13 @@ def test_a_face_hidden_where_a_slip_direction_turns_is_hunted_down(monkeypatch, 
     assert face_found(reg)
     monkeypatch.setattr(refine, "HUNT_ROUNDS", 0)  # settling alone runs out of rounds before the face
     blind = compute_region(data, tolerance=tol)
+    # ... and leaves the chord whose slip still turns unlabelled, not type 3 (labelled_ring's doubtful chords)
+    assert blind.crosscheck.labels_agree and not face_found(blind)
+    import solver.labelled_ring as labelled_ring
+
+    real = labelled_ring.certified_ring
+    monkeypatch.setattr(refine, "certified_ring", lambda *a: real(*a[:4]))
+    blind = compute_region(data, tolerance=tol)
     assert not blind.crosscheck.labels_agree and not face_found(blind)
     # With neither the slip test nor the skew test the face stays hidden (two of the three chords are
     # also skewed, with refine.SKEW's middle of 0.7: either test finds those faces).
@@ -538,6 +545,29 @@ def test_a_face_whose_sticking_contact_s_slip_turns_by_less_than_a_right_angle_i
     monkeypatch.setattr(support_ring, "_SLIP_COS2", 0.0)  # the right angle
     blind = compute_region(data["stance"], tolerance=tol)
     assert not blind.crosscheck.labels_agree and not found(blind)
+
+
+def test_a_chord_whose_slip_still_turns_after_the_hunt_is_left_unlabelled(monkeypatch):
+    # A random tame stance (random_tame, seed 82 number 159) at 3e-3 of the diameter: a type-2 face
+    # 16.5 tolerances long fills an all-sliding chord of 17.2 tolerances across which the sticking
+    # contact's slip turns by 79 degrees. Its ends' normals differ by 3e-5 rad, the face's lies
+    # between, and the hunt for the face ends with the chord still there. It is now left
+    # unlabelled (a transition, which the cross-check does not judge) instead of type 3.
+    import solver.labelled_ring as labelled_ring
+    import solver.refine as refine
+
+    data = json.loads((Path(__file__).parent / "cases" / "unresolved_slip_chord.json").read_text())
+    tol = data["relative_tolerance"] * Stance.from_dict(data["stance"]).diameter
+    reg = compute_region(data["stance"], tolerance=tol)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    (face,) = [p for p in reg.analytic.boundary if p.type == 2 and p.contact_states[2] == "sticking"]
+    mid = 0.5 * (face.points[:1] + face.points[-1:])
+    dist = [nearest_on_segments(mid, q.points[:-1], q.points[1:])[1][0] for q in reg.socp.boundary]
+    assert reg.socp.boundary[int(np.argmin(dist))].type is None  # the SOCP's piece there: unlabelled
+    real = labelled_ring.certified_ring
+    monkeypatch.setattr(refine, "certified_ring", lambda *a: real(*a[:4]))  # no doubtful chords
+    blind = compute_region(data["stance"], tolerance=tol)
+    assert not blind.crosscheck.labels_agree
 
 
 def test_a_tipping_segment_hidden_between_two_points_of_one_curve_is_found(monkeypatch):
