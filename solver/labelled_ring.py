@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.certified import CLIP, LIFTED, BoundaryRing
+from solver.contact_state import point_type, state_codes
 from solver.junction import Precise, place_junctions
 from solver.stance import Stance
 from solver.support_ring import SupportRing, chord_gaps
@@ -66,6 +67,7 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     edge_states = np.frombuffer(bytearray(chain.from_iterable(states[x] if x >= 0 else unknown for x in src)),
                                 np.int8).reshape(n, k)
     edge_type = np.frombuffer(bytearray(kinds[x] if x >= 0 else 0 for x in src), np.int8)
+    _carried(a, states, exact, src, edge_type, edge_states, stance)
     _tipping_runs(states, exact, edge_type, edge_states)
     if clip_box is not None:
         j = np.arange(1, n + 1) % n
@@ -147,3 +149,33 @@ def _spliced(ring: SupportRing, old: list[list[float]], rows: list[list[float]]
     for j, g, c in zip(redo, fresh[0], fresh[4], strict=True):
         gaps[j], corners[j] = g, c
     return gaps, corners
+
+
+def _carried(a: FloatArray, states: list[tuple[int, ...]], exact: list[bool], src: list[int],
+             edge_type: NDArray[np.int8], edge_states: NDArray[np.int8], stance: Stance) -> None:
+    r"""Relabel the exact edges whose face point reads a contact lifted that the mean of the edge's ends' forces carries.
+
+    A straight piece's forces are affine along it, so the mean of an exact edge's two ends'
+    forces holds its middle. The face point that labels the edge may lie anywhere on the piece:
+    near a contact's own point a sliding force that falls to zero there reads ``lifted`` (below
+    :data:`~solver.contact_state.LIFT_TOL`), and the whole piece took type 1 (a 0.066 m type-2
+    face whose face point lay 4e-5 m from its end, where the force was 4e-6 of the weight; 0.7%
+    at the other end). Such a contact takes the state the mean reads instead. Only a lifted
+    reading is overruled: a face point's sliding and sticking readings come from its cone
+    multipliers too, which a mean does not have.
+    """
+    n, k = len(states), stance.k
+    for i in range(n):
+        x = src[i]
+        if not exact[i] or x < 0 or LIFTED not in states[x]:
+            continue
+        j = (i + 1) % n
+        mean = 0.5 * (a[i, 5 : 5 + 3 * k] + a[j, 5 : 5 + 3 * k]).reshape(k, 3)
+        read = state_codes(mean, stance.normals, stance.mu)
+        label = list(states[x])
+        for c in range(k):
+            if label[c] == LIFTED and read[c] != LIFTED:
+                label[c] = int(read[c])
+        if tuple(label) != states[x]:
+            edge_states[i] = label
+            edge_type[i] = point_type(tuple(label))

@@ -570,6 +570,29 @@ def test_a_chord_whose_slip_still_turns_after_the_hunt_is_left_unlabelled(monkey
     assert not blind.crosscheck.labels_agree
 
 
+def test_a_face_point_at_the_face_s_end_does_not_lift_a_force_the_face_carries(monkeypatch):
+    # A random tame stance (random_tame, seed 79 number 68) at the default tolerance: a type-2 face
+    # 0.066 m long runs from a curve's end to contact 1's own point, contact 2 sliding with a force
+    # that falls from 0.7% of the weight to 0 there. The SOCP's one face point on it lies 4e-5 m
+    # from that end, where contact 2 carries 4e-6 of the weight and reads lifted: the face's exact
+    # edge read type 1. The mean of the edge's ends' forces holds its middle, where contact 2
+    # slides (labelled_ring._carried).
+    import solver.labelled_ring as labelled_ring
+
+    data = json.loads((Path(__file__).parent / "cases" / "face_point_at_an_end.json").read_text())
+    tol = data["relative_tolerance"] * Stance.from_dict(data["stance"]).diameter
+    reg = compute_region(data["stance"], tolerance=tol)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    want = ("sliding", "sticking", "sliding")
+    (face,) = [p for p in reg.analytic.boundary if p.type == 2]
+    assert face.contact_states == want
+    assert any(p.type == 2 and p.contact_states == want and np.linalg.norm(p.points[-1] - p.points[0]) > 0.06
+               for p in reg.socp.boundary)
+    monkeypatch.setattr(labelled_ring, "_carried", lambda *a: None)
+    blind = compute_region(data["stance"], tolerance=tol)
+    assert not blind.crosscheck.labels_agree
+
+
 def test_a_tipping_segment_hidden_between_two_points_of_one_curve_is_found(monkeypatch):
     # A random tame stance (random_tame, seed 50 number 82) at 1e-2 of the diameter: a type-1
     # segment 13 tolerances long, contact 0 lifted, lies inside a chord of 15 tolerances between two
@@ -690,7 +713,11 @@ def test_a_junction_point_does_not_label_the_curve_beside_it(seed, index, relati
     reg = compute_region(st, tolerance=relative * st.diameter)
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.label_mismatches[:2]
     # the rule before: a junction point's line carrying both neighbours made it a face point
+    # (labelled_ring._carried, which reads the edge's middle, would overrule its lifted reading)
+    import solver.labelled_ring as labelled_ring
+
     monkeypatch.setattr(SupportRing, "junction", lambda self, s: False)
+    monkeypatch.setattr(labelled_ring, "_carried", lambda *a: None)
     blind = compute_region(st, tolerance=relative * st.diameter)
     assert not blind.crosscheck.labels_agree
     assert {m["method"] for m in blind.crosscheck.label_mismatches} == {"socp"}
