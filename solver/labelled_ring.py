@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.certified import CLIP, LIFTED, BoundaryRing
-from solver.contact_state import point_type, state_codes
+from solver.contact_state import LIFT_TOL, point_type, state_codes
 from solver.junction import Precise, place_junctions
 from solver.stance import Stance
 from solver.support_ring import SupportRing, chord_gaps
@@ -67,7 +67,7 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     edge_states = np.frombuffer(bytearray(chain.from_iterable(states[x] if x >= 0 else unknown for x in src)),
                                 np.int8).reshape(n, k)
     edge_type = np.frombuffer(bytearray(kinds[x] if x >= 0 else 0 for x in src), np.int8)
-    _carried(a, states, exact, src, edge_type, edge_states, stance)
+    _carried(rows, a, states, exact, src, edge_type, edge_states, stance)
     _tipping_runs(states, exact, edge_type, edge_states)
     if clip_box is not None:
         j = np.arange(1, n + 1) % n
@@ -151,8 +151,8 @@ def _spliced(ring: SupportRing, old: list[list[float]], rows: list[list[float]]
     return gaps, corners
 
 
-def _carried(a: FloatArray, states: list[tuple[int, ...]], exact: list[bool], src: list[int],
-             edge_type: NDArray[np.int8], edge_states: NDArray[np.int8], stance: Stance) -> None:
+def _carried(rows: list[list[float]], a: FloatArray, states: list[tuple[int, ...]], exact: list[bool],
+             src: list[int], edge_type: NDArray[np.int8], edge_states: NDArray[np.int8], stance: Stance) -> None:
     r"""Relabel the exact edges whose face point reads a contact lifted that the mean of the edge's ends' forces carries.
 
     A straight piece's forces are affine along it, so the mean of an exact edge's two ends'
@@ -170,6 +170,11 @@ def _carried(a: FloatArray, states: list[tuple[int, ...]], exact: list[bool], sr
         if not exact[i] or x < 0 or LIFTED not in states[x]:
             continue
         j = (i + 1) % n
+        ri, rj = rows[i], rows[j]
+        # plain floats first: a tipping segment's lifted contact is lifted at both ends, the usual case
+        if not any(sum((0.5 * (ri[q] + rj[q])) ** 2 for q in range(5 + 3 * c, 8 + 3 * c)) > LIFT_TOL**2
+                   for c in range(k) if states[x][c] == LIFTED):
+            continue
         mean = 0.5 * (a[i, 5 : 5 + 3 * k] + a[j, 5 : 5 + 3 * k]).reshape(k, 3)
         read = state_codes(mean, stance.normals, stance.mu)
         label = list(states[x])
