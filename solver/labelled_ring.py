@@ -2,10 +2,11 @@
 
 :func:`certified_ring` turns a :class:`~solver.support_ring.SupportRing` into the
 :class:`~solver.certified.BoundaryRing` the region reports: each edge's label from its ends or its
-face point, the tipping segments between two contacts' own points (:func:`_tipping_runs`), the
-edges on the clip box of an unbounded region, and the junctions of faces with curves
-(:func:`~solver.junction.place_junctions`), with the certificate (gaps, outer polygon) kept from the
-ring where its edges are unchanged (:func:`_spliced`).
+face point (checked against the edge's middle, :func:`_carried`), the tipping segments between two
+contacts' own points (:func:`_tipping_runs`), the edges on the clip box of an unbounded region,
+and the junctions of faces with curves (:func:`~solver.junction.place_junctions`), with the
+certificate (gaps, outer polygon) kept from the ring where its edges are unchanged
+(:func:`_spliced`).
 """
 
 from __future__ import annotations
@@ -41,7 +42,9 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     face's forces (:func:`~solver.junction.place_junctions`). An all-sliding chord longer than
     ``doubtful`` (m) across which a contact's slip still turns
     (:meth:`~solver.support_ring.SupportRing.slip_turns`) is left unlabelled too: the hunt for
-    a face hidden there ended without finding it, and a type-3 label would be a guess.
+    a face hidden there ended without finding it, and a type-3 label would be a guess. A face
+    point's ``lifted`` reading of a contact that the edge's middle carries gives way to the
+    middle's (:func:`_carried`).
 
     Returns the ring and what :func:`~solver.certified.certify` would give for it (gaps, outer
     polygon), to the bit: the gaps and outer vertices of the ring's edges are those :func:`chord_gaps` kept for them;
