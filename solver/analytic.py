@@ -341,6 +341,8 @@ def _arcs_to_verify(hull: Hull, flat: dict[str, Any], open_: NDArray[np.bool_], 
     hull (both ends on one triplet's curve) are asked so until the refinement's tries run out.
     """
     verify = np.zeros(len(open_), bool)
+    if not (first or checked):
+        return verify
     closed = ~hull.edge_exact & (hull.edge_gap > 0) & ~open_
     trip = flat["triplet"]
     for j in np.flatnonzero(closed).tolist():

@@ -101,6 +101,7 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     # The junctions are placed once every replacement is known: a face's far points that lie past
     # its other end (and leave the ring) do not carry the face's forces.
     gone = _dropped(replaces, n)
+    asked: dict[int, tuple[FloatArray, FloatArray]] = {}  # a face point's precise answer, once per face point
     for i, c_at, face, run in placing:
         kept = [q for q in run if q not in gone]
         g = kept[-1] if kept else None  # the farthest point on the face's line
@@ -109,7 +110,9 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         model = None
         pf = p[face]
         if g is None or not np.array_equal(codes[g], codes[face]):
-            pf, ff = _face_point(ring, face, etol, precise)
+            if face not in asked:
+                asked[face] = _face_point(ring, face, etol, precise)
+            pf, ff = asked[face]
             model = face_model(pf, nrm[face], ff, p[c_at], positions, codes[face])
         if model is not None:
             hit = face_end(pf, model[0], model[1], model[2], p[c_at], normals, mu, codes[face])

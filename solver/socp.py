@@ -158,8 +158,10 @@ class SupportSolver(SupportProblem):
         if com is not None:
             self.com = np.asarray(com, dtype=np.float64)
             self._b[self._pin_rows : self._pin_rows + 2] = (self.com - self.origin) / self.scale
-            for solver in [*self._solvers.values(), *([self._precise] if self._precise is not None else [])]:
+            for solver in self._solvers.values():
                 solver.update(b=self._b)
+            if self._precise is not None:
+                self._precise.update(b=self._b)
         return self._run(np.zeros(self.n_vars), 0.0, 0.0)
 
     def _solve(self, q: FloatArray, retry: bool = False) -> tuple[SupportStatus, Any]:
