@@ -624,6 +624,18 @@ def test_face_points_past_a_flat_junction_give_way_to_the_junction_of_the_face(m
     assert not old.crosscheck.labels_agree and end_error(old) > 10 * tol
 
 
+def _face_end_errors(reg, states: tuple[str, ...] | None = None) -> tuple[float, float]:
+    """How far the SOCP's type-2 pieces of the analytic face's states start and end from the analytic face's ends (m).
+
+    Along the analytic face (the one of ``states`` when given), the nearest SOCP start and end.
+    """
+    (want,) = [p for p in reg.analytic.boundary if p.type == 2 and states in (None, p.contact_states)]
+    u = (want.points[-1] - want.points[0]) / np.linalg.norm(want.points[-1] - want.points[0])
+    got = [p for p in reg.socp.boundary if p.type == 2 and p.contact_states == want.contact_states]
+    return (min(abs(float((p.points[0] - want.points[0]) @ u)) for p in got),
+            min(abs(float((p.points[-1] - want.points[-1]) @ u)) for p in got))
+
+
 def test_a_face_point_misread_beside_a_transition_gives_way_to_the_junction_of_the_face(monkeypatch):
     # A random tame stance (random_tame, seed 63 number 155) at the default tolerance: beside the
     # smooth junction of a 3.3 m type-2 face and a curve, the SOCP's first face point lies 12 mm
@@ -638,11 +650,7 @@ def test_a_face_point_misread_beside_a_transition_gives_way_to_the_junction_of_t
     data = json.loads((Path(__file__).parent / "cases" / "misread_face_point.json").read_text())
 
     def end_errors(reg):  # both SOCP face ends against the analytic ones, along the face
-        (want,) = [p for p in reg.analytic.boundary if p.contact_states == ("sliding", "sliding", "sticking")]
-        u = (want.points[-1] - want.points[0]) / np.linalg.norm(want.points[-1] - want.points[0])
-        got = [p for p in reg.socp.boundary if p.type == 2 and p.contact_states == want.contact_states]
-        return (min(abs(float((p.points[0] - want.points[0]) @ u)) for p in got),
-                min(abs(float((p.points[-1] - want.points[-1]) @ u)) for p in got))
+        return _face_end_errors(reg, ("sliding", "sliding", "sticking"))
 
     reg = compute_region(data)
     tol = reg.socp.tolerance
@@ -675,10 +683,7 @@ def test_a_curve_point_short_of_the_face_s_end_gives_way_to_the_junction_past_it
     tol = data["relative_tolerance"] * st.diameter
 
     def end_error(reg):  # the SOCP face's end against the analytic one's, along the face
-        (want,) = [p for p in reg.analytic.boundary if p.type == 2]
-        u = (want.points[-1] - want.points[0]) / np.linalg.norm(want.points[-1] - want.points[0])
-        got = [p for p in reg.socp.boundary if p.type == 2 and p.contact_states == want.contact_states]
-        return min(abs(float((p.points[-1] - want.points[-1]) @ u)) for p in got)
+        return _face_end_errors(reg)[1]
 
     reg = compute_region(data["stance"], tolerance=tol)
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
@@ -710,10 +715,7 @@ def test_a_junction_at_a_fine_tolerance_is_placed_from_a_precise_face_point(monk
     assert tol < refine.PRECISE_BELOW * st.scale
 
     def end_error(reg):  # the SOCP face's junction against the analytic one, along the face
-        (want,) = [p for p in reg.analytic.boundary if p.type == 2 and p.contact_states[1] == "sticking"]
-        u = (want.points[-1] - want.points[0]) / np.linalg.norm(want.points[-1] - want.points[0])
-        got = [p for p in reg.socp.boundary if p.type == 2 and p.contact_states == want.contact_states]
-        return min(abs(float((p.points[0] - want.points[0]) @ u)) for p in got)
+        return _face_end_errors(reg, ("sliding", "sticking", "sliding"))[0]
 
     reg = compute_region(data["stance"], tolerance=tol)
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
