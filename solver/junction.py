@@ -27,16 +27,21 @@ The other way round, *C* may lie on the face short of its end, read as a curve p
 root then lies past *C*, between it and the next curve point *D* (:func:`_after`). The junction is
 inserted there, *C* joins the face (taking the face's line, which carries it) and *J*-*D* is the
 curve.
+
+At fine tolerances (``precise``) the model starts from a face point with precise forces: the mean
+of two precise answers at the face's two ends (:func:`_face_point`), asked from the face's most
+central point, and it comes before the two ring points' forces of a far point *G*.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.contact_state import SLIDE_ABS, SLIDE_TOL, STICKING, cone_margins, point_types, state_codes
+from solver.contact_state import LIFTED, SLIDE_ABS, SLIDE_TOL, SLIDING, STICKING, cone_margins, point_types, state_codes
 from solver.face_mechanics import balances, face_end, face_model
 
 __all__ = ["place_junctions"]
@@ -53,6 +58,13 @@ Insert = tuple[int, FloatArray, FloatArray, int, FloatArray, float]
 
 #: A precise answer along a face's normal: its point (m), forces (weights) and states, or None.
 Precise = Callable[[FloatArray], "tuple[FloatArray, FloatArray, Codes] | None"]
+#: How far (rad) past a face's normal the precise queries for its ends look, in turn: past the default
+#: solve's error in the normal (about 1e-8 stance scales over the face's length; the answer lands at
+#: the other end, else), short of moving far along a nearly straight curve beyond an end (a radius
+#: of 1 km beyond it: 0.1 mm at 1e-7).
+END_TILTS = (1e-8, 1e-7, 1e-6)
+#: A face point's model start, by its ring index: :func:`_face_point`, asked once.
+FacePoint = Callable[[int], "tuple[FloatArray, FloatArray, bool]"]
 
 
 def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float, positions: FloatArray,
@@ -82,6 +94,13 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     replaces: list[tuple[int, int, int, FloatArray, FloatArray]] = []  # deepest face point, curve point, step, J, forces
     placing: list[tuple[int, int, int, list[int]]] = []  # the other C-F edges: edge, curve point, face point, run
     misread: list[tuple[int, int, FloatArray, FloatArray, int]] = []  # curve points on their face (_after)
+    asked: dict[int, tuple[FloatArray, FloatArray, bool]] = {}  # a face point's precise answer, once per face point
+
+    def point(at: int) -> tuple[FloatArray, FloatArray, bool]:
+        if at not in asked:
+            asked[at] = _face_point(ring, at, etol, precise)
+        return asked[at]
+
     for i in candidates.tolist():
         j = (i + 1) % n
         if types[i] == 3 and types[j] == 2:
@@ -89,11 +108,11 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         elif types[j] == 3 and types[i] == 2:
             c_at, face, step = j, i, -1
         else:
-            replaces += _misread(ring, types, i, etol, positions, normals, mu)
+            replaces += _misread(ring, types, i, etol, positions, normals, mu, point)
             continue
         if not np.array_equal(codes[face], estates[i]):
             continue
-        past, run = _beyond(ring, face, c_at, step, i, etol, positions, normals, mu)
+        past, run = _beyond(ring, face, c_at, step, i, etol, positions, normals, mu, point)
         if past is not None:  # the face's last points lie past its junction: replaced by it
             replaces.append(past)
             continue
@@ -101,19 +120,23 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     # The junctions are placed once every replacement is known: a face's far points that lie past
     # its other end (and leave the ring) do not carry the face's forces.
     gone = _dropped(replaces, n)
-    asked: dict[int, tuple[FloatArray, FloatArray]] = {}  # a face point's precise answer, once per face point
     for i, c_at, face, run in placing:
         kept = [q for q in run if q not in gone]
         g = kept[-1] if kept else None  # the farthest point on the face's line
         # G's forces are the face's when its states are; else (a curve point just past the face's
-        # other end, or no G) the face's own equilibrium gives them
+        # other end, or no G) the face's own equilibrium gives them, as it does from a precise face point
         model = None
         pf = p[face]
-        if g is None or not np.array_equal(codes[g], codes[face]):
-            if face not in asked:
-                asked[face] = _face_point(ring, face, etol, precise)
-            pf, ff = asked[face]
-            model = face_model(pf, nrm[face], ff, p[c_at], positions, codes[face])
+        as_g = g is not None and np.array_equal(codes[g], codes[face])
+        if not as_g or precise is not None:
+            # the precise ends are asked from the face's most central point: F may be a curve
+            # point just past the face's end that reads its states (then both tilts land beyond it)
+            deep = _deepest(f, codes, kept, face, normals, mu) if precise is not None else None
+            anchor = face if deep is None else deep
+            start, ff, sure = point(anchor)
+            if sure or not as_g:
+                pf = start
+                model = face_model(pf, nrm[anchor if sure else face], ff, p[c_at], positions, codes[face])
         if model is not None:
             hit = face_end(pf, model[0], model[1], model[2], p[c_at], normals, mu, codes[face])
             if hit is None and c_at not in gone:  # no root before C: perhaps one past it
@@ -137,15 +160,58 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     return _inserted(ring, inserts, normals, mu)
 
 
-def _face_point(ring: Ring, face: int, etol: float, precise: Precise | None) -> tuple[FloatArray, FloatArray]:
-    """The face point *F* and its forces for the face's model: ``precise``'s answer along its normal where it is on the face."""
+def _face_point(ring: Ring, face: int, etol: float, precise: Precise | None) -> tuple[FloatArray, FloatArray, bool]:
+    r"""The face point *F* and its forces for the face's model: the mean of ``precise`` answers at the face's two ends.
+
+    Along the face's normal itself a precise answer mostly lands at one of the face's ends (the
+    default solve's normal is off by more than the precise solve resolves; on 300 random tame
+    stances at 1e-6 of the diameter, 7 of 143 such answers lay inside their face), and at an end
+    the root the model looks for is the point itself. Tilted by :math:`\pm\delta` it lands
+    at the end on that side (:math:`\delta` times the curve's radius beyond it past the end); where
+    it lands on the other side of the default face point, the normal is off by more than
+    :math:`\delta`, and the next of :data:`END_TILTS` is asked on that side. The forces are affine
+    along the face, so the mean of the two ends is a face point with precise forces, its sticking
+    contact strictly inside its cone (the margin is concave along the face). An answer off the
+    face's line or with other states than the face's (its sticking contact may read sliding at a
+    smooth end, contacts lifted at a corner) leaves the default answer; the third item says whether
+    the point is a precise one.
+    """
     p, nrm, h, f, codes = ring[:5]
-    if precise is not None:
-        again = precise(nrm[face])
-        if again is not None and np.array_equal(again[2], codes[face]) and abs(
-                float(nrm[face] @ again[0]) - h[face]) <= etol:
-            return again[0], again[1]
-    return p[face], f[face]
+    if precise is None:
+        return p[face], f[face], False
+    n = nrm[face]
+    along = np.array([-n[1], n[0]])  # the ring's way round: a normal turned by +delta moves the answer along it
+    ends: list[tuple[FloatArray, FloatArray]] = []
+    for sign in (1.0, -1.0):
+        for tilt in END_TILTS:
+            e = precise(_tilted(n, sign * tilt))
+            if e is None:
+                continue  # a solve that did not converge: another tilt may
+            if abs(float(n @ e[0]) - h[face]) > etol or not _face_states(e[2], codes[face]):
+                return p[face], f[face], False  # off the face, or past a corner
+            if sign * float((e[0] - p[face]) @ along) > 0:
+                ends.append((e[0], e[1]))
+                break
+        else:
+            return p[face], f[face], False
+    (pa, fa), (pb, fb) = ends
+    if not float(np.hypot(*(pa - pb))) > 2 * etol:
+        return p[face], f[face], False
+    return 0.5 * (pa + pb), 0.5 * (fa + fb), True
+
+
+def _tilted(normal: FloatArray, angle: float) -> FloatArray:
+    """``normal`` turned by ``angle`` (rad)."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * normal[0] - s * normal[1], s * normal[0] + c * normal[1]])
+
+
+def _face_states(got: Codes, face: Codes) -> bool:
+    """Whether states ``got`` may be the face's at its end.
+
+    The sticking contact may read sliding (a smooth end), and contacts lifted (a corner).
+    """
+    return bool(np.all((got == face) | ((face == STICKING) & (got == SLIDING)) | (got == LIFTED)))
 
 
 def _after(ring: Ring, face: int, pf: FloatArray, c_at: int, step: int,
@@ -220,7 +286,7 @@ def _dropped(replaces: list[tuple[int, int, int, FloatArray, FloatArray]], n: in
 
 
 def _misread(ring: Ring, types: NDArray[np.int8], i: int, etol: float, positions: FloatArray, normals: FloatArray,
-             mu: FloatArray) -> list[tuple[int, int, int, FloatArray, FloatArray]]:
+             mu: FloatArray, point: FacePoint) -> list[tuple[int, int, int, FloatArray, FloatArray]]:
     """The replacements at the ends of face edge ``i`` (both its points on the face) beside a transition.
 
     A face's end point *F* whose edge to the curve point is a transition, not exact, is past the
@@ -233,26 +299,29 @@ def _misread(ring: Ring, types: NDArray[np.int8], i: int, etol: float, positions
     out = []
     for c_at, face, step, e in (((i - 1) % n, i, 1, (i - 1) % n), ((j + 1) % n, j, -1, j)):
         if not exact[e] and types[c_at] == 3 and np.array_equal(codes[face], estates[i]):
-            past, _ = _beyond(ring, face, c_at, step, i, etol, positions, normals, mu)
+            past, _ = _beyond(ring, face, c_at, step, i, etol, positions, normals, mu, point)
             if past is not None:
                 out.append(past)
     return out
 
 
 def _beyond(ring: Ring, face: int, c_at: int, step: int, edge: int, etol: float, positions: FloatArray,
-            normals: FloatArray, mu: FloatArray) -> tuple[tuple[int, int, int, FloatArray, FloatArray] | None, list[int]]:
+            normals: FloatArray, mu: FloatArray, point: FacePoint
+            ) -> tuple[tuple[int, int, int, FloatArray, FloatArray] | None, list[int]]:
     """The replacement of the face's points from ``face`` to the curve point ``c_at`` by the junction, if past it; the run.
 
     The face's run of points on its line goes from ``face`` away from ``c_at`` (``step``) along
     exact edges labelled as ``edge``; its deepest point, if its line carries both neighbours, gives
-    the face's model (:func:`_before`). The replacement is ``(G, C, step, J, forces at J)``.
+    the face's model (:func:`_before`), from ``point``'s answer for it (:func:`_face_point`). The
+    replacement is ``(G, C, step, J, forces at J)``.
     """
     p, nrm, h, f, codes, etype, estates, exact = ring
     run = _run(p, nrm, h, etype, estates, exact, face, step, estates[edge], etol)
     deep = _deepest(f, codes, run, face, normals, mu)
     if deep is None or not _carries(p, nrm, h, deep, etol):
         return None, run
-    far = _before(p[deep], nrm[deep], f[deep], p[face], p[c_at], positions, codes[face], normals, mu)
+    pg, fg, _ = point(deep)
+    far = _before(pg, nrm[deep], fg, p[face], p[c_at], positions, codes[face], normals, mu)
     return (None if far is None else (deep, c_at, step, far[0], far[1])), run
 
 

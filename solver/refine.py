@@ -88,15 +88,17 @@ SKEW = 0.7
 HUNT_ROUNDS = 4
 #: Most directions one arc is split into in one round.
 MAX_SPLIT = 16
-#: Below this tolerance (stance scales) a face's junction is placed from a precise answer along its
-#: normal (:meth:`~solver.socp.SupportSolver.precise_row`): from a default one, the model's root lay
-#: 0.6 mm off, 600 tolerances at 1e-6 of the diameter; at the default tolerance a junction that far
-#: off moves by a few tolerances, within the labels' margin.
-PRECISE_BELOW = 1e-5
+#: Below this tolerance (stance scales) a face's junction is placed from precise answers at its ends
+#: (:meth:`~solver.socp.SupportSolver.precise_row`, :func:`solver.junction.place_junctions`): from a
+#: default one, the model's root lay 0.6 mm off, 600 tolerances at 1e-6 of the diameter, and 1-5 mm
+#: (12-100 tolerances) on 3 of 1000 random tame stances at 3e-5; at the default tolerance (1.7e-4
+#: stance scales on a triangle) a junction that far off moves by a few tolerances, within the labels'
+#: margin.
+PRECISE_BELOW = 1e-4
 
 
 def _precise(solver: SupportSolver, stance: Stance) -> Precise:
-    """A face normal's precise answer for the junction rule: its point, forces (weights) and states."""
+    """A direction's precise answer for the junction rule: its point, forces (weights) and states."""
     k = stance.k
 
     def answer(normal: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.int8]] | None:

@@ -220,9 +220,10 @@ class SupportSolver(SupportProblem):
         """The support query at angle ``theta`` solved to Clarabel's tolerances of :data:`PRECISE_TOL`.
 
         For the few answers whose forces are extrapolated rather than read: a face's junction is
-        the root of the face's affine forces built from one face point, and at Clarabel's
-        default accuracy the sliding contacts' directions there carry errors that moved a
-        junction by 0.6 mm (600 tolerances at 1e-6 of the diameter). Another solver of the same
+        the root of the face's affine forces built from one face point (the mean of two answers
+        at the face's ends, :func:`solver.junction.place_junctions`), and at Clarabel's default
+        accuracy the sliding contacts' directions there carry errors that moved a junction by
+        0.6 mm (600 tolerances at 1e-6 of the diameter). Another solver of the same
         data, built on first use. Returns the row of :meth:`solve_angle`, or None when that solve
         is not optimal (the caller keeps its default answer; no retry).
         """

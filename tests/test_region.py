@@ -729,6 +729,73 @@ def test_a_junction_at_a_fine_tolerance_is_placed_from_a_precise_face_point(monk
     assert not old.crosscheck.labels_agree and end_error(old) > 300 * tol
 
 
+def _no_tilts(junction, monkeypatch):
+    monkeypatch.setattr(junction, "END_TILTS", ())
+
+
+def _one_tilt(junction, monkeypatch):
+    monkeypatch.setattr(junction, "END_TILTS", (1e-8,))
+
+
+def _default_before(junction, monkeypatch):
+    beyond = junction._beyond
+
+    def default_point(ring, *args):  # _before's model from the default face point, as it was
+        return beyond(ring, *args[:-1], lambda at: (ring[0][at], ring[3][at], False))
+
+    monkeypatch.setattr(junction, "_beyond", default_point)
+
+
+def _no_precise_point(junction, monkeypatch):
+    monkeypatch.setattr(junction, "_face_point", lambda ring, face, etol, precise: (ring[0][face], ring[3][face], False))
+
+
+@pytest.mark.parametrize("case, plant, before", [
+    # seed 124 number 69 at 1e-6 of the diameter: the precise answer along a 0.12 m face's normal
+    # lands at the face's end (its sticking contact 3.6e-6 of the weight inside its cone, read
+    # sliding), so it was not used, and the default answer's model put both ends 1.0 and 1.4 mm
+    # (310 and 430 tolerances) inside the face. Tilted 1e-8 rad either way, the precise answers are
+    # the face's two ends; the model starts from their mean.
+    ("precise_face_ends", _no_tilts, 300),
+    # seed 128 number 235 at 3e-5: along that face's normal, and 1e-8 rad either way, the precise
+    # solves do not converge; at 1e-7 they do (the ends 100 tolerances off with the default model).
+    ("precise_face_tilts", _one_tilt, 100),
+    # seed 125 number 936 at 3e-7: the face's far points lie past its end; the model from its deepest
+    # point that replaces them (junction._before) now starts from the precise face point too (its
+    # junction was 0.29 mm, 1290 tolerances, off).
+    ("precise_face_beyond", _default_before, 1000),
+    # seed 128 number 694 at 3e-5: the face's far point G has the face's states, and the junction was
+    # interpolated between two default answers, 12 tolerances off; a precise face point now comes first.
+    ("precise_face_two_points", _no_precise_point, 10),
+])
+def test_a_face_s_junctions_at_fine_tolerances_come_from_precise_answers_at_its_ends(case, plant, before,
+                                                                                       monkeypatch):
+    # Random tame stances at fine tolerances (below refine.PRECISE_BELOW) whose SOCP face ends lay
+    # far from the analytic ones, the labels disagreeing: each is planted back as it was.
+    import solver.junction as junction
+    import solver.refine as refine
+
+    data = json.loads((Path(__file__).parent / "cases" / f"{case}.json").read_text())
+    st = Stance.from_dict(data["stance"])
+    tol = data["relative_tolerance"] * st.diameter
+    assert tol < refine.PRECISE_BELOW * st.scale
+
+    def worst(reg):  # the farthest SOCP face end from its analytic one, along the face, in tolerances
+        return max(max(_face_end_errors(reg, q.contact_states)) for q in reg.analytic.boundary if q.type == 2) / tol
+
+    reg = compute_region(data["stance"], tolerance=tol)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    assert worst(reg) < 10
+    r = reg.socp.ring
+    for q in [q for q in reg.socp.boundary if q.type == 2]:
+        for end in q.points[[0, -1]]:
+            i = int(np.argmin(np.linalg.norm(r.points - end, axis=1)))
+            check_certificate(reg.stance, r.points[i], r.forces[i])  # the junctions balance, inside the cones
+    plant(junction, monkeypatch)
+    old = compute_region(data["stance"], tolerance=tol)
+    assert not old.crosscheck.labels_agree and worst(old) > before
+
+
 def test_a_junction_on_a_micrometre_stance_high_above_the_origin_balances_in_the_stance_s_frame(monkeypatch):
     # Found by bench/fuzz.py (seed 81): 16 quasi-flat contacts within 1 um of (1, 1, 1) m, weight
     # 1e-3 N. A face's junction, interpolated on it, balanced the body to 1e-7 of the metre-sized
