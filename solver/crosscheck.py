@@ -241,6 +241,20 @@ def _area(poly: FloatArray) -> float:
     return 0.5 * abs(float(np.vdot(z[:-1], z[1:]).imag))
 
 
+def _statuses_agree(socp: CertifiedRegion, analytic: CertifiedRegion) -> bool:
+    r"""Whether two compared regions' statuses agree: the same, or one ``degenerate`` and the other ``bounded``.
+
+    A method answers ``degenerate`` when its polygon is no wider than the tolerance; the two
+    polygons differ by up to their bounds, so a region about as wide as the tolerance can fall on
+    either side of it (random tame stances at 2e-2 to 5e-2 of the diameter: bounded polygons 1.01 to
+    1.14 tolerances wide against the other's segment). The Hausdorff test then decides: a convex
+    polygon of width *w* lies at least *w*/2 from any segment or point (its two supporting lines
+    across the segment's normal are *w* apart), so ``hausdorff <= allowed`` holds only where the
+    bounded one is no wider than twice the allowed distance, as thin as the bounds let both be right.
+    """
+    return socp.status == analytic.status or {socp.status, analytic.status} == {"bounded", "degenerate"}
+
+
 def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | None = None) -> Crosscheck:
     r"""Compare the SOCP region with the analytic one; never raises on two valid regions.
 
@@ -254,7 +268,8 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     Returns
     -------
     Crosscheck
-        ``agree`` holds when the regions have the same status and, when bounded, the Hausdorff
+        ``agree`` holds when the regions have the same status (or one is ``degenerate`` and the
+        other ``bounded``: :func:`_statuses_agree`) and, when they have a polygon, the Hausdorff
         distance is within the two bounds plus the slack and the labels agree.
 
     Examples
@@ -287,7 +302,7 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     reach = haus + allowed + 3 * socp.tolerance
     centre = complex(*(poly.sum(axis=0) / len(poly)).tolist())
     bad, compared = _label_mismatches(_layout((analytic, socp)), m, step, reach, centre)
-    agree = haus <= allowed and not bad and socp.status == analytic.status
+    agree = haus <= allowed and not bad and _statuses_agree(socp, analytic)
     return Crosscheck("compared", bool(agree), hausdorff=haus, direction=u, allowed=allowed,
                       analytic_excess=-lo, area_relative_difference=area_rel, labels_agree=not bad,
                       label_mismatches=bad[:20], labels_compared=compared, **common)

@@ -393,6 +393,33 @@ def test_a_degenerate_socp_region_beside_an_analytic_area_is_valid_json():
     assert out["agree"] is False  # a point or a segment is not a region with an area
 
 
+def test_a_region_as_wide_as_the_tolerance_may_be_degenerate_in_one_method_and_bounded_in_the_other():
+    # A random tame stance (random_tame, seed 147 number 875) at 5e-2 of the diameter: the SOCP's
+    # polygon is no wider than the tolerance (degenerate: a segment stands for it), the analytic one
+    # 1.01 tolerances wide (bounded). Their Hausdorff distance is 0.54 of the allowed one, and the
+    # cross-check said they disagree for their statuses alone.
+    from solver.polygon import narrowest_strip
+
+    data = json.loads((Path(__file__).parent / "cases" / "thin_at_the_tolerance.json").read_text())
+    st = Stance.from_dict(data["stance"])
+    reg = compute_region(data["stance"], tolerance=data["relative_tolerance"] * st.diameter)
+    c = reg.crosscheck
+    assert (c.socp_status, c.analytic_status) == ("degenerate", "bounded")
+    assert c.agree and c.hausdorff <= c.allowed
+    poly = canonical_polygon(reg.analytic.polygon)
+    width, _, u = narrowest_strip(poly)
+    assert reg.socp.tolerance < width <= 2 * c.allowed  # a polygon lies w/2 from any segment
+    # The same analytic polygon stretched across its narrowest strip to three times the allowed
+    # distance: the segment cannot stand for it, and the statuses no longer pass.
+    n = np.array([-u[1], u[0]])
+    mid = poly.mean(axis=0)
+    stretched = poly + np.outer((poly - mid) @ n, n) * (3 * c.allowed / width - 1)
+    wide = dataclasses.replace(reg.analytic, polygon=stretched)
+    bad = crosscheck(reg.socp, wide)
+    assert narrowest_strip(canonical_polygon(stretched))[0] > 2.9 * c.allowed
+    assert not bad.agree and bad.hausdorff > bad.allowed
+
+
 @pytest.mark.parametrize("name", ["flat_curve_a", "flat_curve_b"])
 def test_cone_multipliers_tell_sliding_on_a_nearly_straight_curve(name, monkeypatch):
     # Random tame stances (seeds 101 and 202 of random_stance) with a nearly straight stretch of a
