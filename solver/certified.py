@@ -319,6 +319,30 @@ def _intersect(region: CertifiedRegion, crossings: FloatArray, eps: float) -> No
         pass
 
 
+#: Ring points times lines compared at once by :func:`_inconsistency`.
+_BLOCK = 1 << 20
+
+
+def _inconsistency(ring: BoundaryRing) -> float:
+    r"""How far (m) the ring's points lie beyond its lines at most: :math:`\max_{i,j} n_j\cdot p_i - h_j` (0 at best).
+
+    Each point is a boundary point and each line supports the region, to the method's accuracy,
+    so no point lies beyond any line by more than twice that; the certificate reads only
+    consecutive lines. A point past another line by more shows answers that far off: on a random
+    tame stance at 3e-7 of the diameter, whose region is one contact's own point, the default
+    solve along one direction returned a point 7.3e-6 m (15 times its accuracy) to the side,
+    beyond the line of the query along that side, its forces in their cones to 4e-9.
+    """
+    p, n, h = ring.points, ring.normals, ring.values
+    ok = np.all(np.isfinite(n), axis=1) & np.isfinite(h)
+    n, h = n[ok], h[ok]
+    if len(p) == 0 or len(n) == 0:
+        return 0.0
+    step = max(1, _BLOCK // len(n))
+    worst = max(float(np.max(p[i:i + step] @ n.T - h)) for i in range(0, len(p), step))
+    return max(worst, 0.0)
+
+
 def finish(region: CertifiedRegion, gaps: FloatArray, outer: FloatArray, floor: float, eps: float,
            limit: str = "") -> None:
     """Set the polygons, the bound, ``converged`` and the warnings of a region from its ring's gaps.
@@ -334,6 +358,12 @@ def finish(region: CertifiedRegion, gaps: FloatArray, outer: FloatArray, floor: 
     if len(region.polygon) >= 3 and np.all(np.isfinite(gaps)):
         _intersect(region, outer, eps)
     region.hausdorff_bound = float(np.max(gaps, initial=0.0)) + eps
+    off = _inconsistency(region.ring)
+    if off > 2 * eps:
+        region.hausdorff_bound += off
+        region.warnings.append(
+            f"the method's boundary points lie up to {off:.3g} m beyond one another's supporting lines (answers "
+            f"less accurate than {eps:.3g} m on this stance); the bound includes that")
     region.converged = region.hausdorff_bound <= region.tolerance
     if region.converged:
         return

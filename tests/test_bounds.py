@@ -86,3 +86,36 @@ def test_the_check_sees_a_vertex_moved_by_three_tolerances() -> None:
     out = (poly[0] - centre) / np.linalg.norm(poly[0] - centre)
     poly[0] += 3 * reg.socp.tolerance * out
     assert np.max(support(poly, _DIRECTIONS) - h) > reg.socp.hausdorff_bound + _REFERENCE * st.scale
+
+
+def test_answers_that_lie_beyond_one_another_s_lines_widen_the_bound(monkeypatch) -> None:
+    # A random tame stance (random_tame, seed 135 number 629) at 3e-7 of the diameter, whose region is
+    # one contact's own point: the default solve along -y returned a point 7.3e-6 m to the side (its
+    # forces in their cones to 4e-9), beyond the line of the query along +x, and the SOCP's segment
+    # lay that far from R~ with a bound of 1.9e-6 m. The certificate reads consecutive lines only;
+    # every point is now checked against every line (certified._inconsistency), and what is seen
+    # off joins the bound, with a warning. R~'s support function here is from precise solves.
+    import json
+    from pathlib import Path
+
+    import solver.certified as certified
+
+    data = json.loads((Path(__file__).parent / "cases" / "scattered_point_answers.json").read_text())
+    st = Stance.from_dict(data["stance"])
+    tol = data["relative_tolerance"] * st.diameter
+    solver = SupportSolver(st)
+    dirs = _DIRECTIONS[::30]
+    rows = [solver.precise_row(float(np.arctan2(d[1], d[0]))) for d in dirs]
+    assert all(r is not None for r in rows)
+    true_h = np.array([r[2] for r in rows])  # type: ignore[index]
+
+    def off(region):  # the largest difference of the two support functions over the directions
+        return float(np.max(np.abs(support(region.polygon, dirs) - true_h)))
+
+    reg = compute_region(data["stance"], tolerance=tol, method="socp").socp
+    assert reg is not None and not reg.converged
+    assert any("beyond one another's supporting lines" in w for w in reg.warnings)
+    assert off(reg) <= reg.hausdorff_bound
+    monkeypatch.setattr(certified, "_inconsistency", lambda ring: 0.0)
+    blind = compute_region(data["stance"], tolerance=tol, method="socp").socp
+    assert blind is not None and off(blind) > 3 * blind.hausdorff_bound
