@@ -38,6 +38,9 @@ from solver.analytic_curves import Candidate
 from solver.analytic_outer import TripletOuter, many_twist_lines, outer_polygon
 from solver.analytic_pairs import Layout, PairSegment, type1_of
 from solver.analytic_pieces import (
+    FEW_FEASIBLE,
+    FINER,
+    MOST_SAMPLES,
     Curves,
     LazyCurve,
     Piece,
@@ -224,7 +227,13 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
         curs = [Type3Curve(x[u], nrm[u], s_[u], t_[u], mu_[u], frames[u]) for u in batch]
         ends = [curve_ends_of(full[u][2]) for u in batch]
         phis = [np.concatenate([phi, e]) for phi, e in zip(sample_many(curs, samples), ends, strict=True)]
-        for u, cur, phi, ev in zip(batch, curs, phis, evaluate_many(curs, phis, tangents=False), strict=True):
+        for u, cur, phi, ev, e in zip(batch, curs, phis, evaluate_many(curs, phis, tangents=False), ends, strict=True):
+            finer = samples
+            # short feasible arcs: few of the sampled points (not the faces' ends after them) feasible
+            while 0 < np.count_nonzero(ev[2][:len(phi) - len(e)]) < FEW_FEASIBLE and finer < MOST_SAMPLES:
+                finer *= FINER
+                phi = np.concatenate([cur.sample(finer), e])
+                ev = evaluate_many([cur], [phi], tangents=False)[0]
             sampled[u] = (cur, phi, ev)
             points = np.concatenate([points, ev[0][ev[2]]])
     out: list[Piece] = []

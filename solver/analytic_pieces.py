@@ -23,8 +23,8 @@ from solver.certified import STATE_NAMES
 from solver.stance import Stance
 
 __all__ = [
-    "LazyCurve", "Piece", "Curves", "curve_ends", "curve_ends_of", "curve_of", "frame", "segment_piece",
-    "stance_piece", "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents",
+    "FEW_FEASIBLE", "FINER", "MOST_SAMPLES", "LazyCurve", "Piece", "Curves", "curve_ends", "curve_ends_of", "curve_of", "frame",
+    "segment_piece", "stance_piece", "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -33,6 +33,17 @@ Curves = list[tuple[Type3Curve, tuple[int, ...]]]
 _CODE = {name: i for i, name in enumerate(STATE_NAMES)}
 #: Depth (stance scales) inside the candidates' hull past which a point is dropped: twice the hull's coincidence EPS.
 _INSIDE = 2e-9
+#: A type-3 curve with fewer feasible points than this among its samples (but some) is sampled again
+#: :data:`FINER` times as densely, up to :data:`MOST_SAMPLES` values of each angle: its feasible arcs
+#: are short in the angles, and the grid may step over one. On a random tame stance at 3e-3 of the
+#: diameter 5 of 72 first samples were feasible, none on an arc of the boundary 7 mm long (12
+#: tolerances), and the polygon lay 5.9 mm inside R~, its bound 0.45 tolerances: the missed arc's
+#: neighbours' tangent lines crossed just past the chord; on another (3e-5), 4 of 72 and 6 of 288,
+#: the polygon 29 tolerances inside R~. Of 1000 such stances, 6 have 1 to 7 feasible first samples,
+#: 941 more than 20.
+FEW_FEASIBLE = 8
+FINER = 4
+MOST_SAMPLES = 1536
 
 
 @dataclass
@@ -66,8 +77,13 @@ def triplet_pieces(st: Stance, idx: tuple[int, int, int], samples: int, curve0: 
     """All candidate pieces of the sub-stance ``idx`` (normalised frame of the whole stance)."""
     out = straight_pieces(st, idx, curve0, curves)
     cur = curves[-1][0]
-    phi = np.concatenate([cur.sample(samples), curve_ends(out)])
-    piece = type3_piece(cur, phi, idx, st.k, len(curves) - 1, tangents=False)
+    ends = curve_ends(out)
+    piece = type3_piece(cur, np.concatenate([cur.sample(samples), ends]), idx, st.k, len(curves) - 1, tangents=False)
+    # the sampled points that are feasible, not the faces' ends (themselves curve points)
+    while piece is not None and 0 < len(piece.points) - len(ends) < FEW_FEASIBLE and samples < MOST_SAMPLES:
+        samples *= FINER
+        piece = type3_piece(cur, np.concatenate([cur.sample(samples), ends]), idx, st.k, len(curves) - 1,
+                            tangents=False)
     if piece is not None:
         out.append(piece)
     return out

@@ -205,3 +205,33 @@ def test_an_arc_whose_end_lines_do_not_support_the_region_is_split_all_the_same(
     blind = analytic_region(st, tolerance=tol)
     assert shortfall(blind) > 2 * blind.hausdorff_bound
     assert not crosscheck(support_region(st, tolerance=tol), blind).agree
+
+
+@pytest.mark.parametrize("case", ["few_feasible_samples", "few_feasible_twice"])
+def test_a_curve_with_few_feasible_first_samples_is_sampled_again_finer(case, monkeypatch):
+    # Random tame stances. Seed 153 number 506, at 3e-3 of the diameter: 5 of its type-3 curve's 72
+    # first samples were feasible, none on a boundary arc 7 mm long between a type-2 face's end and
+    # a tipping segment's; the nearest curve point found lay on a branch inside R~, whose tangent
+    # line crossed the face's just past the chord, and the analytic polygon lay 5.9 mm (10
+    # tolerances) inside R~ with a bound of 0.45 tolerances. Seed 178 number 694, at 3e-5: 4 of 72,
+    # then 6 of 288, and the polygon 3.1 mm (29 tolerances) inside R~. A curve with fewer than
+    # analytic_pieces.FEW_FEASIBLE feasible samples is sampled again, FINER times as densely.
+    import solver.analytic_pieces as pieces
+
+    data = json.loads((Path(__file__).parent / "cases" / f"{case}.json").read_text())
+    st = Stance.from_dict(data["stance"])
+    tol = data["relative_tolerance"] * st.diameter
+    solver = SupportSolver(st)
+    dirs = np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 240, endpoint=False)), np.sin(a)], axis=1)
+    true_h = np.array([solver.query(d).value for d in dirs])  # R~'s support function, by the SOCP
+
+    def shortfall(r):  # how far R~ reaches beyond the analytic polygon, over the directions
+        return float(np.max(true_h - (dirs @ r.polygon.T).max(axis=1)))
+
+    r = analytic_region(st, tolerance=tol)
+    assert shortfall(r) <= r.hausdorff_bound + 1e-7 * st.scale, (shortfall(r), r.hausdorff_bound)
+    assert crosscheck(support_region(st, tolerance=tol), r).agree
+    monkeypatch.setattr(pieces, "FEW_FEASIBLE", 0)
+    blind = analytic_region(st, tolerance=tol)
+    assert shortfall(blind) > 5 * blind.hausdorff_bound
+    assert not crosscheck(support_region(st, tolerance=tol), blind).agree
