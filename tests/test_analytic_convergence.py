@@ -178,6 +178,23 @@ def test_k_gt_3_bound_covers_every_triplets_region(index, monkeypatch):
     assert _triplet_hull_excess(st, blind, dirs) > 2 * blind.hausdorff_bound
 
 
+def _case_with_shortfall(name: str):
+    """A saved case's stance and tolerance, and how far R~ reaches beyond a region's polygon.
+
+    R~'s support function comes from the SOCP at 240 directions.
+    """
+    data = json.loads((Path(__file__).parent / "cases" / f"{name}.json").read_text())
+    st = Stance.from_dict(data["stance"])
+    solver = SupportSolver(st)
+    dirs = np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 240, endpoint=False)), np.sin(a)], axis=1)
+    true_h = np.array([solver.query(d).value for d in dirs])
+
+    def shortfall(r):  # how far R~ reaches beyond the region's polygon, over the directions
+        return float(np.max(true_h - (dirs @ r.polygon.T).max(axis=1)))
+
+    return st, data["relative_tolerance"] * st.diameter, shortfall
+
+
 def test_an_arc_whose_end_lines_do_not_support_the_region_is_split_all_the_same(monkeypatch):
     # A random tame stance (random_tame, seed 80 number 217) at 1e-2 of the diameter: the first
     # samples of its type-3 curve held a point inside R~, on a branch the boundary does not follow,
@@ -188,16 +205,7 @@ def test_an_arc_whose_end_lines_do_not_support_the_region_is_split_all_the_same(
     # (analytic._arcs_to_verify): the point between tests the lines, and the boundary's branch is found.
     import solver.analytic as analytic
 
-    data = json.loads((Path(__file__).parent / "cases" / "missed_branch.json").read_text())
-    st = Stance.from_dict(data["stance"])
-    tol = data["relative_tolerance"] * st.diameter
-    solver = SupportSolver(st)
-    dirs = np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 240, endpoint=False)), np.sin(a)], axis=1)
-    true_h = np.array([solver.query(d).value for d in dirs])  # R~'s support function, by the SOCP
-
-    def shortfall(r):  # how far R~ reaches beyond the analytic polygon, over the directions
-        return float(np.max(true_h - (dirs @ r.polygon.T).max(axis=1)))
-
+    st, tol, shortfall = _case_with_shortfall("missed_branch")
     r = analytic_region(st, tolerance=tol)
     assert shortfall(r) <= r.hausdorff_bound + 1e-7 * st.scale, (shortfall(r), r.hausdorff_bound)
     assert crosscheck(support_region(st, tolerance=tol), r).agree
@@ -218,16 +226,7 @@ def test_a_curve_with_few_feasible_first_samples_is_sampled_again_finer(case, mo
     # analytic_pieces.FEW_FEASIBLE feasible samples is sampled again, FINER times as densely.
     import solver.analytic_pieces as pieces
 
-    data = json.loads((Path(__file__).parent / "cases" / f"{case}.json").read_text())
-    st = Stance.from_dict(data["stance"])
-    tol = data["relative_tolerance"] * st.diameter
-    solver = SupportSolver(st)
-    dirs = np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 240, endpoint=False)), np.sin(a)], axis=1)
-    true_h = np.array([solver.query(d).value for d in dirs])  # R~'s support function, by the SOCP
-
-    def shortfall(r):  # how far R~ reaches beyond the analytic polygon, over the directions
-        return float(np.max(true_h - (dirs @ r.polygon.T).max(axis=1)))
-
+    st, tol, shortfall = _case_with_shortfall(case)
     r = analytic_region(st, tolerance=tol)
     assert shortfall(r) <= r.hausdorff_bound + 1e-7 * st.scale, (shortfall(r), r.hausdorff_bound)
     assert crosscheck(support_region(st, tolerance=tol), r).agree
