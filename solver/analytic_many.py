@@ -38,14 +38,13 @@ from solver.analytic_curves import Candidate
 from solver.analytic_outer import TripletOuter, many_twist_lines, outer_polygon
 from solver.analytic_pairs import Layout, PairSegment, type1_of
 from solver.analytic_pieces import (
-    FEW_FEASIBLE,
     FINER,
-    MOST_SAMPLES,
     Curves,
     LazyCurve,
     Piece,
     curve_ends_of,
     frame,
+    sample_finer,
     segment_piece,
     stance_piece,
     type3_piece,
@@ -230,7 +229,7 @@ def _with_curves(st: Stance, pieces: list[Piece], full: list[tuple[int, tuple[in
         for u, cur, phi, ev, e in zip(batch, curs, phis, evaluate_many(curs, phis, tangents=False), ends, strict=True):
             finer = samples
             # short feasible arcs: few of the sampled points (not the faces' ends after them) feasible
-            while 0 < np.count_nonzero(ev[2][:len(phi) - len(e)]) < FEW_FEASIBLE and finer < MOST_SAMPLES:
+            while sample_finer(int(np.count_nonzero(ev[2][:len(phi) - len(e)])), finer):
                 finer *= FINER
                 phi = np.concatenate([cur.sample(finer), e])
                 ev = evaluate_many([cur], [phi], tangents=False)[0]

@@ -24,7 +24,8 @@ from solver.stance import Stance
 
 __all__ = [
     "FEW_FEASIBLE", "FINER", "MOST_SAMPLES", "LazyCurve", "Piece", "Curves", "curve_ends", "curve_ends_of", "curve_of", "frame",
-    "segment_piece", "stance_piece", "straight_pieces", "triplet_pieces", "type3_piece", "with_tangents",
+    "sample_finer", "segment_piece", "stance_piece", "straight_pieces", "triplet_pieces", "type3_piece",
+    "with_tangents",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -44,6 +45,11 @@ _INSIDE = 2e-9
 FEW_FEASIBLE = 8
 FINER = 4
 MOST_SAMPLES = 1536
+
+
+def sample_finer(feasible: int, samples: int) -> bool:
+    """Whether a curve sampled at ``samples`` values of each angle, ``feasible`` of them feasible, is sampled again finer."""
+    return 0 < feasible < FEW_FEASIBLE and samples < MOST_SAMPLES
 
 
 @dataclass
@@ -80,7 +86,7 @@ def triplet_pieces(st: Stance, idx: tuple[int, int, int], samples: int, curve0: 
     ends = curve_ends(out)
     piece = type3_piece(cur, np.concatenate([cur.sample(samples), ends]), idx, st.k, len(curves) - 1, tangents=False)
     # the sampled points that are feasible, not the faces' ends (themselves curve points)
-    while piece is not None and 0 < len(piece.points) - len(ends) < FEW_FEASIBLE and samples < MOST_SAMPLES:
+    while piece is not None and sample_finer(len(piece.points) - len(ends), samples):
         samples *= FINER
         piece = type3_piece(cur, np.concatenate([cur.sample(samples), ends]), idx, st.k, len(curves) - 1,
                             tangents=False)
