@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import ConvexHull, QhullError
 
 from solver.boundary_pieces import CLIP, BoundaryPiece, boundary_pieces
 from solver.contact_state import LIFT_TOL as LIFT_TOL
@@ -319,8 +320,8 @@ def _intersect(region: CertifiedRegion, crossings: FloatArray, eps: float) -> No
         pass
 
 
-#: Ring points times lines compared at once by :func:`_inconsistency`.
-_BLOCK = 1 << 20
+#: Up to this many point-line pairs :func:`_inconsistency` compares them all; past it, through the hull.
+_DENSE = 1 << 16
 
 
 def _inconsistency(ring: BoundaryRing) -> float:
@@ -332,15 +333,29 @@ def _inconsistency(ring: BoundaryRing) -> float:
     tame stance at 3e-7 of the diameter, whose region is one contact's own point, the default
     solve along one direction returned a point 7.3e-6 m (15 times its accuracy) to the side,
     beyond the line of the query along that side, its forces in their cones to 4e-9.
+
+    The largest :math:`n_j\cdot p_i` over the points is the support function of their convex
+    hull: past :data:`_DENSE` pairs (a ring of 4000 points at the cap of solves: 50-120 ms over
+    all pairs) each line's normal is placed among the hull's edge normals by a binary search.
     """
     p, n, h = ring.points, ring.normals, ring.values
     ok = np.all(np.isfinite(n), axis=1) & np.isfinite(h)
     n, h = n[ok], h[ok]
     if len(p) == 0 or len(n) == 0:
         return 0.0
-    step = max(1, _BLOCK // len(n))
-    worst = max(float(np.max(p[i:i + step] @ n.T - h)) for i in range(0, len(p), step))
-    return max(worst, 0.0)
+    if len(p) * len(n) > _DENSE and len(p) >= 3:
+        try:
+            v = p[ConvexHull(p).vertices]  # counter-clockwise
+        except QhullError:  # the points on one line: few enough to compare them all
+            v = None
+        if v is not None:
+            e = np.roll(v, -1, axis=0) - v
+            edge = np.arctan2(-e[:, 0], e[:, 1])  # each edge's outward normal, rising by a turn round the hull
+            edge = edge[0] + np.mod(edge - edge[0], 2 * math.pi)
+            theta = edge[0] + np.mod(np.arctan2(n[:, 1], n[:, 0]) - edge[0], 2 * math.pi)
+            top = v[np.searchsorted(edge, theta) % len(v)]  # the vertex between the edges either side
+            return max(float(np.max(np.einsum("ij,ij->i", n, top) - h)), 0.0)
+    return max(float(np.max(p @ n.T - h)), 0.0)
 
 
 def finish(region: CertifiedRegion, gaps: FloatArray, outer: FloatArray, floor: float, eps: float,

@@ -119,3 +119,26 @@ def test_answers_that_lie_beyond_one_another_s_lines_widen_the_bound(monkeypatch
     monkeypatch.setattr(certified, "_inconsistency", lambda ring: 0.0)
     blind = compute_region(data["stance"], tolerance=tol, method="socp").socp
     assert blind is not None and off(blind) > 3 * blind.hausdorff_bound
+
+
+def test_the_hull_s_support_function_finds_the_same_inconsistency_as_every_pair() -> None:
+    # certified._inconsistency compares every point with every line up to _DENSE pairs, and past
+    # that reads each line's point of largest value off the points' convex hull: the two agree,
+    # a point planted beyond its neighbours' lines included.
+    from solver.certified import _DENSE, BoundaryRing, _inconsistency
+
+    rng = np.random.default_rng(12)
+    for n, planted in ((600, 0.0), (600, 3e-3), (2000, 1e-6)):
+        t = np.sort(rng.uniform(0, 2 * np.pi, n))
+        radius, slope = 1.0 + 0.05 * np.cos(3 * t), -0.15 * np.sin(3 * t)  # a convex curve, r and dr/dt
+        p = np.stack([radius * np.cos(t), radius * np.sin(t)], axis=1)
+        tangent = np.stack([slope * np.cos(t) - radius * np.sin(t), slope * np.sin(t) + radius * np.cos(t)], axis=1)
+        d = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1) / np.hypot(tangent[:, 0], tangent[:, 1])[:, None]
+        h = np.einsum("ij,ij->i", d, p) + rng.uniform(0, 1e-9, n)  # lines at their points, a little loose
+        p[n // 3] += planted * d[n // 3 + 5]
+        ring = BoundaryRing(p, d, h, np.zeros((n, 1, 3)), np.zeros((n, 1), np.int8), np.zeros(n, np.int8),
+                            np.zeros((n, 1), np.int8), np.zeros(n, bool))
+        every = max(float(np.max(p @ d.T - h)), 0.0)
+        assert n * n > _DENSE
+        assert abs(_inconsistency(ring) - every) <= 1e-12
+        assert (every > 0.5 * planted) if planted else every < 1e-8
