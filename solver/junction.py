@@ -56,7 +56,8 @@ Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.i
 Insert = tuple[int, FloatArray, FloatArray, int, FloatArray, float]
 
 
-#: A precise answer along a face's normal: its point (m), forces (weights) and states, or None.
+#: The precise answer along a direction (a face's normal, tilted: :func:`_face_point`): its point (m), forces
+#: (weights) and states, or None.
 Precise = Callable[[FloatArray], "tuple[FloatArray, FloatArray, Codes] | None"]
 #: How far (rad) past a face's normal the precise queries for its ends look, in turn: past the default
 #: solve's error in the normal (about 1e-8 stance scales over the face's length; the answer lands at
