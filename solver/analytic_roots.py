@@ -42,6 +42,13 @@ _NEWTON_STEPS = 6
 #: that does not move the point leaves the whole bracket's state fixed (the same *F*, the same
 #: end updates, the same step), so stopping there changes no bit of the result.
 _SETTLED = 0.0
+#: Safeguarded Newton steps in each half of a cell that holds two roots, from the quadratic model's
+#: roots about the extremum (:func:`_bracketed`): 6 bring all 650 such roots of 60 000 random rows
+#: to a relative residual below 1e-13 (4 left 3 above 1e-12; from the halves' middles, 12 steps
+#: still moved by 4e-7 rad on the curves of ``examples/uneven6.json``).
+_SPLIT_STEPS = 6
+#: ... and the residual, relative to the row's largest coefficient, under which such a root is kept.
+_SPLIT_TOL = 1e-12
 #: Up to this many rows the plain loop is cheaper than the bookkeeping that trims it (same roots).
 _FEW = 120
 
@@ -209,4 +216,41 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
         out = phi
     val = np.einsum("ri,ir->r", coef[r2], _basis_rec(out[n1:]))
     keep = np.concatenate([np.ones(n1, bool), np.abs(val) <= tol2])
-    return rows[keep], out[keep]
+    rows, roots = rows[keep], out[keep]
+    # An extremum past zero in a cell whose ends have one sign: two simple roots closer than the
+    # grid cell, one either side of it: F changes sign between each end and the extremum. The ends
+    # must be clear of zero (a root on a grid node is the simple roots' bracket's).
+    fa, fb = vals[r2, c2], vals[r2, (c2 + 1) & (_GRID - 1)]
+    sign = np.sign(val)
+    split = (np.abs(val) > tol2) & (np.minimum(-sign * fa, -sign * fb) > tol2)
+    if split.any():
+        start, mid, rs = _PHI_GRID[c2[split]], out[n1:][split], r2[split]
+        # Newton starts at the quadratic model's roots about the extremum, F(mid) + F''(mid) d^2 / 2 = 0
+        curv = np.einsum("ri,ir->r", _derivative(dcoef[rs].T).T, _basis_rec(mid))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d = np.sqrt(-2.0 * val[split] / curv)
+        pair = np.concatenate([rs, rs])
+        found, residual = _bracketed(coef[pair], np.concatenate([start, mid]), np.concatenate([mid, start + h]),
+                                     np.concatenate([mid - d, mid + d]))
+        good = residual <= _SPLIT_TOL * np.abs(coef[pair]).max(axis=1)
+        rows, roots = np.concatenate([rows, pair[good]]), np.concatenate([roots, found[good]])
+    return rows, roots
+
+
+def _bracketed(coef: FloatArray, lo: FloatArray, hi: FloatArray, guess: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The root of each row ``coef (R, 9)`` in ``[lo, hi]``, where *F* changes sign, and ``|F|`` there.
+
+    Safeguarded Newton from ``guess`` (the bracket's middle where it lies outside; bisection when a
+    step leaves the bracket).
+    """
+    fd = np.stack([coef.T, _derivative(coef.T)])  # (2, 9, R)
+    plo = np.einsum("ir,ir->r", fd[0], _basis_rec(lo)) > 0
+    phi = np.where((guess > lo) & (guess < hi), guess, 0.5 * (lo + hi))  # (NaN: the middle)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for _ in range(_SPLIT_STEPS):
+            f, df = np.einsum("kir,ir->kr", fd, _basis_rec(phi))
+            same = (f > 0) == plo
+            lo, hi = np.where(same, phi, lo), np.where(same, hi, phi)
+            step = phi - f / df
+            phi = np.where((step >= lo) & (step <= hi), step, 0.5 * (lo + hi))
+    return phi, np.abs(np.einsum("ir,ir->r", fd[0], _basis_rec(phi)))

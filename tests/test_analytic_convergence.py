@@ -161,9 +161,12 @@ def test_k_gt_3_bound_covers_every_triplets_region(index, monkeypatch):
     # Seed 11 of random_tame, 6 contacts: an arc of one triplet passes between the samples of
     # another's curve, outside the ring's lines. The bound covers it (each triplet's outer polygon,
     # tight at its curve points, is held within it: solver.analytic_reach); without that check it claimed 4-5x less
-    # than the distance to the hull of the triplets' regions (SOCP, 96 directions).
+    # than the distance to the hull of the triplets' regions (SOCP, 96 directions). The samples
+    # miss those arcs with the pairs of roots that share a grid cell left out (analytic_roots._SPLIT_TOL).
     import solver.analytic as analytic
+    import solver.analytic_roots as roots
 
+    monkeypatch.setattr(roots, "_SPLIT_TOL", -1.0)
     rng = np.random.default_rng(11)
     for _ in range(index + 1):
         k = int(rng.integers(3, 7))
@@ -203,8 +206,12 @@ def test_an_arc_whose_end_lines_do_not_support_the_region_is_split_all_the_same(
     # analytic polygon lay 0.034 m (1.8 tolerances) inside R~ with a bound of 0.011 m; the cross-check
     # said agree: false. Every arc of the first hull is now split once all the same
     # (analytic._arcs_to_verify): the point between tests the lines, and the boundary's branch is found.
+    # The first samples miss it with the pairs of roots that share a grid cell left out
+    # (analytic_roots._SPLIT_TOL); with them they meet it.
     import solver.analytic as analytic
+    import solver.analytic_roots as roots
 
+    monkeypatch.setattr(roots, "_SPLIT_TOL", -1.0)
     st, tol, shortfall = _case_with_shortfall("missed_branch")
     r = analytic_region(st, tolerance=tol)
     assert shortfall(r) <= r.hausdorff_bound + 1e-7 * st.scale, (shortfall(r), r.hausdorff_bound)
@@ -223,9 +230,13 @@ def test_a_curve_with_few_feasible_first_samples_is_sampled_again_finer(case, mo
     # line crossed the face's just past the chord, and the analytic polygon lay 5.9 mm (10
     # tolerances) inside R~ with a bound of 0.45 tolerances. Seed 178 number 694, at 3e-5: 4 of 72,
     # then 6 of 288, and the polygon 3.1 mm (29 tolerances) inside R~. A curve with fewer than
-    # analytic_pieces.FEW_FEASIBLE feasible samples is sampled again, FINER times as densely.
+    # analytic_pieces.FEW_FEASIBLE feasible samples is sampled again, FINER times as densely. Those
+    # counts are without the pairs of roots that share a grid cell (analytic_roots._SPLIT_TOL); with
+    # them the first samples meet the arc.
     import solver.analytic_pieces as pieces
+    import solver.analytic_roots as roots
 
+    monkeypatch.setattr(roots, "_SPLIT_TOL", -1.0)
     st, tol, shortfall = _case_with_shortfall(case)
     r = analytic_region(st, tolerance=tol)
     assert shortfall(r) <= r.hausdorff_bound + 1e-7 * st.scale, (shortfall(r), r.hausdorff_bound)

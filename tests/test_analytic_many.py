@@ -316,9 +316,14 @@ def test_points_beyond_the_polygon_join_it(monkeypatch) -> None:
     # between the samples of another triplet's curve. The triplet's outer polygon is refined
     # along that arc and the points found beyond the polygon join it: the region converges, and
     # its bound covers the hull of every tame triplet's region (by SOCP, 96 directions). Without
-    # the second pass (the points not taken in), the bound says it stops short.
+    # the second pass (the points not taken in), the bound says it stops short. The samples miss
+    # the arc with the pairs of roots that share a grid cell left out (analytic_roots._SPLIT_TOL):
+    # with them, they meet it and the first pass needs no second.
     import solver.analytic as analytic
+    import solver.analytic_roots as roots
     from tests.test_analytic_convergence import _triplet_hull_excess
+
+    monkeypatch.setattr(roots, "_SPLIT_TOL", -1.0)
 
     rng = np.random.default_rng(11)
     for _ in range(22):
@@ -342,12 +347,17 @@ def test_a_bridge_between_two_curves_converges_in_two_hulls(monkeypatch) -> None
     # (six hulls). The hull after such a round drops those vertices, the neighbours' lines certify
     # the edge that skips them: two hulls. The bound still covers the hull of every tame triplet's
     # region (by SOCP, 96 directions); refusing the drop (the old rounds) costs hulls, not truth.
+    # Those samples come with the pairs of roots that share a grid cell left out
+    # (analytic_roots._SPLIT_TOL); with them the first round's points leave no such vertex.
     import json
     from pathlib import Path
 
     import solver.analytic as analytic
+    import solver.analytic_roots as roots
     from solver.stance import Stance
     from tests.test_analytic_convergence import _triplet_hull_excess
+
+    monkeypatch.setattr(roots, "_SPLIT_TOL", -1.0)
 
     st = Stance.from_dict(json.loads((Path(__file__).parents[1] / "examples" / "uneven4.json").read_text()))
     hulls: list[bool] = []
