@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from solver.analytic_near import near_pairs
 from solver.stance import Stance
 
 __all__ = ["CornerProver", "dual_support"]
@@ -227,8 +228,6 @@ class CornerProver:
     def __init__(self, st: Stance, flat: dict[str, Any], vp: FloatArray,
                  pairs: tuple[NDArray[np.intp], NDArray[np.intp], FloatArray], triplets: list[tuple[int, ...]],
                  eps: float) -> None:
-        from solver.analytic_hull import near_pairs  # the hull module imports this one
-
         self.x = (st.positions - st.centroid) / st.scale
         self.normals, self.mu, self.k = st.normals, st.mu, st.k
         self.flat, self.vp, self.triplets, self.eps = flat, vp, triplets, eps

@@ -18,12 +18,13 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from solver.analytic_corner import CornerProver
+from solver.analytic_near import vertex_rows
 from solver.analytic_pieces import Piece
 from solver.certified import BoundaryRing, certify
 from solver.contact_state import LIFT_TOL, LIFTED, point_types
 from solver.stance import Stance
 
-__all__ = ["Hull", "flatten", "hull_ring", "lift_rule", "near_pairs", "pair"]
+__all__ = ["Hull", "flatten", "hull_ring", "lift_rule", "pair"]
 
 FloatArray = NDArray[np.float64]
 #: Coincidence of candidate points (stance scales): parametrisations and double roots repeat points.
@@ -76,21 +77,6 @@ def flatten(pieces: list[Piece], k: int) -> dict[str, Any]:
     }
 
 
-def near_pairs(pts: FloatArray, verts: NDArray[np.intp], eps: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """Pairs (a, c) with ``|pts[verts[a]] - pts[c]| <= eps``, sorted by a then c (no dense matrix)."""
-    order = np.argsort(pts[:, 0], kind="stable")
-    xs = pts[order, 0]
-    vx = pts[verts, 0]
-    lo = np.searchsorted(xs, vx - eps, "left")
-    hi = np.searchsorted(xs, vx + eps, "right")
-    cnt = hi - lo
-    vi = np.repeat(np.arange(len(verts)), cnt)
-    ci = order[np.repeat(lo - np.cumsum(cnt) + cnt, cnt) + np.arange(len(vi))]
-    dx, dy = pts[verts[vi], 0] - pts[ci, 0], pts[verts[vi], 1] - pts[ci, 1]
-    ok = dx * dx + dy * dy <= eps * eps
-    return vi[ok], ci[ok]
-
-
 def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
               triplets: list[tuple[int, ...]] | None = None) -> Hull | None:
     """The ring of the candidates' hull: each vertex with the supporting line of each edge's piece.
@@ -125,7 +111,7 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
         return None
     vp = pts[verts]
     centre = vp.mean(axis=0)
-    vi, ci = near_pairs(pts, verts, EPS)
+    vi, ci = vertex_rows(pts, flat["normals"], flat["kind"], verts, EPS)
     nrm = flat["normals"][ci]
     nrm = np.where(((nrm * (vp[vi] - centre)).sum(axis=1) < 0)[:, None], -nrm, nrm)
     # A line supports a convex polygon at a vertex iff both neighbours lie below it; only lines

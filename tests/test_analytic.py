@@ -227,7 +227,7 @@ def test_not_applicable() -> None:
 
 def test_near_pairs_matches_dense() -> None:
     """The sort-based coincident-point search equals the dense distance test."""
-    from solver.analytic_hull import near_pairs as _near_pairs
+    from solver.analytic_near import near_pairs as _near_pairs
 
     rng = np.random.default_rng(3)
     pts = rng.uniform(-1, 1, (200, 2))
