@@ -83,6 +83,13 @@ FLAT = 0.5
 #: rad, any ratio of end curvatures), past that only where the curvature is bunched at one end, as
 #: beside a straight face: a type-2 face 53 tolerances long hid in a chord whose lines cross at 0.104.
 SKEW = 0.7
+#: A sampled chord of one state longer than this many tolerances and this share of the stance's
+#: diameter is asked along its normal however it turns: a face that long hid in such a chord on a
+#: flat curve (a random tame stance at the default tolerance: a type-2 face 0.12 diameters long in a
+#: chord of 0.2, its sticking contact's slip turning by 24.9 degrees, the chord 0.67 times as flat as
+#: its flatter neighbour). Cost in solves: +0.2% at the default tolerance, none at 3e-4 and at 1e-6.
+LONG_CHORD = 1000.0
+LONG_SHARE = 0.1
 #: Rounds after label settling that hunt only hidden faces: a query along a chord's normal lands
 #: beside such a face, not on it, and the chords it leaves close in on the face's normal round by round.
 HUNT_ROUNDS = 4
@@ -156,14 +163,15 @@ def _turn(span: float, length: float) -> float:
     return math.inf if span > 0 else math.nan
 
 
-def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: bool) -> list[float]:
+def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: bool, long_length: float) -> list[float]:
     """Normals of the long edges whose labels the sampling left open.
 
     That is a curved chord between points of different states (a transition, or a straight
     piece hidden between a corner and a curve), a straight edge with no face point to label
     it, or a chord of one state that may hide a straight face (it turns far slower than its
-    neighbours, its ends' lines cross near one end: :func:`_skewed`, or a contact's slip turns
-    across it: :meth:`~solver.support_ring.SupportRing.slip_turns`). The query along its normal
+    neighbours, its ends' lines cross near one end: :func:`_skewed`, a contact's slip turns
+    across it: :meth:`~solver.support_ring.SupportRing.slip_turns`, or it is over ``long_length``
+    long: :data:`LONG_CHORD`). The query along its normal
     either lands on its face or finds a point between. ``hunting``: the last kind only (the
     rounds after settling). Edges from ``slip_length`` to ``min_length`` long are asked only
     for a face hidden between two all-sliding points (flat, skewed or a slip turning): the
@@ -201,7 +209,8 @@ def _settle(ring: SupportRing, min_length: float, slip_length: float, hunting: b
             # ... and one contact's force that dips to nearly nothing at both ends may lift between
             # them: a tipping segment hidden between two points of one curve (SupportRing.dips).
             ask = ask or _skewed(ring.crossing[s]) or (
-                ring.curved[s] and (ring.slip_turns(s, t) or ring.dips(r, s, t, order[(i + 2) % n])))
+                ring.curved[s] and (length[s] > long_length or ring.slip_turns(s, t)
+                                    or ring.dips(r, s, t, order[(i + 2) % n])))
         if ask:
             out.append(nrm)
     return out
@@ -349,7 +358,9 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
             # once more after them, then hunt hidden faces; a round counts only when it asks something.
             hunting = settle_left == 0
             planned = set(np.round(todo, 9).tolist())
-            ask = [t for t in _settle(ring, SETTLE_LENGTH * tol, SLIP_LENGTH * tol, hunting) if round(t, 9) not in planned]
+            ask = [t for t in _settle(ring, SETTLE_LENGTH * tol, SLIP_LENGTH * tol, hunting,
+                                      max(LONG_CHORD * tol, LONG_SHARE * stance.diameter))
+                   if round(t, 9) not in planned]
             if hunting:
                 hunt_left -= bool(ask)
             else:

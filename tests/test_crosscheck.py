@@ -537,6 +537,29 @@ def test_a_face_hidden_in_a_short_chord_is_found(monkeypatch, case):
     assert not blind.crosscheck.labels_agree and not faces_found(blind)
 
 
+def test_a_face_hidden_in_a_long_chord_of_a_flat_curve_is_found(monkeypatch):
+    # A random tame stance (random_tame seed 242 number 210) at the default tolerance: a type-2 face
+    # 1225 tolerances (0.12 diameters) long lies in an all-sliding chord of 2000 between two points
+    # of a nearly straight type-3 curve; the chord turns 0.67 times as fast as its flatter
+    # neighbour (the flat test asks under 0.5) and the sticking contact's slip by 24.9 degrees across
+    # it (the slip test asks from 25). Such a long chord is asked along its normal however it turns
+    # (refine.LONG_CHORD, LONG_SHARE): the face is found. (Its junctions land 7 tolerances from the
+    # analytic ones, past the labels' margin of 3: the cross-check still says the labels disagree
+    # there, at both ends, not along the whole face.)
+    import solver.refine as refine
+
+    data = json.loads((Path(__file__).parent / "cases" / "face_in_a_long_chord.json").read_text())
+    tol = data["relative_tolerance"] * Stance.from_dict(data["stance"]).diameter
+    reg = compute_region(data["stance"], tolerance=tol)
+    assert _found(reg, 2, 1000 * tol)
+    inside = [m for m in reg.crosscheck.label_mismatches if m["method"] == "analytic"]
+    monkeypatch.setattr(refine, "LONG_CHORD", math.inf)
+    blind = compute_region(data["stance"], tolerance=tol)
+    assert not _found(blind, 2, 1000 * tol)
+    # blind, every analytic sample along the face reads the SOCP's curve
+    assert len([m for m in blind.crosscheck.label_mismatches if m["method"] == "analytic"]) > len(inside)
+
+
 @pytest.mark.parametrize("case", range(4))
 def test_a_face_whose_sticking_contact_s_slip_turns_by_less_than_a_right_angle_is_found(monkeypatch, case):
     # Random tame stances (random_tame: seed 64 number 203 at the default tolerance, seed 69 numbers
