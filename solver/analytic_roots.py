@@ -2,8 +2,8 @@ r"""Real roots of degree-4 trigonometric polynomials, many at once (the type-3 c
 
 :math:`F(\phi) = c_0 + \sum_{k=1}^4 (c_{2k-1}\cos k\phi + c_{2k}\sin k\phi)` for a batch of
 coefficient rows: brackets from sign changes on a fixed grid (of *F* for simple roots, of *F'* for
-double roots), then safeguarded Newton on every bracket at once. Used by
-:mod:`solver.analytic_type3`.
+double roots, and either side of an extremum past zero for two roots in one cell), then safeguarded
+Newton on every bracket at once. Used by :mod:`solver.analytic_type3`.
 """
 
 from __future__ import annotations
@@ -118,9 +118,10 @@ def all_roots(coef: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
     :math:`|F''| \le B = \sum_k k^2 |c_k|`, a double root :math:`\phi^*` puts
     :math:`|F| \le \epsilon + B d^2/2` at both cell ends, *d* their distances to
     :math:`\phi^*`, which add up to the cell's width), kept when :math:`|F| \le \epsilon =` ``_DOUBLE_ROOT_TOL``
-    :math:`\max|c|` at the extremum. Every bracket is refined by safeguarded Newton
-    (bisection when a step leaves the bracket), all at once. Returns the row of each root
-    and the root.
+    :math:`\max|c|` at the extremum; where it lies farther past zero than that and both cell ends
+    on the other side, the cell holds two simple roots, one either side of it (:func:`_bracketed`).
+    Every bracket is refined by safeguarded Newton (bisection when a step leaves the bracket), all
+    at once. Returns the row of each root and the root.
 
     Notes
     -----

@@ -87,7 +87,8 @@ SKEW = 0.7
 #: diameter is asked along its normal however it turns: a face that long hid in such a chord on a
 #: flat curve (a random tame stance at the default tolerance: a type-2 face 0.12 diameters long in a
 #: chord of 0.2, its sticking contact's slip turning by 24.9 degrees, the chord 0.67 times as flat as
-#: its flatter neighbour). Cost in solves: +0.2% at the default tolerance, none at 3e-4 and at 1e-6.
+#: its flatter neighbour). Cost in solves on random tame stances: +0.26% at the default tolerance,
+#: +0.01% to +0.07% at 3e-4, 3e-5 and 1e-6, none at 1e-3 to 5e-2 and at 3e-7.
 LONG_CHORD = 1000.0
 LONG_SHARE = 0.1
 #: Rounds after label settling that hunt only hidden faces: a query along a chord's normal lands
