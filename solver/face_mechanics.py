@@ -30,6 +30,11 @@ MAX_REACH = 1.0
 #: How far (in weights) a force of the placed point may lie outside its cone: the solver's
 #: accuracy, not the state rule's, so that the point is in the region as surely as a support point.
 FEASIBLE = 1e-7
+#: Accuracy of a face point's forces at Clarabel's default tolerances, relative to the force. A face's
+#: answers are optimal along a whole segment, where an interior-point solution is less accurate than its
+#: 1e-8 tolerances: on two random tame stances at the default tolerance, junctions placed from them lay
+#: 1.2 and 1.7 times :func:`end_spread`'s figure from the analytic ones.
+FORCE_ACCURACY = 1e-4
 
 
 def face_model(pf: FloatArray, nf: FloatArray, ff: FloatArray, pc: FloatArray, positions: FloatArray,
@@ -136,6 +141,24 @@ def face_end(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, pc:
         if np.all(margin >= -FEASIBLE) and np.all(fn >= -FEASIBLE):
             return x, forces
     return None
+
+
+def end_spread(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, fj: FloatArray, normals: FloatArray,
+               mu: FloatArray, states: Codes) -> float:
+    r"""How far (m) the root of :func:`face_end` moves for forces off by :data:`FORCE_ACCURACY` of the sticking one.
+
+    With :math:`f_c(\lambda) = a + \lambda b` the sticking contact's force along the face (``ff``
+    at *F*, ``fg`` at *G*) and :math:`m = \mu f_c\cdot n - \|f_{c,t}\|` its margin, a margin error
+    :math:`\epsilon \|f_c\|` at the root (forces ``fj``) moves it by :math:`\epsilon \|f_c\| / |dm/d\lambda|`
+    in :math:`\lambda`, times :math:`|FG|` in metres.
+    """
+    c = int(np.flatnonzero(states == STICKING)[0])
+    n, fc, b = normals[c], fj[c], fg[c] - ff[c]
+    fn, bn = float(n @ fc), float(n @ b)
+    ft, bt = fc - fn * n, b - bn * n
+    slope = abs(float(mu[c]) * bn - float(ft @ bt) / max(float(np.linalg.norm(ft)), 1e-300))
+    reach = FORCE_ACCURACY * float(np.linalg.norm(fc)) * float(np.linalg.norm(pg - pf))
+    return reach / slope if slope > 0 else math.inf
 
 
 def balances(x: FloatArray, fj: FloatArray, positions: FloatArray) -> bool:

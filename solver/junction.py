@@ -29,20 +29,23 @@ inserted there, *C* joins the face (taking the face's line, which carries it) an
 curve.
 
 At fine tolerances (``precise``) the model starts from a face point with precise forces: the mean
-of two precise answers at the face's two ends (:func:`_face_point`), asked from the face's most
-central point, and it comes before the two ring points' forces of a far point *G*.
+of two precise answers at the face's two ends (:func:`~solver.face_ends.face_point`), asked from the face's most
+central point, and it comes before the two ring points' forces of a far point *G*. At coarser ones
+(``spread``) only for a face whose junction from its default answers is uncertain by more than
+``spread``: its root moves that far for the forces' accuracy (:func:`~solver.face_mechanics.end_spread`).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.contact_state import LIFTED, SLIDE_ABS, SLIDE_TOL, SLIDING, STICKING, cone_margins, point_types, state_codes
-from solver.face_mechanics import balances, face_end, face_model
+from solver import face_ends
+from solver.contact_state import SLIDE_ABS, SLIDE_TOL, STICKING, cone_margins, point_types, state_codes
+from solver.face_ends import Precise
+from solver.face_mechanics import balances, end_spread, face_end, face_model
 
 __all__ = ["place_junctions"]
 
@@ -56,20 +59,13 @@ Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.i
 Insert = tuple[int, FloatArray, FloatArray, int, FloatArray, float]
 
 
-#: The precise answer along a direction (a face's normal, tilted: :func:`_face_point`): its point (m), forces
-#: (weights) and states, or None.
-Precise = Callable[[FloatArray], "tuple[FloatArray, FloatArray, Codes] | None"]
-#: How far (rad) past a face's normal the precise queries for its ends look, in turn: past the default
-#: solve's error in the normal (about 1e-8 stance scales over the face's length; the answer lands at
-#: the other end, else), short of moving far along a nearly straight curve beyond an end (a radius
-#: of 1 km beyond it: 0.1 mm at 1e-7).
-END_TILTS = (1e-8, 1e-7, 1e-6)
-#: A face point's model start, by its ring index: :func:`_face_point`, asked once.
+#: A face point's model start, by its ring index: :func:`~solver.face_ends.face_point`, asked once.
 FacePoint = Callable[[int], "tuple[FloatArray, FloatArray, bool]"]
 
 
 def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float, positions: FloatArray,
-                    types: NDArray[np.int8] | None = None, precise: Precise | None = None) -> Ring:
+                    types: NDArray[np.int8] | None = None, precise: Precise | None = None,
+                    spread: float | None = None) -> Ring:
     """Insert the junction of every exact edge between a curve point and a type-2 face point.
 
     ``normals``, ``mu`` and ``positions`` (m) are the contacts'; ``etol`` (m) is the distance within
@@ -81,7 +77,9 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     :data:`~solver.face_mechanics.MAX_REACH`, forces outside the cones) are left as they are.
     ``precise``, when given, answers the face's normal again to a tighter accuracy for the model
     (:meth:`~solver.socp.SupportSolver.precise_row`): the model starts from that face point
-    instead, when it has the face's states and lies on its line.
+    instead, when it has the face's states and lies on its line. With ``spread`` (m), only for a
+    face whose junction from the default answers would move by more than that for their forces'
+    accuracy (:func:`~solver.face_mechanics.end_spread`); the other rules keep the default answers.
     """
     p, nrm, h, f, codes, etype, estates, exact = ring
     n = len(p)
@@ -97,10 +95,17 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     misread: list[tuple[int, int, FloatArray, FloatArray, int]] = []  # curve points on their face (_after)
     asked: dict[int, tuple[FloatArray, FloatArray, bool]] = {}  # a face point's precise answer, once per face point
 
-    def point(at: int) -> tuple[FloatArray, FloatArray, bool]:
+    every = precise is not None and spread is None  # every face from precise ends, or only uncertain ones
+
+    def point(at: int, ask: bool = True) -> tuple[FloatArray, FloatArray, bool]:
+        if not ask:
+            return p[at], f[at], False
         if at not in asked:
-            asked[at] = _face_point(ring, at, etol, precise)
+            asked[at] = face_ends.face_point(ring[:5], at, etol, precise)
         return asked[at]
+
+    def default_point(at: int) -> tuple[FloatArray, FloatArray, bool]:
+        return point(at, every)
 
     for i in candidates.tolist():
         j = (i + 1) % n
@@ -109,11 +114,11 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         elif types[j] == 3 and types[i] == 2:
             c_at, face, step = j, i, -1
         else:
-            replaces += _misread(ring, types, i, etol, positions, normals, mu, point)
+            replaces += _misread(ring, types, i, etol, positions, normals, mu, default_point)
             continue
         if not np.array_equal(codes[face], estates[i]):
             continue
-        past, run = _beyond(ring, face, c_at, step, i, etol, positions, normals, mu, point)
+        past, run = _beyond(ring, face, c_at, step, i, etol, positions, normals, mu, default_point)
         if past is not None:  # the face's last points lie past its junction: replaced by it
             replaces.append(past)
             continue
@@ -126,18 +131,33 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         g = kept[-1] if kept else None  # the farthest point on the face's line
         # G's forces are the face's when its states are; else (a curve point just past the face's
         # other end, or no G) the face's own equilibrium gives them, as it does from a precise face point
-        model = None
-        pf = p[face]
         as_g = g is not None and np.array_equal(codes[g], codes[face])
-        if not as_g or precise is not None:
-            # the precise ends are asked from the face's most central point: F may be a curve
-            # point just past the face's end that reads its states (then both tilts land beyond it)
-            deep = _deepest(f, codes, kept, face, normals, mu) if precise is not None else None
-            anchor = face if deep is None else deep
-            start, ff, sure = point(anchor)
-            if sure or not as_g:
-                pf = start
-                model = face_model(pf, nrm[anchor if sure else face], ff, p[c_at], positions, codes[face])
+        ask = every
+        while True:
+            model = None
+            pf = p[face]
+            if not as_g or ask:
+                # the precise ends are asked from the face's most central point: F may be a curve
+                # point just past the face's end that reads its states (then both tilts land beyond it)
+                deep = _deepest(f, codes, kept, face, normals, mu) if ask else None
+                anchor = face if deep is None else deep
+                start, ff, sure = point(anchor, ask)
+                if sure or not as_g:
+                    pf = start
+                    model = face_model(pf, nrm[anchor if sure else face], ff, p[c_at], positions, codes[face])
+            if ask or precise is None or spread is None:
+                break
+            # from default answers: precise ends where the root is uncertain by more than ``spread``
+            if model is not None:
+                pa, pb, fa, fb = pf, model[0], model[1], model[2]
+            elif as_g and g is not None:
+                pa, pb, fa, fb = p[face], p[g], f[face], f[g]
+            else:
+                break
+            first = face_end(pa, pb, fa, fb, p[c_at], normals, mu, codes[face])
+            if first is None or end_spread(pa, pb, fa, fb, first[1], normals, mu, codes[face]) <= spread:
+                break
+            ask = True
         if model is not None:
             hit = face_end(pf, model[0], model[1], model[2], p[c_at], normals, mu, codes[face])
             if hit is None and c_at not in gone:  # no root before C: perhaps one past it
@@ -149,6 +169,10 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
             hit = face_end(p[face], p[g], f[face], f[g], p[c_at], normals, mu, codes[face])
         else:
             continue
+        if hit is not None and ask and not every:
+            # a precise model's root lies on the precise face's line, within the default answers'
+            # accuracy of theirs: moved onto it, the junction is one straight piece with them
+            hit = (hit[0] - (float(nrm[face] @ hit[0]) - float(h[face])) * nrm[face], hit[1])
         if hit is not None and balances(hit[0], hit[1], positions):
             inserts.append((i, hit[0], hit[1], face, nrm[face], float(h[face])))
     if misread:
@@ -159,60 +183,6 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
     if not inserts:
         return ring
     return _inserted(ring, inserts, normals, mu)
-
-
-def _face_point(ring: Ring, face: int, etol: float, precise: Precise | None) -> tuple[FloatArray, FloatArray, bool]:
-    r"""The face point *F* and its forces for the face's model: the mean of ``precise`` answers at the face's two ends.
-
-    Along the face's normal itself a precise answer mostly lands at one of the face's ends (the
-    default solve's normal is off by more than the precise solve resolves; on 300 random tame
-    stances at 1e-6 of the diameter, 7 of 143 such answers lay inside their face), and at an end
-    the root the model looks for is the point itself. Tilted by :math:`\pm\delta` it lands
-    at the end on that side (:math:`\delta` times the curve's radius beyond it past the end); where
-    it lands on the other side of the default face point, the normal is off by more than
-    :math:`\delta`, and the next of :data:`END_TILTS` is asked on that side. The forces are affine
-    along the face, so the mean of the two ends is a face point with precise forces, its sticking
-    contact strictly inside its cone (the margin is concave along the face). An answer off the
-    face's line or with other states than the face's (its sticking contact may read sliding at a
-    smooth end, contacts lifted at a corner) leaves the default answer; the third item says whether
-    the point is a precise one.
-    """
-    p, nrm, h, f, codes = ring[:5]
-    if precise is None:
-        return p[face], f[face], False
-    n = nrm[face]
-    along = np.array([-n[1], n[0]])  # the ring's way round: a normal turned by +delta moves the answer along it
-    ends: list[tuple[FloatArray, FloatArray]] = []
-    for sign in (1.0, -1.0):
-        for tilt in END_TILTS:
-            e = precise(_tilted(n, sign * tilt))
-            if e is None:
-                continue  # a solve that did not converge: another tilt may
-            if abs(float(n @ e[0]) - h[face]) > etol or not _face_states(e[2], codes[face]):
-                return p[face], f[face], False  # off the face, or past a corner
-            if sign * float((e[0] - p[face]) @ along) > 0:
-                ends.append((e[0], e[1]))
-                break
-        else:
-            return p[face], f[face], False
-    (pa, fa), (pb, fb) = ends
-    if not float(np.hypot(*(pa - pb))) > 2 * etol:
-        return p[face], f[face], False
-    return 0.5 * (pa + pb), 0.5 * (fa + fb), True
-
-
-def _tilted(normal: FloatArray, angle: float) -> FloatArray:
-    """``normal`` turned by ``angle`` (rad)."""
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([c * normal[0] - s * normal[1], s * normal[0] + c * normal[1]])
-
-
-def _face_states(got: Codes, face: Codes) -> bool:
-    """Whether states ``got`` may be the face's at its end.
-
-    The sticking contact may read sliding (a smooth end), and contacts lifted (a corner).
-    """
-    return bool(np.all((got == face) | ((face == STICKING) & (got == SLIDING)) | (got == LIFTED)))
 
 
 def _after(ring: Ring, face: int, pf: FloatArray, c_at: int, step: int,
@@ -313,7 +283,7 @@ def _beyond(ring: Ring, face: int, c_at: int, step: int, edge: int, etol: float,
 
     The face's run of points on its line goes from ``face`` away from ``c_at`` (``step``) along
     exact edges labelled as ``edge``; its deepest point, if its line carries both neighbours, gives
-    the face's model (:func:`_before`), from ``point``'s answer for it (:func:`_face_point`). The
+    the face's model (:func:`_before`), from ``point``'s answer for it (:func:`~solver.face_ends.face_point`). The
     replacement is ``(G, C, step, J, forces at J)``.
     """
     p, nrm, h, f, codes, etype, estates, exact = ring

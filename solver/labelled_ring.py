@@ -20,7 +20,8 @@ from numpy.typing import NDArray
 
 from solver.certified import CLIP, LIFTED, BoundaryRing
 from solver.contact_state import LIFT_TOL, point_type, state_codes
-from solver.junction import Precise, place_junctions
+from solver.face_ends import Precise
+from solver.junction import place_junctions
 from solver.stance import Stance
 from solver.support_ring import SupportRing, chord_gaps
 
@@ -30,7 +31,7 @@ FloatArray = NDArray[np.float64]
 
 
 def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, float, float, float] | None,
-                   precise: Precise | None = None, doubtful: float = math.inf
+                   precise: Precise | None = None, doubtful: float = math.inf, spread: float | None = None
                    ) -> tuple[BoundaryRing, FloatArray, FloatArray]:
     """The certified ring of the support results (rows of :class:`SupportRing`), with edge labels, and its certificate.
 
@@ -84,7 +85,7 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     forces = a[:, 5 : 5 + 3 * k].reshape(n, k, 3)
     arrays = place_junctions((a[:, 3:5].copy(), a[:, 0:2].copy(), a[:, 2].copy(), forces, codes, edge_type,
                               edge_states, np.frombuffer(bytearray(exact), np.bool_)), stance.normals, stance.mu,
-                             ring.etol, stance.positions, types, precise)
+                             ring.etol, stance.positions, types, precise, spread)
     p, nrm, h, f, c, et, es, ex = arrays
     out = BoundaryRing(p, nrm, h, f * stance.weight, c, et, es, ex)
     if len(p) == n:

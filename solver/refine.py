@@ -40,7 +40,7 @@ from solver.certified import LIFTED, CertifiedRegion, finish
 from solver.contact_state import row_states
 from solver.degenerate import mark_degenerate
 from solver.errors import Cancelled, SolverFailure
-from solver.junction import Precise
+from solver.face_ends import Precise
 from solver.labelled_ring import certified_ring
 from solver.socp import SupportSolver, SupportStatus
 from solver.stance import Stance
@@ -99,10 +99,15 @@ MAX_SPLIT = 16
 #: Below this tolerance (stance scales) a face's junction is placed from precise answers at its ends
 #: (:meth:`~solver.socp.SupportSolver.precise_row`, :func:`solver.junction.place_junctions`): from a
 #: default one, the model's root lay 0.6 mm off, 600 tolerances at 1e-6 of the diameter, and 1-5 mm
-#: (12-100 tolerances) on 3 of 1000 random tame stances at 3e-5; at the default tolerance (1.7e-4
-#: stance scales on a triangle) a junction that far off moves by a few tolerances, within the labels'
-#: margin.
+#: (12-100 tolerances) on 3 of 1000 random tame stances at 3e-5. At the default tolerance (1.7e-4
+#: stance scales on a triangle) it would cost +6% solves; there only the uncertain faces (:data:`SPREAD`).
 PRECISE_BELOW = 1e-4
+#: Above it, a face's ends are asked precisely where its junction from default answers moves by more
+#: than this many tolerances for their forces' accuracy (:func:`solver.face_mechanics.end_spread`):
+#: it took 6 of the 39 disagreements on 50 000 random tame stances at the default tolerance, at +0.7%
+#: solves there, +0.25% at 3e-4, +0.04% at 1e-3, none coarser (a third of a tolerance took the same 6,
+#: at +1.9%; every face, as below PRECISE_BELOW, 14 at +6%).
+SPREAD = 1.0
 
 
 def _precise(solver: SupportSolver, stance: Stance) -> Precise:
@@ -389,8 +394,9 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
             f"R~ is unbounded and does not meet the clip box of half-width {(box[2] - box[0]) / 2:.3g} m round the "
             "contacts' centroid: no polygon; the recession directions say where it extends")
     fine = tol < PRECISE_BELOW * scale  # where a face's model from a default answer is off by tolerances
-    out.ring, gaps, outer = certified_ring(stance, ring, box, _precise(solver, stance) if fine else None,
-                                           SLIP_LENGTH * tol)
+    # above it, only where a face's junction from its default answers is uncertain by a tolerance
+    out.ring, gaps, outer = certified_ring(stance, ring, box, _precise(solver, stance), SLIP_LENGTH * tol,
+                                           None if fine else SPREAD * tol)
     out.extras["solves"] = solver.solves + spent
     limit = f"the cap of {cap} support queries" if capped else f"{n0} uniform directions" if directions else ""
     finish(out, gaps, outer, 3 * noise, noise, limit)

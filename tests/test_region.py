@@ -10,6 +10,7 @@ import pytest
 import shapely
 from shapely.geometry import Point, Polygon
 
+import solver.face_ends
 from solver import Stance, compute_region, support_region
 from solver.boundary import boundary_type
 from solver.socp import LIFT_TOL, SLIDE_ABS, SLIDE_TOL, SupportSolver, SupportStatus
@@ -724,17 +725,18 @@ def test_a_junction_at_a_fine_tolerance_is_placed_from_a_precise_face_point(monk
     for q in [q for q in reg.socp.boundary if q.type == 2]:
         i = int(np.argmin(np.linalg.norm(r.points - q.points[0], axis=1)))
         check_certificate(reg.stance, r.points[i], r.forces[i])  # the junction balances, inside the cones
-    monkeypatch.setattr(refine, "PRECISE_BELOW", 0.0)  # the model from the default answer
+    monkeypatch.setattr(refine, "PRECISE_BELOW", 0.0)  # the model from the default answer,
+    monkeypatch.setattr(refine, "SPREAD", math.inf)  # ... however uncertain its junction
     old = compute_region(data["stance"], tolerance=tol)
     assert not old.crosscheck.labels_agree and end_error(old) > 300 * tol
 
 
 def _no_tilts(junction, monkeypatch):
-    monkeypatch.setattr(junction, "END_TILTS", ())
+    monkeypatch.setattr(solver.face_ends, "END_TILTS", ())
 
 
 def _one_tilt(junction, monkeypatch):
-    monkeypatch.setattr(junction, "END_TILTS", (1e-8,))
+    monkeypatch.setattr(solver.face_ends, "END_TILTS", (1e-8,))
 
 
 def _default_before(junction, monkeypatch):
@@ -747,7 +749,7 @@ def _default_before(junction, monkeypatch):
 
 
 def _no_precise_point(junction, monkeypatch):
-    monkeypatch.setattr(junction, "_face_point", lambda ring, face, etol, precise: (ring[0][face], ring[3][face], False))
+    monkeypatch.setattr(solver.face_ends, "face_point", lambda ring, face, etol, precise: (ring[0][face], ring[3][face], False))
 
 
 @pytest.mark.parametrize("case, plant, before", [
@@ -794,6 +796,33 @@ def test_a_face_s_junctions_at_fine_tolerances_come_from_precise_answers_at_its_
     plant(junction, monkeypatch)
     old = compute_region(data["stance"], tolerance=tol)
     assert not old.crosscheck.labels_agree and worst(old) > before
+
+
+@pytest.mark.parametrize(("case", "off"), [("uncertain_junction_a", 6.8), ("uncertain_junction_b", 9.4)])
+def test_at_the_default_tolerance_an_uncertain_junction_comes_from_precise_answers(case, off, monkeypatch):
+    # Random tame stances at the default tolerance (seed 246 number 129, seed 249 number 306), above
+    # refine.PRECISE_BELOW: a smooth type-2/type-3 junction placed from a face point's default
+    # answer, whose root moves by 4 and 8 tolerances for a force error of 1e-4 of the sticking force
+    # (face_mechanics.end_spread), lay 6.8 and 9.5 tolerances from the analytic junction, and the
+    # labels disagreed. Where that spread passes refine.SPREAD tolerances the face's ends are asked
+    # precisely, as below PRECISE_BELOW for every face: the junction lands within a tolerance.
+    import solver.refine as refine
+
+    data = json.loads((Path(__file__).parent / "cases" / f"{case}.json").read_text())
+    st = Stance.from_dict(data["stance"])
+    tol = data["relative_tolerance"] * st.diameter
+    assert tol >= refine.PRECISE_BELOW * st.scale
+
+    def ends(reg) -> list[float]:  # each analytic face's two ends: the SOCP's distance along it, in tolerances
+        return [e / tol for q in reg.analytic.boundary if q.type == 2 for e in _face_end_errors(reg, q.contact_states)]
+
+    reg = compute_region(data["stance"], tolerance=tol)
+    assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
+    monkeypatch.setattr(refine, "SPREAD", math.inf)
+    old = compute_region(data["stance"], tolerance=tol)
+    assert not old.crosscheck.labels_agree
+    moved = [(a, b) for a, b in zip(ends(old), ends(reg), strict=True) if abs(a - b) > 1e-3]
+    assert len(moved) == 1 and moved[0][0] > off and moved[0][1] < 1, moved
 
 
 def test_a_junction_on_a_micrometre_stance_high_above_the_origin_balances_in_the_stance_s_frame(monkeypatch):
