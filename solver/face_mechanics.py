@@ -153,11 +153,16 @@ def end_spread(pf: FloatArray, pg: FloatArray, ff: FloatArray, fg: FloatArray, f
     in :math:`\lambda`, times :math:`|FG|` in metres.
     """
     c = int(np.flatnonzero(states == STICKING)[0])
-    n, fc, b = normals[c], fj[c], fg[c] - ff[c]
-    fn, bn = float(n @ fc), float(n @ b)
-    ft, bt = fc - fn * n, b - bn * n
-    slope = abs(float(mu[c]) * bn - float(ft @ bt) / max(float(np.linalg.norm(ft)), 1e-300))
-    reach = FORCE_ACCURACY * float(np.linalg.norm(fc)) * float(np.linalg.norm(pg - pf))
+    # plain floats: a few 3-vectors, once per face
+    (n0, n1, n2), (a0, a1, a2) = normals[c].tolist(), fj[c].tolist()
+    (g0, g1, g2), (f0, f1, f2) = fg[c].tolist(), ff[c].tolist()
+    b0, b1, b2 = g0 - f0, g1 - f1, g2 - f2
+    an, bn = n0 * a0 + n1 * a1 + n2 * a2, n0 * b0 + n1 * b1 + n2 * b2
+    t0, t1, t2 = a0 - an * n0, a1 - an * n1, a2 - an * n2  # the tangential parts
+    u0, u1, u2 = b0 - bn * n0, b1 - bn * n1, b2 - bn * n2
+    slope = abs(float(mu[c]) * bn - (t0 * u0 + t1 * u1 + t2 * u2) / max(math.sqrt(t0 * t0 + t1 * t1 + t2 * t2), 1e-300))
+    (x0, y0), (x1, y1) = pf.tolist(), pg.tolist()
+    reach = FORCE_ACCURACY * math.sqrt(a0 * a0 + a1 * a1 + a2 * a2) * math.hypot(x1 - x0, y1 - y0)
     return reach / slope if slope > 0 else math.inf
 
 

@@ -133,6 +133,7 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
         # other end, or no G) the face's own equilibrium gives them, as it does from a precise face point
         as_g = g is not None and np.array_equal(codes[g], codes[face])
         ask = every
+        known = None  # the default answers' root, when it stands
         while True:
             model = None
             pf = p[face]
@@ -156,17 +157,18 @@ def place_junctions(ring: Ring, normals: FloatArray, mu: FloatArray, etol: float
                 break
             first = face_end(pa, pb, fa, fb, p[c_at], normals, mu, codes[face])
             if first is None or end_spread(pa, pb, fa, fb, first[1], normals, mu, codes[face]) <= spread:
+                known = (first,)
                 break
             ask = True
         if model is not None:
-            hit = face_end(pf, model[0], model[1], model[2], p[c_at], normals, mu, codes[face])
+            hit = known[0] if known else face_end(pf, model[0], model[1], model[2], p[c_at], normals, mu, codes[face])
             if hit is None and c_at not in gone:  # no root before C: perhaps one past it
                 late = _after(ring, face, pf, c_at, 1 if c_at == i else -1, model, etol, positions, normals, mu)
                 if late is not None:
                     misread.append((*late, face))
                 continue
         elif g is not None:
-            hit = face_end(p[face], p[g], f[face], f[g], p[c_at], normals, mu, codes[face])
+            hit = known[0] if known else face_end(p[face], p[g], f[face], f[g], p[c_at], normals, mu, codes[face])
         else:
             continue
         if hit is not None and ask and not every:
