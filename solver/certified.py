@@ -36,7 +36,7 @@ from solver.contact_state import (
 )
 from solver.contact_state import SLIDE_ABS as SLIDE_ABS
 from solver.contact_state import SLIDE_TOL as SLIDE_TOL
-from solver.polygon import area, halfplane_polygon
+from solver.polygon import area, halfplane_polygon, support_vertex
 from solver.polygon_ring import ring_polygon
 from solver.util import round12, round_fixed
 
@@ -336,7 +336,8 @@ def _inconsistency(ring: BoundaryRing) -> float:
 
     The largest :math:`n_j\cdot p_i` over the points is the support function of their convex
     hull: past :data:`_DENSE` pairs (a ring of 4000 points at the cap of solves: 50-120 ms over
-    all pairs) each line's normal is placed among the hull's edge normals by a binary search.
+    all pairs) each line's normal is placed among the hull's edge normals by a binary search
+    (:func:`~solver.polygon.support_vertex`).
     """
     p, n, h = ring.points, ring.normals, ring.values
     ok = np.all(np.isfinite(n), axis=1) & np.isfinite(h)
@@ -349,11 +350,7 @@ def _inconsistency(ring: BoundaryRing) -> float:
         except QhullError:  # the points on one line: few enough to compare them all
             v = None
         if v is not None:
-            e = np.roll(v, -1, axis=0) - v
-            edge = np.arctan2(-e[:, 0], e[:, 1])  # each edge's outward normal, rising by a turn round the hull
-            edge = edge[0] + np.mod(edge - edge[0], 2 * math.pi)
-            theta = edge[0] + np.mod(np.arctan2(n[:, 1], n[:, 0]) - edge[0], 2 * math.pi)
-            top = v[np.searchsorted(edge, theta) % len(v)]  # the vertex between the edges either side
+            top = v[support_vertex(v, n, np.arctan2(n[:, 1], n[:, 0]))]
             return max(float(np.max(np.einsum("ij,ij->i", n, top) - h)), 0.0)
     return max(float(np.max(p @ n.T - h)), 0.0)
 

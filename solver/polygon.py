@@ -25,6 +25,7 @@ __all__ = [
     "start_lexicographic",
     "support",
     "support_difference",
+    "support_vertex",
     "width",
     "wider_than",
 ]
@@ -209,7 +210,7 @@ def support_difference(a: FloatArray, b: FloatArray) -> tuple[float, FloatArray,
     na = len(pa)
     if na + len(pb) > _DENSE_VERTICES:
         u = np.stack((mid.real, mid.imag), axis=1)
-        ia, ib = _support_vertex(pa, u, np.angle(mid)), _support_vertex(pb, u, np.angle(mid))
+        ia, ib = support_vertex(pa, u, np.angle(mid)), support_vertex(pb, u, np.angle(mid))
     else:  # one product with both polygons' vertices
         h = mid.view(np.float64).reshape(-1, 2) @ both.T
         ia, ib = h[:, :na].argmax(axis=1), h[:, na:].argmax(axis=1)
@@ -237,7 +238,7 @@ _HALF_TURNS = np.array([[0.0], [math.pi]])
 _DENSE_VERTICES = 256
 
 
-def _support_vertex(poly: FloatArray, u: FloatArray, angles: FloatArray) -> NDArray[np.intp]:
+def support_vertex(poly: FloatArray, u: FloatArray, angles: FloatArray) -> NDArray[np.intp]:
     """Index of the vertex where each direction (unit vectors ``u``, their ``angles``) is supported (ties: any).
 
     A convex CCW polygon's vertex *i* supports the directions between the normals of the edges
