@@ -320,7 +320,8 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> t
 
         poly = canonical_polygon(common["candidate_points"])
         return AnalyticRegion("degenerate", scale, st.weight, polygon=poly, hausdorff_bound=0.0, **common), flat
-    out = AnalyticRegion("bounded", scale, st.weight, ring=lift_rule(hull.ring, st.weight), **common)
+    out = AnalyticRegion("bounded", scale, st.weight, ring=lift_rule(hull.ring, st.weight, tol),
+                          **common)
     gaps = np.concatenate([hull.edge_gap[:, None], np.zeros((len(hull.edge_gap), 1))], axis=1).ravel()
     limit = f"the budget of {_MAX_POINTS} candidate points" if len(flat["points"]) > _MAX_POINTS else ""
     finish(out, scale * (gaps + hull.slack), scale * hull.outer + st.centroid[:2], 2 * FLOOR * scale,

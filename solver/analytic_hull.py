@@ -21,7 +21,8 @@ from solver.analytic_corner import CornerProver
 from solver.analytic_near import vertex_rows
 from solver.analytic_pieces import Piece
 from solver.certified import BoundaryRing, certify
-from solver.contact_state import LIFT_TOL, LIFTED, point_types
+from solver.contact_state import LIFT_TOL, LIFTED
+from solver.face_lift import split_at_lift
 from solver.stance import Stance
 
 __all__ = ["Hull", "flatten", "hull_ring", "lift_rule", "pair"]
@@ -224,7 +225,7 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
                 [cands[ends[a]:ends[a + 1]] for a in range(m)])
 
 
-def lift_rule(ring: BoundaryRing, weight: float) -> BoundaryRing:
+def lift_rule(ring: BoundaryRing, weight: float, shortest: float = 0.0) -> BoundaryRing:
     r"""The ring with every contact whose force is at most :data:`LIFT_TOL` weights marked lifted.
 
     A candidate's states are those of its construction, which the documented state rule (README,
@@ -232,28 +233,19 @@ def lift_rule(ring: BoundaryRing, weight: float) -> BoundaryRing:
     end of a type-1 segment where one of its tipping contacts lets go (a contact's own point,
     :math:`f = 0` there) the segment's states call that contact sticking, and a type-2 face may
     have a sliding contact that carries a few 1e-6 of the weight all along. The points' states
-    take the rule's ``lifted``; so does each contact of an exact type-2 edge whose force is below
-    the level at both ends. The forces are affine along such a face, so their norm, convex, stays
-    below it all along: the edge is the tipping segment of the other two contacts, and its type
-    is read again from its states (1), as the SOCP's state rule reads the same face.
+    take the rule's ``lifted``; so does each contact of an exact type-2 edge over the stretch
+    where its force, affine along the face, is below the level: the edge is split there
+    (:func:`~solver.face_lift.split_at_lift`, no nearer than ``shortest`` (m) to its ends), and
+    that stretch is the tipping segment of the other two contacts, its type read again from its
+    states (1), as the SOCP's state rule reads the same face.
     """
     level = LIFT_TOL * weight
     f = ring.forces
     low = np.sqrt(np.einsum("nkc,nkc->nk", f, f)) <= level  # (n, k)
     states = np.where(low, LIFTED, ring.states).astype(np.int8)
-    face = np.flatnonzero(ring.edge_exact & (ring.edge_type == 2))
-    edge_type, edge_states = ring.edge_type, ring.edge_states
-    if len(face):
-        n = len(ring.points)
-        both = low[face] & low[(face + 1) % n] & (edge_states[face] >= 0)
-        any_ = both.any(axis=1)
-        hit = face[any_]
-        if len(hit):
-            edge_states = edge_states.copy()
-            edge_states[hit] = np.where(both[any_], LIFTED, edge_states[hit])
-            edge_type = edge_type.copy()
-            edge_type[hit] = point_types(edge_states[hit])
-    return BoundaryRing(ring.points, ring.normals, ring.values, f, states, edge_type, edge_states, ring.edge_exact)
+    arrays = split_at_lift((ring.points, ring.normals, ring.values, f, states, ring.edge_type, ring.edge_states,
+                            ring.edge_exact), level, shortest)
+    return BoundaryRing(*arrays)
 
 
 def _proved(prover: CornerProver, orig: NDArray[np.intp], base: list[float], pick: list[int], exact: list[bool],

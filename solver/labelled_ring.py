@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from solver.certified import CLIP, LIFTED, BoundaryRing
 from solver.contact_state import LIFT_TOL, point_type, state_codes
 from solver.face_ends import Precise
+from solver.face_lift import split_at_lift
 from solver.junction import place_junctions
 from solver.stance import Stance
 from solver.support_ring import SupportRing, chord_gaps
@@ -31,8 +32,8 @@ FloatArray = NDArray[np.float64]
 
 
 def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, float, float, float] | None,
-                   precise: Precise | None = None, doubtful: float = math.inf, spread: float | None = None
-                   ) -> tuple[BoundaryRing, FloatArray, FloatArray]:
+                   precise: Precise | None = None, doubtful: float = math.inf, spread: float | None = None,
+                   shortest: float = 0.0) -> tuple[BoundaryRing, FloatArray, FloatArray]:
     """The certified ring of the support results (rows of :class:`SupportRing`), with edge labels, and its certificate.
 
     An exact edge takes the states of a face point (a support point whose line carries both
@@ -45,7 +46,8 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     (:meth:`~solver.support_ring.SupportRing.slip_turns`) is left unlabelled too: the hunt for
     a face hidden there ended without finding it, and a type-3 label would be a guess. A face
     point's ``lifted`` reading of a contact that the edge's middle carries gives way to the
-    middle's (:func:`_carried`).
+    middle's (:func:`_carried`). A face whose contact's force crosses the lift level along it is
+    split there (:func:`~solver.face_lift.split_at_lift`, no nearer than ``shortest`` (m) to its ends).
 
     Returns the ring and what :func:`~solver.certified.certify` would give for it (gaps, outer
     polygon), to the bit: the gaps and outer vertices of the ring's edges are those :func:`chord_gaps` kept for them;
@@ -86,7 +88,7 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     arrays = place_junctions((a[:, 3:5].copy(), a[:, 0:2].copy(), a[:, 2].copy(), forces, codes, edge_type,
                               edge_states, np.frombuffer(bytearray(exact), np.bool_)), stance.normals, stance.mu,
                              ring.etol, stance.positions, types, precise, spread)
-    p, nrm, h, f, c, et, es, ex = arrays
+    p, nrm, h, f, c, et, es, ex = split_at_lift(arrays, LIFT_TOL, shortest)
     out = BoundaryRing(p, nrm, h, f * stance.weight, c, et, es, ex)
     if len(p) == n:
         gaps, corners = [ring.gap[s] for s in order], [ring.corner[s] for s in order]

@@ -396,7 +396,7 @@ def support_region(stance: Stance, tolerance: float | None = None, directions: i
     fine = tol < PRECISE_BELOW * scale  # where a face's model from a default answer is off by tolerances
     # above it, only where a face's junction from its default answers is uncertain by a tolerance
     out.ring, gaps, outer = certified_ring(stance, ring, box, _precise(solver, stance), SLIP_LENGTH * tol,
-                                           None if fine else SPREAD * tol)
+                                           None if fine else SPREAD * tol, shortest=tol)
     out.extras["solves"] = solver.solves + spent
     limit = f"the cap of {cap} support queries" if capped else f"{n0} uniform directions" if directions else ""
     finish(out, gaps, outer, 3 * noise, noise, limit)

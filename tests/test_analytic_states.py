@@ -88,7 +88,7 @@ def test_a_face_whose_sliding_contact_carries_almost_nothing_is_a_tipping_segmen
 
 def test_without_the_lift_rule_the_faint_face_is_a_disagreement(monkeypatch):
     # The planted fault: the construction's states reported as they are.
-    monkeypatch.setattr(analytic_module, "lift_rule", lambda ring, weight: ring)
+    monkeypatch.setattr(analytic_module, "lift_rule", lambda ring, weight, shortest=0.0: ring)
     reg = compute_region(FAINT_FACE)
     assert not reg.crosscheck.labels_agree
     assert any(m["type"] == 2 and m["other"] == 1 for m in reg.crosscheck.label_mismatches)
@@ -96,9 +96,20 @@ def test_without_the_lift_rule_the_faint_face_is_a_disagreement(monkeypatch):
 
 
 @pytest.mark.parametrize("name", ["paper_stance", "uneven6"])
-def test_the_lift_rule_changes_no_boundary_piece_of_the_examples(name, monkeypatch):
+def test_the_lift_rule_changes_only_stretches_shorter_than_the_margin_on_the_examples(name, monkeypatch):
+    # On uneven6 two faces run from a contact's own point, where their third contact's force grows
+    # from zero: the rule reads it lifted for 1.1 and 2.4 tolerances there (solver.face_lift), as
+    # the SOCP reads the same stretches. Nothing else changes.
     data = json.loads((EXAMPLES / f"{name}.json").read_text())
-    ruled = compute_region(data, method="analytic").analytic.boundary
-    monkeypatch.setattr(analytic_module, "lift_rule", lambda ring, weight: ring)
+    region = compute_region(data, method="analytic").analytic
+    tol = region.tolerance
+
+    def long(pieces):
+        return [(p.type, p.contact_states) for p in pieces
+                if np.sum(np.hypot(*np.diff(np.asarray(p.points), axis=0).T)) > 3 * tol]
+
+    ruled = region.boundary
+    monkeypatch.setattr(analytic_module, "lift_rule", lambda ring, weight, shortest=0.0: ring)
     raw = compute_region(data, method="analytic").analytic.boundary
-    assert [(p.type, p.contact_states) for p in ruled] == [(p.type, p.contact_states) for p in raw]
+    assert long(ruled) == long(raw)
+    assert len(ruled) - len(raw) == (2 if name == "uneven6" else 0)

@@ -486,7 +486,7 @@ def test_a_face_hidden_where_a_slip_direction_turns_is_hunted_down(monkeypatch, 
     import solver.labelled_ring as labelled_ring
 
     real = labelled_ring.certified_ring
-    monkeypatch.setattr(refine, "certified_ring", lambda *a: real(*a[:4]))
+    monkeypatch.setattr(refine, "certified_ring", lambda *a, **kw: real(*a[:4], **kw))
     blind = compute_region(data, tolerance=tol)
     assert not blind.crosscheck.labels_agree and not face_found(blind)
     # With neither the slip test nor the skew test the face stays hidden (two of the three chords are
@@ -615,7 +615,7 @@ def test_a_chord_whose_slip_still_turns_after_the_hunt_is_left_unlabelled(monkey
     dist = [nearest_on_segments(mid, q.points[:-1], q.points[1:])[1][0] for q in reg.socp.boundary]
     assert reg.socp.boundary[int(np.argmin(dist))].type is None  # the SOCP's piece there: unlabelled
     real = labelled_ring.certified_ring
-    monkeypatch.setattr(refine, "certified_ring", lambda *a: real(*a[:4]))  # no doubtful chords
+    monkeypatch.setattr(refine, "certified_ring", lambda *a, **kw: real(*a[:4], **kw))  # no doubtful chords
     blind = compute_region(data["stance"], tolerance=tol)
     assert not blind.crosscheck.labels_agree
 
