@@ -74,7 +74,7 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
                                 np.int8).reshape(n, k)
     edge_type = np.frombuffer(bytearray(kinds[x] if x >= 0 else 0 for x in src), np.int8)
     _carried(rows, a, states, exact, src, edge_type, edge_states, stance)
-    _tipping_runs(states, exact, edge_type, edge_states)
+    _tipping_runs(states, exact, edge_type, edge_states, a[:, 3:5].tolist(), ring.etol)
     if clip_box is not None:
         j = np.arange(1, n + 1) % n
         p, q = a[:, 3:5], a[j, 3:5]
@@ -100,7 +100,7 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
 
 
 def _tipping_runs(states: list[tuple[int, ...]], exact: list[bool], edge_type: NDArray[np.int8],
-                  edge_states: NDArray[np.int8]) -> None:
+                  edge_states: NDArray[np.int8], points: list[list[float]], etol: float) -> None:
     r"""Label each run of exact edges between two contacts' own points as those contacts' tipping segment (type 1).
 
     At contact *a*'s own point it holds the body alone (:math:`f_a = e`, the others lifted), and so
@@ -111,6 +111,11 @@ def _tipping_runs(states: list[tuple[int, ...]], exact: list[bool], edge_type: N
     and a second one sliding, and read type 2 where the analytic method (and the paper's
     classification, whose candidates these are) reads type 1. The states are each contact's at
     its own point (sticking, or sliding where ``e`` is on its cone), the others lifted.
+
+    Only a run along the segment between the two points is that segment: every point of it within
+    ``etol`` (m) of the segment's line. Round the rest of the ring the run between the same two points
+    is the other pieces, straight ones too where the region is a polygon: on a random tame stance
+    whose region is a hexagon, four of its edges took the tipping label of the contacts of a fifth.
     """
     n = len(states)
     own = [(i, row) for i, row in enumerate(states) if len(row) - row.count(LIFTED) == 1]
@@ -120,13 +125,24 @@ def _tipping_runs(states: list[tuple[int, ...]], exact: list[bool], edge_type: N
         a = next(c for c, v in enumerate(row_a) if v != LIFTED)
         b = next(c for c, v in enumerate(row_b) if v != LIFTED)
         run = range(i, j if j > i else j + n)
-        if a == b or not all(exact[q % n] for q in run):
-            continue  # one contact's point twice, or a curve between
+        if a == b or not all(exact[q % n] for q in run) or not _along(points, i, j, run, etol):
+            continue  # one contact's point twice, or a curve or a corner between
         label = [LIFTED] * len(row_a)
         label[a], label[b] = row_a[a], row_b[b]
         for q in run:
             edge_type[q % n] = 1
             edge_states[q % n] = label
+
+
+def _along(points: list[list[float]], i: int, j: int, run: range, etol: float) -> bool:
+    """Whether the ring's points from ``i`` to ``j`` (``run``, wrapping) lie within ``etol`` of the line through both."""
+    (ax, ay), (bx, by) = points[i], points[j]
+    ex, ey = bx - ax, by - ay
+    length = math.hypot(ex, ey)
+    if length == 0.0:
+        return False
+    n = len(points)
+    return all(abs(ex * (points[q % n][1] - ay) - ey * (points[q % n][0] - ax)) <= etol * length for q in run)
 
 
 def _spliced(ring: SupportRing, old: list[list[float]], rows: list[list[float]]
