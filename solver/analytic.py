@@ -320,11 +320,13 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> t
 
         poly = canonical_polygon(common["candidate_points"])
         return AnalyticRegion("degenerate", scale, st.weight, polygon=poly, hausdorff_bound=0.0, **common), flat
-    out = AnalyticRegion("bounded", scale, st.weight, ring=lift_rule(hull.ring, st.weight, tol),
-                          **common)
+    ring, split = lift_rule(hull.ring, st.weight, tol)
+    out = AnalyticRegion("bounded", scale, st.weight, ring=ring, **common)
     gaps = np.concatenate([hull.edge_gap[:, None], np.zeros((len(hull.edge_gap), 1))], axis=1).ravel()
+    # A split edge's junction lies on its line, which is its ends': the edge's crossing serves both halves.
+    outer = np.insert(hull.outer, split, hull.outer[split - 1], axis=0) if len(split) else hull.outer
     limit = f"the budget of {_MAX_POINTS} candidate points" if len(flat["points"]) > _MAX_POINTS else ""
-    finish(out, scale * (gaps + hull.slack), scale * hull.outer + st.centroid[:2], 2 * FLOOR * scale,
+    finish(out, scale * (gaps + hull.slack), scale * outer + st.centroid[:2], 2 * FLOOR * scale,
            1e-12 * scale, limit)
     return out, flat
 

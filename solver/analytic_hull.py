@@ -158,10 +158,12 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
     ang = np.arctan2(nrm[:, 1], nrm[:, 0])
     # An edge along one straight piece is exact: that piece's normal at both ends.
     sh_a, sh_b = _shared(vi, kind, curve, m)
-    shared = sh_a >= 0
     # Any other edge: at its start the valid normal just before its own, at its end the one just after.
     sa = _closest(vi, start, valid, -_wrap(ang - base[vi]))
     sb = _closest(vi, start, valid, _wrap(ang - base[(vi - 1) % m]))[nxt]
+    pair_ok = valid[np.maximum(sh_a, 0)] & valid[np.maximum(sh_b, 0)]
+    shared = _on_piece(sh_a, pair_ok, sa, sb)
+    sh_a, sh_b = np.where(shared, sh_a, -1), np.where(shared, sh_b, -1)
     sb_normal = sb.copy()
     # A valid normal supports the hull to EPS, so it lies at most about EPS / |e| past the edge's
     # own normal (the other end is under its line): on a tiny edge the two may come in reverse order.
@@ -187,7 +189,6 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
         first3 = np.append(True, v3[1:] != v3[:-1])  # vi ascends: the first row of each vertex
         three[v3[first3]] = rows3[first3]
     three = np.where(three >= 0, three, three[nxt])
-    pair_ok = valid[np.maximum(sh_a, 0)] & valid[np.maximum(sh_b, 0)]
     picked = np.full(2 * m, -1, np.intp)  # the near pair whose normal each ring entry takes (-1: none)
     picked[0::2] = np.where(shared, np.where(pair_ok, sh_a, -1), sa)
     picked[1::2] = np.where(shared, np.where(pair_ok, sh_b, -1), sb_normal)
@@ -225,7 +226,7 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
                 [cands[ends[a]:ends[a + 1]] for a in range(m)])
 
 
-def lift_rule(ring: BoundaryRing, weight: float, shortest: float = 0.0) -> BoundaryRing:
+def lift_rule(ring: BoundaryRing, weight: float, shortest: float = 0.0) -> tuple[BoundaryRing, NDArray[np.intp]]:
     r"""The ring with every contact whose force is at most :data:`LIFT_TOL` weights marked lifted.
 
     A candidate's states are those of its construction, which the documented state rule (README,
@@ -237,15 +238,16 @@ def lift_rule(ring: BoundaryRing, weight: float, shortest: float = 0.0) -> Bound
     where its force, affine along the face, is below the level: the edge is split there
     (:func:`~solver.face_lift.split_at_lift`, no nearer than ``shortest`` (m) to its ends), and
     that stretch is the tipping segment of the other two contacts, its type read again from its
-    states (1), as the SOCP's state rule reads the same face.
+    states (1), as the SOCP's state rule reads the same face. Returns the ring and where the
+    splits went (:func:`numpy.insert`'s indices).
     """
     level = LIFT_TOL * weight
     f = ring.forces
     low = np.sqrt(np.einsum("nkc,nkc->nk", f, f)) <= level  # (n, k)
     states = np.where(low, LIFTED, ring.states).astype(np.int8)
-    arrays = split_at_lift((ring.points, ring.normals, ring.values, f, states, ring.edge_type, ring.edge_states,
-                            ring.edge_exact), level, shortest)
-    return BoundaryRing(*arrays)
+    arrays, at = split_at_lift((ring.points, ring.normals, ring.values, f, states, ring.edge_type,
+                                ring.edge_states, ring.edge_exact), level, shortest)
+    return BoundaryRing(*arrays), at
 
 
 def _proved(prover: CornerProver, orig: NDArray[np.intp], base: list[float], pick: list[int], exact: list[bool],
@@ -304,6 +306,21 @@ def _closest(vi: NDArray[np.intp], start: NDArray[np.intp], valid: NDArray[np.bo
     dist = np.where(near, off, -off)
     best = np.lexsort((dist, vi * 3 + cls))[start]  # a stable sort: ties keep the row order
     return np.where(cls[best] < 2, best, -1)
+
+
+def _on_piece(sh_a: NDArray[np.intp], pair_ok: NDArray[np.bool_], sa: NDArray[np.intp], sb: NDArray[np.intp]
+              ) -> NDArray[np.bool_]:
+    """Which edges lie along one straight piece: both ends carry its rows, and its normal supports them.
+
+    An edge between two points near a straight piece's end on its line (curve points where the
+    curve leaves the face tangentially: their vertex rows carry the face's end,
+    :func:`~solver.analytic_near.vertex_rows`) may have both ends carry the piece's row while the
+    piece's normal supports neither end. Such an edge takes its ends' own valid normals ``sa``,
+    ``sb`` (-1: none), as any other edge does; only without them does it stay the piece's (and get
+    no normal). On 312#998 (seed 312, the default tolerance) four such edges 3e-8 stance scales
+    long had no normal at all, and the analytic bound was infinite.
+    """
+    return np.asarray((sh_a >= 0) & (pair_ok | (sa < 0) | (sb < 0)))
 
 
 def _shared(vi: NDArray[np.intp], kind: NDArray[np.int_], curve: NDArray[np.int_],

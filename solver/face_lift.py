@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.contact_state import LIFTED, point_types
+from solver.contact_state import LIFTED, point_type
 
 __all__ = ["split_at_lift"]
 
@@ -29,9 +29,10 @@ Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.i
 #: A junction goes where the force is this factor above the level, so that its own reading (not lifted)
 #: survives the rounding of the reported forces (12 decimals: 1e-7 of a force at the level of 1e-5).
 _PAST = 1 + 1e-6
+_NONE = np.zeros(0, np.intp)
 
 
-def split_at_lift(ring: Ring, level: float, shortest: float) -> Ring:
+def split_at_lift(ring: Ring, level: float, shortest: float) -> tuple[Ring, NDArray[np.intp]]:
     r"""Split each exact type-2 edge where a contact's force crosses ``level``; relabel the lifted stretches.
 
     Parameters
@@ -45,13 +46,14 @@ def split_at_lift(ring: Ring, level: float, shortest: float) -> Ring:
 
     Returns
     -------
-    Ring
+    Ring, ndarray
         The ring with a junction inserted at each crossing (on the edge's line, with the
         normal and value of the end whose line carries the other, and interpolated forces),
         and each stretch of an edge where a contact's force is at most ``level`` labelled with
         that contact lifted (type 1 where two contacts remain). :math:`\|F_A + t (F_B - F_A)\|`
         is convex in *t*, so each contact is below the level on one interval of the edge: the
-        whole edge when it is below at both ends.
+        whole edge when it is below at both ends. Then where the junctions went, as
+        :func:`numpy.insert`'s indices into the given ring (each after the start of its edge).
 
     Examples
     --------
@@ -63,17 +65,17 @@ def split_at_lift(ring: Ring, level: float, shortest: float) -> Ring:
     >>> ring = (np.array([[0.0, 0], [1, 0]]), np.array([[0.0, -1], [0, -1]]), np.zeros(2), f,
     ...         np.array([[2, 0, 0], [2, 1, 1]], np.int8), np.array([2, 0], np.int8),
     ...         np.array([[2, 1, 1], [-1, -1, -1]], np.int8), np.array([True, False]))
-    >>> p, _, _, _, s, et, es, ex = split_at_lift(ring, 1e-5, 1e-3)
-    >>> p[:, 0].round(6).tolist(), et.tolist(), es[:2].tolist()
-    ([0.0, 0.5, 1.0], [1, 2, 0], [[2, 1, 0], [2, 1, 1]])
+    >>> (p, _, _, _, s, et, es, ex), at = split_at_lift(ring, 1e-5, 1e-3)
+    >>> p[:, 0].round(6).tolist(), et.tolist(), es[:2].tolist(), at.tolist()
+    ([0.0, 0.5, 1.0], [1, 2, 0], [[2, 1, 0], [2, 1, 1]], [1])
     """
     points, normals, values, forces, states, edge_type, edge_states, exact = ring
     n = len(points)
     if n < 2:
-        return ring
+        return ring, _NONE
     face = np.flatnonzero(exact & (edge_type == 2) & np.all(edge_states >= 0, axis=1))
     if len(face) == 0:
-        return ring
+        return ring, _NONE
     nxt = (face + 1) % n
     fa = forces[face]
     d = forces[nxt] - fa
@@ -81,11 +83,12 @@ def split_at_lift(ring: Ring, level: float, shortest: float) -> Ring:
     # |fa + t d|^2 = qa t^2 + qb t + qc, convex in t.
     qa, qb, qc = np.einsum("fkc,fkc->fk", d, d), 2 * np.einsum("fkc,fkc->fk", fa, d), np.einsum("fkc,fkc->fk", fa, fa)
     level2 = level * level
+    live = edge_states[face] != LIFTED  # a contact the face's states already lift has nothing to cut
     low_a, low_b = qc <= level2, qa + qb + qc <= level2
-    mid_low = 0.25 * qa + 0.5 * qb + qc <= level2  # at the edge's middle: its label when it has no cut
-    one = low_a ^ low_b
+    mid_low = (0.25 * qa + 0.5 * qb + qc <= level2) & live  # at the edge's middle: its label with no cut
+    one = (low_a ^ low_b) & live
     if not np.any(one | mid_low):
-        return ring
+        return ring, _NONE
     # below the level at one end only: one root in (0, 1], where the force passes _PAST times the level
     c0 = qc - (_PAST * level) ** 2
     root = np.sqrt(np.maximum(qb * qb - 4 * qa * c0, 0.0))
@@ -95,7 +98,7 @@ def split_at_lift(ring: Ring, level: float, shortest: float) -> Ring:
     cut = one & (shortest < t * length) & (t * length < length - shortest)
     work = np.flatnonzero(np.any(cut, axis=1) | np.any(mid_low, axis=1))
     if len(work) == 0:
-        return ring
+        return ring, _NONE
     own = edge_states  # each face's own states, before any contact is read lifted
     edge_type, edge_states = edge_type.copy(), edge_states.copy()
     at: list[int] = []  # the ring index each junction goes before
@@ -117,7 +120,7 @@ def split_at_lift(ring: Ring, level: float, shortest: float) -> Ring:
             point_states = np.where(np.sqrt(np.einsum("kc,kc->k", f, f)) <= level, LIFTED, own[i])
             rows.append((points[i] + t0 * (points[nxt[q]] - points[i]), f, point_states.astype(np.int8), label))
     if not at:
-        return points, normals, values, forces, states, edge_type, edge_states, exact
+        return (points, normals, values, forces, states, edge_type, edge_states, exact), _NONE
     where = np.array(at, np.intp)
     src = where - 1  # the face each junction lies on
     # The face's line is the end's whose line carries the other end: an SOCP face may start at a
@@ -128,12 +131,16 @@ def split_at_lift(ring: Ring, level: float, shortest: float) -> Ring:
     line = np.where(off_src <= off_far, src, far)
     labels = np.array([r[3] for r in rows], np.int8)
     types = [_type(lab, own[i]) for lab, i in zip(labels, src.tolist(), strict=True)]
-    return (np.insert(points, where, [r[0] for r in rows], axis=0), np.insert(normals, where, normals[line], axis=0),
-            np.insert(values, where, values[line]), np.insert(forces, where, [r[1] for r in rows], axis=0),
-            np.insert(states, where, [r[2] for r in rows], axis=0), np.insert(edge_type, where, types).astype(np.int8),
-            np.insert(edge_states, where, labels, axis=0), np.insert(exact, where, True))
+    # One index for all eight fields (np.insert costs some forty array operations a call).
+    order = np.insert(np.arange(n), where, np.arange(n, n + len(where)))
+    new = (np.array([r[0] for r in rows]), normals[line], values[line], np.array([r[1] for r in rows]),
+           np.array([r[2] for r in rows], np.int8), np.array(types, np.int8), labels, np.ones(len(where), bool))
+    out = tuple(np.concatenate((old, more))[order] for old, more in
+                zip((points, normals, values, forces, states, edge_type, edge_states, exact), new, strict=True))
+    return out, where  # type: ignore[return-value]
 
 
 def _type(label: Codes, own: Codes) -> int:
     """A stretch's type: the face's own (2) where no contact of it reads lifted, else what its states give."""
-    return 2 if np.array_equal(label, own) else int(point_types(label))
+    states = tuple(label.tolist())
+    return 2 if states == tuple(own.tolist()) else point_type(states)

@@ -88,7 +88,7 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
     arrays = place_junctions((a[:, 3:5].copy(), a[:, 0:2].copy(), a[:, 2].copy(), forces, codes, edge_type,
                               edge_states, np.frombuffer(bytearray(exact), np.bool_)), stance.normals, stance.mu,
                              ring.etol, stance.positions, types, precise, spread)
-    p, nrm, h, f, c, et, es, ex = split_at_lift(arrays, LIFT_TOL, shortest)
+    (p, nrm, h, f, c, et, es, ex), _ = split_at_lift(arrays, LIFT_TOL, shortest)  # _spliced certifies them
     out = BoundaryRing(p, nrm, h, f * stance.weight, c, et, es, ex)
     if len(p) == n:
         gaps, corners = [ring.gap[s] for s in order], [ring.corner[s] for s in order]

@@ -69,3 +69,21 @@ def test_a_face_whose_end_a_curve_point_displaces_keeps_its_label(monkeypatch) -
     assert not on_face(blind)
     c = crosscheck(socp, blind)
     assert not c.labels_agree and not c.agree
+
+
+def test_edges_between_curve_points_on_a_face_s_line_take_their_own_normals(monkeypatch) -> None:
+    # Random tame stance (seed 312 number 998) at the default tolerance: a type-3 curve leaves a
+    # type-2 face tangentially, and four curve points 3e-8 stance scales apart past the face's end
+    # each carry the face's end row (on its line, within JOIN). The edges between them were taken
+    # as along the face, whose normal supports none of their ends: no normal, an infinite bound.
+    data = json.loads((Path(__file__).parent / "cases" / "tangent_face_end_edges.json").read_text())
+    st = Stance.from_dict(data["stance"])
+    tol = data["relative_tolerance"] * st.diameter
+    r = analytic_region(st, tolerance=tol)
+    assert r.status == "bounded" and r.converged and r.hausdorff_bound <= tol
+    assert np.all(np.isfinite(r.ring.normals))
+    c = crosscheck(support_region(st, tolerance=tol), r)
+    assert c.agree and np.isfinite(c.allowed)
+    monkeypatch.setattr(hull_module, "_on_piece", lambda sh_a, pair_ok, sa, sb: sh_a >= 0)
+    blind = analytic_region(st, tolerance=tol)
+    assert not blind.converged and not np.isfinite(blind.hausdorff_bound)

@@ -88,7 +88,7 @@ def test_a_face_whose_sliding_contact_carries_almost_nothing_is_a_tipping_segmen
 
 def test_without_the_lift_rule_the_faint_face_is_a_disagreement(monkeypatch):
     # The planted fault: the construction's states reported as they are.
-    monkeypatch.setattr(analytic_module, "lift_rule", lambda ring, weight, shortest=0.0: ring)
+    monkeypatch.setattr(analytic_module, "lift_rule", lambda ring, weight, shortest=0.0: (ring, np.zeros(0, np.intp)))
     reg = compute_region(FAINT_FACE)
     assert not reg.crosscheck.labels_agree
     assert any(m["type"] == 2 and m["other"] == 1 for m in reg.crosscheck.label_mismatches)
@@ -109,7 +109,7 @@ def test_the_lift_rule_changes_only_stretches_shorter_than_the_margin_on_the_exa
                 if np.sum(np.hypot(*np.diff(np.asarray(p.points), axis=0).T)) > 3 * tol]
 
     ruled = region.boundary
-    monkeypatch.setattr(analytic_module, "lift_rule", lambda ring, weight, shortest=0.0: ring)
+    monkeypatch.setattr(analytic_module, "lift_rule", lambda ring, weight, shortest=0.0: (ring, np.zeros(0, np.intp)))
     raw = compute_region(data, method="analytic").analytic.boundary
     assert long(ruled) == long(raw)
     assert len(ruled) - len(raw) == (2 if name == "uneven6" else 0)

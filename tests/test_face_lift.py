@@ -89,7 +89,7 @@ def test_both_methods_split_the_face_where_its_contact_reaches_the_lift_level(na
 def test_either_method_without_the_split_disagrees(planted: str, monkeypatch) -> None:
     st, tol = _case("lift_level_face")
     module = labelled_module if planted == "socp" else hull_module
-    monkeypatch.setattr(module, "split_at_lift", lambda ring, level, shortest: ring)
+    monkeypatch.setattr(module, "split_at_lift", lambda ring, level, shortest: (ring, np.zeros(0, np.intp)))
     c = crosscheck(support_region(st, tolerance=tol), analytic_region(st, tolerance=tol))
     assert not c.labels_agree and not c.agree
     assert any({m["type"], m["other"]} == {1, 2} for m in c.label_mismatches)
@@ -103,11 +103,11 @@ def test_a_force_low_at_both_ends_lifts_the_whole_face_and_short_stretches_stay_
     ring = (np.array([[0.0, 0], [1, 0]]), np.array([[0.0, -1], [0, -1]]), np.zeros(2), f,
             np.array([[2, 1, 0], [2, 1, 0]], np.int8), np.array([2, 0], np.int8),
             np.array([[2, 1, 1], [-1, -1, -1]], np.int8), np.array([True, False]))
-    p, _, _, _, _, et, es, _ = split_at_lift(ring, 1e-5, 1e-9)
+    (p, _, _, _, _, et, es, _), _ = split_at_lift(ring, 1e-5, 1e-9)
     assert len(p) == 2 and et.tolist() == [1, 0] and es[0].tolist() == [2, 1, 0]
     f[1, 2] = [0, 0, 1.1e-5]  # crosses the level 0.1/0.11 of the way from the far end
-    p, _, _, _, _, et, _, _ = split_at_lift(ring, 1e-5, 1e-9)
+    (p, _, _, _, _, et, _, _), _ = split_at_lift(ring, 1e-5, 1e-9)
     assert len(p) == 3 and et.tolist() == [1, 2, 0]
     assert p[1, 0] == pytest.approx((1e-5 - 2e-6) / (1.1e-5 - 2e-6), rel=1e-5)
-    p, _, _, _, _, et, _, _ = split_at_lift(ring, 1e-5, 0.2)  # nearer its end than shortest: no split
+    (p, _, _, _, _, et, _, _), _ = split_at_lift(ring, 1e-5, 0.2)  # nearer its end than shortest: no split
     assert len(p) == 2 and et.tolist() == [1, 0]
