@@ -15,6 +15,8 @@ at the same point when their forces agree.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -133,11 +135,12 @@ def split_at_lift(ring: Ring, level: float, shortest: float) -> tuple[Ring, NDAr
     types = [_type(lab, own[i]) for lab, i in zip(labels, src.tolist(), strict=True)]
     # One index for all eight fields (np.insert costs some forty array operations a call).
     order = np.insert(np.arange(n), where, np.arange(n, n + len(where)))
-    new = (np.array([r[0] for r in rows]), normals[line], values[line], np.array([r[1] for r in rows]),
-           np.array([r[2] for r in rows], np.int8), np.array(types, np.int8), labels, np.ones(len(where), bool))
-    out = tuple(np.concatenate((old, more))[order] for old, more in
-                zip((points, normals, values, forces, states, edge_type, edge_states, exact), new, strict=True))
-    return out, where  # type: ignore[return-value]
+    old: tuple[NDArray[Any], ...] = (points, normals, values, forces, states, edge_type, edge_states, exact)
+    new: tuple[NDArray[Any], ...] = (
+        np.array([r[0] for r in rows]), normals[line], values[line], np.array([r[1] for r in rows]),
+        np.array([r[2] for r in rows], np.int8), np.array(types, np.int8), labels, np.ones(len(where), bool))
+    p, nrm, h, f, c, et, es, ex = (np.concatenate((a, b))[order] for a, b in zip(old, new, strict=True))
+    return (p, nrm, h, f, c, et, es, ex), where
 
 
 def _type(label: Codes, own: Codes) -> int:
