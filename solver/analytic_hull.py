@@ -162,8 +162,7 @@ def hull_ring(st: Stance, flat: dict[str, Any], prove: bool = False,
     sa = _closest(vi, start, valid, -_wrap(ang - base[vi]))
     sb = _closest(vi, start, valid, _wrap(ang - base[(vi - 1) % m]))[nxt]
     pair_ok = valid[np.maximum(sh_a, 0)] & valid[np.maximum(sh_b, 0)]
-    shared = _on_piece(sh_a, pair_ok, sa, sb)
-    sh_a, sh_b = np.where(shared, sh_a, -1), np.where(shared, sh_b, -1)
+    shared = _on_piece(sh_a, pair_ok, sa, sb)  # sh_a, sh_b are read only where it holds
     sb_normal = sb.copy()
     # A valid normal supports the hull to EPS, so it lies at most about EPS / |e| past the edge's
     # own normal (the other end is under its line): on a tiny edge the two may come in reverse order.
