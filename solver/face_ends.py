@@ -22,7 +22,7 @@ __all__ = ["END_TILTS", "Precise", "face_point"]
 
 FloatArray = NDArray[np.float64]
 Codes = NDArray[np.int8]
-#: The head of a labelled ring (:data:`solver.junction.Ring`): points, normals, values, forces (weights), states.
+#: The head of a labelled ring (:data:`solver.ring_edit.Ring`): points, normals, values, forces (weights), states.
 RingHead = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes]
 
 #: The precise answer along a direction (a face's normal, tilted: :func:`face_point`): its point (m), forces

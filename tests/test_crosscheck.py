@@ -11,6 +11,7 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 import solver.crosscheck as xc
+import solver.query_plan as query_plan
 import solver.support_ring as support_ring
 from solver import Stance, compute_region
 from solver.certified import LIFTED, STATE_NAMES, BoundaryPiece
@@ -441,16 +442,15 @@ def test_cone_multipliers_tell_sliding_on_a_nearly_straight_curve(name, monkeypa
 def test_a_straight_face_between_two_points_of_one_state_is_found(monkeypatch):
     # A random tame stance (seed 202 of random_stance) where a type-2 face 0.13 m long lies between
     # two all-sliding support points: their chord's supporting lines cross near one end of it
-    # (refine._skewed), so settling asks along the chord's normal and lands on the face. The
+    # (query_plan._skewed), so settling asks along the chord's normal and lands on the face. The
     # sticking contact's slip direction turns across that chord too (SupportRing.slip_turns): either
     # test alone finds the face.
-    import solver.refine as refine
 
     data = json.loads((Path(__file__).parent / "cases" / "hidden_face.json").read_text())
     reg = compute_region(data)
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
     assert 2 in {p.type for p in reg.socp.boundary if len(p.points) and np.ptp(p.points[:, 0]) > 0.1}
-    monkeypatch.setattr(refine, "SKEW", math.inf)  # never skewed and no slip test: the face stays hidden
+    monkeypatch.setattr(query_plan, "SKEW", math.inf)  # never skewed and no slip test: the face stays hidden
     monkeypatch.setattr(SupportRing, "slip_turns", lambda *a: False)
     blind = compute_region(data)
     assert not blind.crosscheck.labels_agree
@@ -490,9 +490,9 @@ def test_a_face_hidden_where_a_slip_direction_turns_is_hunted_down(monkeypatch, 
     blind = compute_region(data, tolerance=tol)
     assert not blind.crosscheck.labels_agree and not face_found(blind)
     # With neither the slip test nor the skew test the face stays hidden (two of the three chords are
-    # also skewed, with refine.SKEW's middle of 0.7: either test finds those faces).
+    # also skewed, with query_plan.SKEW's middle of 0.7: either test finds those faces).
     monkeypatch.setattr(refine, "HUNT_ROUNDS", 4)
-    monkeypatch.setattr(refine, "SKEW", math.inf)
+    monkeypatch.setattr(query_plan, "SKEW", math.inf)
     monkeypatch.setattr(SupportRing, "slip_turns", lambda *a: False)
     blind = compute_region(data, tolerance=tol)
     assert not blind.crosscheck.labels_agree and not face_found(blind)
@@ -518,8 +518,7 @@ def test_a_face_hidden_in_a_short_chord_is_found(monkeypatch, case):
     # inside a chord of 7-10 tolerances between two all-sliding support points. The sticking
     # contact's slip turns by 30-80 degrees across it, under the slip test's right angle, and the
     # chord is shorter than the 10 tolerances from which settling also asks flat and skewed chords:
-    # it stayed hidden. Those two tests now ask such short chords too (refine._settle).
-    import solver.refine as refine
+    # it stayed hidden. Those two tests now ask such short chords too (query_plan.settle).
 
     data = json.loads((Path(__file__).parent / "cases" / "hidden_faces_short.json").read_text())[case]
     tol = data["relative_tolerance"] * Stance.from_dict(data["stance"]).diameter
@@ -530,8 +529,8 @@ def test_a_face_hidden_in_a_short_chord_is_found(monkeypatch, case):
     reg = compute_region(data["stance"], tolerance=tol)
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
     assert faces_found(reg)
-    monkeypatch.setattr(refine, "_flatter", lambda *a: False)  # no flat and no skew test: the face stays hidden
-    monkeypatch.setattr(refine, "_skewed", lambda *a: False)
+    monkeypatch.setattr(query_plan, "_flatter", lambda *a: False)  # no flat and no skew test: the face stays hidden
+    monkeypatch.setattr(query_plan, "_skewed", lambda *a: False)
     monkeypatch.setattr(support_ring, "_SLIP_COS2", 0.0)  # ... with the slip test's right angle of then
     blind = compute_region(data["stance"], tolerance=tol)
     assert not blind.crosscheck.labels_agree and not faces_found(blind)
@@ -543,17 +542,16 @@ def test_a_face_hidden_in_a_long_chord_of_a_flat_curve_is_found(monkeypatch):
     # of a nearly straight type-3 curve; the chord turns 0.67 times as fast as its flatter
     # neighbour (the flat test asks under 0.5) and the sticking contact's slip by 24.9 degrees across
     # it (the slip test asks from 25). Such a long chord is asked along its normal however it turns
-    # (refine.LONG_CHORD, LONG_SHARE): the face is found. (Its junctions land 7 tolerances from the
+    # (query_plan.LONG_CHORD, LONG_SHARE): the face is found. (Its junctions land 7 tolerances from the
     # analytic ones, past the labels' margin of 3: the cross-check still says the labels disagree
     # there, at both ends, not along the whole face.)
-    import solver.refine as refine
 
     data = json.loads((Path(__file__).parent / "cases" / "face_in_a_long_chord.json").read_text())
     tol = data["relative_tolerance"] * Stance.from_dict(data["stance"]).diameter
     reg = compute_region(data["stance"], tolerance=tol)
     assert _found(reg, 2, 1000 * tol)
     inside = [m for m in reg.crosscheck.label_mismatches if m["method"] == "analytic"]
-    monkeypatch.setattr(refine, "LONG_CHORD", math.inf)
+    monkeypatch.setattr(query_plan, "LONG_CHORD", math.inf)
     blind = compute_region(data["stance"], tolerance=tol)
     assert not _found(blind, 2, 1000 * tol)
     # blind, every analytic sample along the face reads the SOCP's curve
@@ -692,7 +690,6 @@ def test_a_force_dip_is_seen_and_a_fall_to_one_junction_is_not():
 
 
 def test_supporting_lines_of_a_circle_cross_mid_chord():
-    import solver.refine as refine
     from solver.support_ring import chord_gaps
 
     def crossing(rows):
@@ -707,13 +704,13 @@ def test_supporting_lines_of_a_circle_cross_mid_chord():
             d = np.array([np.cos(t), np.sin(t)])
             p = c + r * d
             rows.append([d[0], d[1], float(d @ p), p[0], p[1]])
-        assert not refine._skewed(crossing(rows))
+        assert not query_plan._skewed(crossing(rows))
     # counter-clockwise, a straight stretch then a bend: the lines cross near the bend's end (u = 0.95)
     d0, d1 = np.array([0.0, -1.0]), np.array([np.sin(0.2), -np.cos(0.2)])
     p0, p1 = np.array([0.0, 0.0]), np.array([1.0, 0.01])
-    assert refine._skewed(crossing([[*d0, d0 @ p0, *p0], [*d1, d1 @ p1, *p1]]))
+    assert query_plan._skewed(crossing([[*d0, d0 @ p0, *p0], [*d1, d1 @ p1, *p1]]))
     # an arc whose curvature varies linearly along it, by any ratio, turning by up to 1 rad: the lines
-    # cross between 0.3 and 0.7 of the chord, inside refine.SKEW's middle
+    # cross between 0.3 and 0.7 of the chord, inside query_plan.SKEW's middle
     s = np.linspace(0.0, 1.0, 4001)
     for _ in range(300):
         k0 = 10 ** rng.uniform(-4, 0)
@@ -728,21 +725,20 @@ def test_supporting_lines_of_a_circle_cross_mid_chord():
             d, p = np.array([np.sin(th[i]), -np.cos(th[i])]), np.array([x[i], y[i]])
             rows.append([d[0], d[1], float(d @ p), p[0], p[1]])
         u = crossing(rows)
-        assert 0.3 < u < 0.7 and not refine._skewed(u)
+        assert 0.3 < u < 0.7 and not query_plan._skewed(u)
 
 
 def test_a_face_beside_a_bend_is_found_where_the_lines_cross_near_one_end(monkeypatch):
     # A random tame stance (random_tame, seed 62 number 60) at the default tolerance: a type-2 face
     # 53 tolerances long, its sticking contact's slip turning by 31 degrees, lies in an all-sliding
     # chord of 660 tolerances whose ends' lines cross at 0.104 of it: the curve bends at one end and
-    # runs straight to the other. refine.SKEW's middle of 0.7 asks it (0.8 did not).
-    import solver.refine as refine
+    # runs straight to the other. query_plan.SKEW's middle of 0.7 asks it (0.8 did not).
 
     data = json.loads((Path(__file__).parent / "cases" / "face_beside_a_bend.json").read_text())["stance"]
     reg = compute_region(data)
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
     assert _found(reg, 2, 10 * reg.socp.tolerance)
-    monkeypatch.setattr(refine, "SKEW", 0.8)
+    monkeypatch.setattr(query_plan, "SKEW", 0.8)
     monkeypatch.setattr(support_ring, "_SLIP_COS2", 0.0)  # the slip test's right angle of then: 31 degrees pass
     blind = compute_region(data)
     assert not blind.crosscheck.labels_agree and not _found(blind, 2, 10 * blind.socp.tolerance)

@@ -483,7 +483,7 @@ def test_a_query_budget_is_spent_on_the_widest_gaps():
 def test_transitions_are_placed_to_a_few_tolerances():
     # Label settling places each change of contact states to within a few tolerances: no untyped
     # stretch of the paper stance's boundary (a transition) is longer than SETTLE_LENGTH tolerances.
-    from solver.refine import SETTLE_LENGTH
+    from solver.query_plan import SETTLE_LENGTH
 
     for mu in (0.26, 0.3, 0.4, 0.5):
         reg = region(dict(PAPER, mu=mu))
