@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -49,6 +49,7 @@ from solver.analytic_refine import ATTEMPTS, refine
 from solver.analytic_refine import MAX_SPLIT as _MAX_SPLIT
 from solver.certified import STATE_NAMES, CertifiedRegion, finish
 from solver.degenerate import mark_degenerate
+from solver.face_mechanics import face_margins
 from solver.stance import Stance
 
 __all__ = ["AnalyticRegion", "analytic_region", "DEFAULT_SAMPLES", "FLOOR"]
@@ -321,6 +322,7 @@ def _certified(st: Stance, pieces: list[Piece], curves: Curves, tol: float) -> t
         poly = canonical_polygon(common["candidate_points"])
         return AnalyticRegion("degenerate", scale, st.weight, polygon=poly, hausdorff_bound=0.0, **common), flat
     ring, split = lift_rule(hull.ring, st.weight, tol)
+    ring = replace(ring, edge_margin=face_margins(ring.forces, ring.edge_type, ring.edge_states, st.normals, st.mu))
     out = AnalyticRegion("bounded", scale, st.weight, ring=ring, **common)
     gaps = np.concatenate([hull.edge_gap[:, None], np.zeros((len(hull.edge_gap), 1))], axis=1).ravel()
     # A split edge's junction lies on its line, which is its ends': the edge's crossing serves both halves.

@@ -24,12 +24,17 @@ CLIP = 4
 
 @dataclass(frozen=True)
 class BoundaryPiece:
-    """A run of the boundary with one label: its type, the contact states along it and its points."""
+    """A run of the boundary with one label: its type, the contact states along it and its points.
+
+    ``margin``: on a type-2 piece, the largest margin of its sticking contact's force in its cone
+    along it, relative to the force (the ring's ``edge_margin``); NaN elsewhere or when unknown.
+    """
 
     type: int | str | None
     contact_states: tuple[str, ...] | None
     exact: bool
     points: FloatArray
+    margin: float = math.nan
 
 
 def boundary_pieces(ring: BoundaryRing, scale: float, min_length: float = 0.0) -> list[BoundaryPiece]:
@@ -47,7 +52,8 @@ def boundary_pieces(ring: BoundaryRing, scale: float, min_length: float = 0.0) -
     exact = ring.edge_exact.tolist()
     states = _row_keys(ring.edge_states)
     pts = p.tolist()
-    pieces: list[list[Any]] = []  # [type, states' key, exact, points, first edge]
+    margins = [math.nan] * n if ring.edge_margin is None else ring.edge_margin.tolist()
+    pieces: list[list[Any]] = []  # [type, states' key, exact, points, first edge, margin]
     carry: list[float] | None = None
     for i in range(n):
         if length[i] <= eps:
@@ -64,22 +70,29 @@ def boundary_pieces(ring: BoundaryRing, scale: float, min_length: float = 0.0) -
             a, carry = carry, None
         if pieces and pieces[-1][:3] == [t, s, ex] and (not ex or _collinear(pieces[-1][3], (a, b), eps)):
             pieces[-1][3].append(b)
+            pieces[-1][5] = _top(pieces[-1][5], margins[i])
             continue
         if pieces and pieces[-1][3][-1] != a:
             a = pieces[-1][3][-1]  # keep the chain connected across absorbed slivers
-        pieces.append([t, s, ex, [a, b], i])
+        pieces.append([t, s, ex, [a, b], i, margins[i]])
     if len(pieces) > 1 and pieces[0][:3] == pieces[-1][:3] and (
             not pieces[0][2] or _collinear(pieces[-1][3], pieces[0][3][:2], eps)):
         pieces[-1][3].extend(pieces[0][3][1:])
+        pieces[-1][5] = _top(pieces[-1][5], pieces[0][5])
         pieces.pop(0)
     out = []
     rows = ring.edge_states.tolist()
-    for t, _, ex, points, i in pieces:
+    for t, _, ex, points, i, top in pieces:
         label: int | str | None = "clip" if t == CLIP else (t or None)
         s = rows[i]
         names = None if t in (0, CLIP) or min(s, default=-1) < 0 else tuple(STATE_NAMES[c] for c in s)
-        out.append(BoundaryPiece(label, names, bool(ex or t == CLIP), np.array(points)))
+        out.append(BoundaryPiece(label, names, bool(ex or t == CLIP), np.array(points), top))
     return out
+
+
+def _top(a: float, b: float) -> float:
+    """The larger of two margins, NaN only where both are."""
+    return b if a != a or b > a else a
 
 
 def _row_keys(codes: Codes) -> list[Any]:

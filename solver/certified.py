@@ -80,6 +80,10 @@ class BoundaryRing:
         ``(n, k)`` the contact states along that edge, ``-1`` where unknown.
     edge_exact
         ``(n,)`` the edge is a straight piece of the boundary (to the method's accuracy).
+    edge_margin
+        ``(n,)`` on a type-2 edge, the largest margin of its sticking contact's force in its cone
+        along it, relative to the force (:func:`~solver.face_mechanics.face_margins`); NaN elsewhere.
+        ``None`` when the method did not compute them.
     """
 
     points: FloatArray
@@ -90,6 +94,7 @@ class BoundaryRing:
     edge_type: NDArray[np.int8]
     edge_states: Codes
     edge_exact: NDArray[np.bool_]
+    edge_margin: FloatArray | None = None
 
     def __len__(self) -> int:
         return int(self.points.shape[0])

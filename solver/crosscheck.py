@@ -9,7 +9,8 @@ each polygon is within its own certified bound of the same region, so
 with a numerical slack of :data:`SLACK` stance scales. Labels are compared along the boundary,
 not by direction (a straight piece is a single direction): each typed piece of one method is
 sampled away from its ends and the other method's label is read at the nearest boundary point,
-both ways; corners (within :func:`margin` of a piece's end) are not judged.
+both ways; corners (within :func:`margin` of a piece's end) are not judged, nor are faces whose
+sticking contact stays as close to sliding as the state rule resolves (:data:`RESOLVED`).
 
 Both boundaries are laid out as one polyline and all samples of both methods are projected in one
 pass (:func:`solver.nearest.nearest_on_boundaries`, exact for every sample near enough to be
@@ -39,6 +40,16 @@ FloatArray = NDArray[np.float64]
 SLACK = 5e-9
 #: Label samples per boundary piece, at most.
 MAX_SAMPLES = 16
+#: A type-2 piece whose sticking contact's force stays within this fraction of itself of sliding all
+#: along (:attr:`~solver.boundary_pieces.BoundaryPiece.margin`) has a label at the resolution of the
+#: state rule, and is not judged. Sliding is read to :data:`~solver.contact_state.SLIDE_TOL` (1e-4)
+#: of the force, or where the cone's multiplier exceeds the margin: on such a face the SOCP's
+#: default answers land inside it (their direction a few 1e-6 rad off its normal, its objective flat
+#: to the solver's accuracy) with a margin of a few 1e-4 and a multiplier as large, the face's
+#: end's, so both labels describe its forces. Such faces took 15 of the 37 disagreements on 80 000
+#: random tame stances at the default tolerance (faces 11-180 tolerances long, margins 2e-5 to
+#: 7.5e-4) and are about 0.5% of the two methods' faces there, few of their length.
+RESOLVED = 1e-3
 
 
 @dataclass(frozen=True)
@@ -62,6 +73,9 @@ class Crosscheck:
     labels_agree, label_mismatches, labels_compared
         Whether the boundary types agree where both are known, the first disagreements, and the
         number of points compared.
+    unresolved_faces
+        Type-2 pieces of either method not judged, their label at the state rule's resolution
+        (:data:`RESOLVED`).
     """
 
     status: str
@@ -77,6 +91,7 @@ class Crosscheck:
     labels_agree: bool = True
     label_mismatches: list[dict[str, Any]] = field(default_factory=list)
     labels_compared: int = 0
+    unresolved_faces: int = 0
     inner_bound_only: bool = False
 
     def to_dict(self) -> dict[str, Any]:
@@ -95,6 +110,7 @@ class Crosscheck:
                 labels_agree=self.labels_agree,
                 labels_compared=self.labels_compared,
                 label_mismatches=self.label_mismatches,
+                unresolved_faces=self.unresolved_faces,
             )
         if self.inner_bound_only:
             out["inner_bound_only"] = True
@@ -167,7 +183,7 @@ def _layout(regions: tuple[CertifiedRegion, CertifiedRegion]) -> _Layout:
     at_bounds = cs[bounds]
     n_first = len(runs[0])
     first = np.array([0, bounds[n_first], bounds[-1]], np.intp)
-    type_list = [p.type if p.type in (1, 2, 3) else 0 for p in pieces]
+    type_list = [p.type if p.type in (1, 3) or (p.type == 2 and not p.margin < RESOLVED) else 0 for p in pieces]
     n_second = len(pieces) - n_first
     region = np.array([0] * n_first + [1] * n_second, np.intp)
     return _Layout(starts, ends, cs[:-1], seg, piece, at_bounds[:-1], at_bounds[1:] - at_bounds[:-1],
@@ -301,8 +317,10 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     step = max(scale / 60, socp.tolerance)  # a few samples a piece find a wrong label; more cost time
     reach = haus + allowed + 3 * socp.tolerance
     centre = complex(*(poly.sum(axis=0) / len(poly)).tolist())
-    bad, compared = _label_mismatches(_layout((analytic, socp)), m, step, reach, centre)
+    lay = _layout((analytic, socp))
+    bad, compared = _label_mismatches(lay, m, step, reach, centre)
     agree = haus <= allowed and not bad and _statuses_agree(socp, analytic)
+    unresolved = sum(p.type == 2 and p.margin < RESOLVED for r in (analytic, socp) for p in r.boundary)
     return Crosscheck("compared", bool(agree), hausdorff=haus, direction=u, allowed=allowed,
                       analytic_excess=-lo, area_relative_difference=area_rel, labels_agree=not bad,
-                      label_mismatches=bad[:20], labels_compared=compared, **common)
+                      label_mismatches=bad[:20], labels_compared=compared, unresolved_faces=unresolved, **common)

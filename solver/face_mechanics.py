@@ -8,6 +8,8 @@ quadratic in :math:`\lambda` (:func:`face_end`). The forces at *G* come from the
 equilibrium (:func:`face_model`: the sliding contacts' directions at *F*, the position along the
 face), so one support point on the face is enough; :func:`balances` checks that a point's forces
 hold the body as a support point's do. :mod:`solver.junction` places the ring's junctions with them.
+:func:`face_margins` gives, for each face edge of a ring, how far its sticking contact gets from
+sliding along it: how surely the face's label is resolved.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from numpy.typing import NDArray
 
 from solver.contact_state import SLIDING, STICKING, cone_margins
 
-__all__ = ["FEASIBLE", "MAX_REACH", "balances", "face_end", "face_model"]
+__all__ = ["FEASIBLE", "MAX_REACH", "balances", "face_end", "face_margins", "face_model"]
 
 FloatArray = NDArray[np.float64]
 Codes = NDArray[np.int8]
@@ -191,3 +193,50 @@ def balances(x: FloatArray, fj: FloatArray, positions: FloatArray) -> bool:
     force_res = max(abs(sx), abs(sy), abs(sz - 1.0))
     moment_res = max(abs(mx), abs(my), abs(mz))
     return force_res <= FEASIBLE * big and moment_res <= FEASIBLE * big * size
+
+
+#: Where along an edge its sticking contact's margin is evaluated: the margin of forces affine
+#: along the edge is concave in the position, so 33 even samples find its top to within a
+#: thousandth of its rise from the ends.
+_ALONG = np.linspace(0.0, 1.0, 33)
+
+
+def face_margins(forces: FloatArray, edge_type: NDArray[np.int8], edge_states: Codes, normals: FloatArray,
+                 mu: FloatArray) -> FloatArray:
+    r"""For each type-2 edge of a ring, the largest margin of its sticking contact along it, relative to its force.
+
+    Edge *i* runs from ring point *i* to *i + 1*; on a face the forces are affine between its two
+    ends' (``forces`` ``(n, k, 3)`` at the points), and the sticking contact *c* of the edge's
+    states has margin :math:`(\mu_c n_c\cdot f_c - \|f_{c,t}\|) / \|f_c\|` along it. Near zero all
+    along, the face's contact is as close to sliding as the state rule resolves
+    (:data:`~solver.contact_state.SLIDE_TOL`): either label describes its forces.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)``; NaN for every edge that is not type 2 with one sticking contact.
+
+    Examples
+    --------
+    >>> n, mu = np.array([[0, 0, 1.0]] * 3), np.full(3, 0.5)
+    >>> f = np.array([[[0.5, 0, 1], [0.5, 0, 1], [0, 0, 1]], [[0.5, 0, 1], [0.5, 0, 1], [0.5, 0, 1]]])
+    >>> m = face_margins(f, np.array([2, 3], np.int8), np.array([[1, 1, 2], [1, 1, 1]], np.int8), n, mu)
+    >>> round(float(m[0]), 12), bool(np.isnan(m[1]))
+    (0.5, True)
+    """
+    n = len(edge_type)
+    out = np.full(n, np.nan)
+    stick = edge_states == STICKING
+    edges = np.flatnonzero((edge_type == 2) & (stick.sum(axis=1) == 1))
+    if len(edges) == 0:
+        return out
+    c = stick[edges].argmax(axis=1)
+    f0, f1 = forces[edges, c], forces[(edges + 1) % n, c]  # (m, 3)
+    f = f0[:, None, :] + _ALONG[None, :, None] * (f1 - f0)[:, None, :]  # (m, samples, 3)
+    nc = normals[c][:, None, :]
+    fn = np.einsum("msi,mi->ms", f, normals[c])
+    ft = f - fn[..., None] * nc
+    margin = mu[c][:, None] * fn - np.sqrt(np.einsum("msi,msi->ms", ft, ft))
+    norm = np.sqrt(np.einsum("msi,msi->ms", f, f))
+    out[edges] = (margin / np.maximum(norm, 1e-300)).max(axis=1)
+    return out

@@ -22,6 +22,7 @@ from solver.certified import CLIP, LIFTED, BoundaryRing
 from solver.contact_state import LIFT_TOL, point_type, state_codes
 from solver.face_ends import Precise
 from solver.face_lift import split_at_lift
+from solver.face_mechanics import face_margins
 from solver.junction import place_junctions
 from solver.stance import Stance
 from solver.support_ring import SupportRing, chord_gaps
@@ -89,7 +90,7 @@ def certified_ring(stance: Stance, ring: SupportRing, clip_box: tuple[float, flo
                               edge_states, np.frombuffer(bytearray(exact), np.bool_)), stance.normals, stance.mu,
                              ring.etol, stance.positions, types, precise, spread)
     (p, nrm, h, f, c, et, es, ex), _ = split_at_lift(arrays, LIFT_TOL, shortest)  # _spliced certifies them
-    out = BoundaryRing(p, nrm, h, f * stance.weight, c, et, es, ex)
+    out = BoundaryRing(p, nrm, h, f * stance.weight, c, et, es, ex, face_margins(f, et, es, stance.normals, stance.mu))
     if len(p) == n:
         gaps, corners = [ring.gap[s] for s in order], [ring.corner[s] for s in order]
     else:

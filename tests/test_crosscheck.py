@@ -435,6 +435,13 @@ def test_cone_multipliers_tell_sliding_on_a_nearly_straight_curve(name, monkeypa
     real = ring.row_states
     monkeypatch.setattr(ring, "row_states", lambda rows, n, mu, start, duals=None: real(rows, n, mu, start))
     blind = compute_region(data)
+    if name == "flat_curve_a":
+        # By margins alone a stretch 9.6 tolerances long reads as a face whose sticking contact gets
+        # only 1.3e-4 of its force from sliding: a label at the state rule's resolution, which the
+        # cross-check leaves out (crosscheck.RESOLVED); judged, it is a disagreement.
+        assert blind.crosscheck.unresolved_faces == 1
+        monkeypatch.setattr(xc, "RESOLVED", 0.0)
+        blind = compute_region(data)
     assert not blind.crosscheck.labels_agree  # the check sees the margins-only labels
     assert {m["method"] for m in blind.crosscheck.to_dict()["label_mismatches"]} >= {"socp"}
 
@@ -571,7 +578,8 @@ def test_a_face_whose_sticking_contact_s_slip_turns_by_less_than_a_right_angle_i
     # hunt labels it, at 21% more solves at 3e-7: not done). In the last the sticking contact's
     # force stays within the state rule's tolerance of its cone along the whole face: every point
     # found on it reads all-sliding. Both leave the face unlabelled (a transition, not judged)
-    # instead of calling it type 3.
+    # instead of calling it type 3; blind, the SOCP calls it type 3, and that face's label is one the
+    # cross-check leaves out (its margin peaks at 2.8e-4 of the force, under crosscheck.RESOLVED).
     data = json.loads((Path(__file__).parent / "cases" / "hidden_faces_slip.json").read_text())[case]
     tol = data["relative_tolerance"] * Stance.from_dict(data["stance"]).diameter
     labelled = case in (0, 2)
@@ -591,6 +599,9 @@ def test_a_face_whose_sticking_contact_s_slip_turns_by_less_than_a_right_angle_i
     assert reg.crosscheck.agree and reg.crosscheck.labels_agree, reg.crosscheck.to_dict()
     assert found(reg)
     monkeypatch.setattr(support_ring, "_SLIP_COS2", 0.0)  # the right angle
+    if case == 3:  # that face's label is at the state rule's resolution: the cross-check leaves it out
+        assert sum(p.type == 2 and p.margin < xc.RESOLVED for p in reg.analytic.boundary) == 1 == reg.crosscheck.unresolved_faces
+        monkeypatch.setattr(xc, "RESOLVED", 0.0)
     blind = compute_region(data["stance"], tolerance=tol)
     assert not blind.crosscheck.labels_agree and not found(blind)
 
