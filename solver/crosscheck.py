@@ -317,8 +317,7 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     step = max(scale / 60, socp.tolerance)  # a few samples a piece find a wrong label; more cost time
     reach = haus + allowed + 3 * socp.tolerance
     centre = complex(*(poly.sum(axis=0) / len(poly)).tolist())
-    lay = _layout((analytic, socp))
-    bad, compared = _label_mismatches(lay, m, step, reach, centre)
+    bad, compared = _label_mismatches(_layout((analytic, socp)), m, step, reach, centre)
     agree = haus <= allowed and not bad and _statuses_agree(socp, analytic)
     unresolved = sum(p.type == 2 and p.margin < RESOLVED for r in (analytic, socp) for p in r.boundary)
     return Crosscheck("compared", bool(agree), hausdorff=haus, direction=u, allowed=allowed,
