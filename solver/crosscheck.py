@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from solver.boundary_pieces import BoundaryPiece
 from solver.certified import CertifiedRegion
 from solver.nearest import ComplexArray, nearest_on_boundaries
 from solver.polygon import support_difference
@@ -183,12 +184,17 @@ def _layout(regions: tuple[CertifiedRegion, CertifiedRegion]) -> _Layout:
     at_bounds = cs[bounds]
     n_first = len(runs[0])
     first = np.array([0, bounds[n_first], bounds[-1]], np.intp)
-    type_list = [p.type if p.type in (1, 3) or (p.type == 2 and not p.margin < RESOLVED) else 0 for p in pieces]
+    type_list = [p.type if p.type in (1, 2, 3) and not _unresolved(p) else 0 for p in pieces]
     n_second = len(pieces) - n_first
     region = np.array([0] * n_first + [1] * n_second, np.intp)
     return _Layout(starts, ends, cs[:-1], seg, piece, at_bounds[:-1], at_bounds[1:] - at_bounds[:-1],
                    np.array(type_list, np.int8), region, first, np.array([1] * n_first + [0] * n_second, np.intp),
                    delta, at_bounds.tolist(), type_list)
+
+
+def _unresolved(piece: BoundaryPiece) -> bool:
+    """Whether a piece is a face whose label is at the state rule's resolution (:data:`RESOLVED`): not judged."""
+    return piece.type == 2 and piece.margin < RESOLVED
 
 
 #: Sample slots of a piece (its first ``n`` are used).
@@ -319,7 +325,7 @@ def crosscheck(socp: CertifiedRegion, analytic: CertifiedRegion, slack: float | 
     centre = complex(*(poly.sum(axis=0) / len(poly)).tolist())
     bad, compared = _label_mismatches(_layout((analytic, socp)), m, step, reach, centre)
     agree = haus <= allowed and not bad and _statuses_agree(socp, analytic)
-    unresolved = sum(p.type == 2 and p.margin < RESOLVED for r in (analytic, socp) for p in r.boundary)
+    unresolved = sum(_unresolved(p) for r in (analytic, socp) for p in r.boundary)
     return Crosscheck("compared", bool(agree), hausdorff=haus, direction=u, allowed=allowed,
                       analytic_excess=-lo, area_relative_difference=area_rel, labels_agree=not bad,
                       label_mismatches=bad[:20], labels_compared=compared, unresolved_faces=unresolved, **common)

@@ -21,13 +21,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.contact_state import LIFTED, point_type
+from solver.ring_edit import Ring
 
 __all__ = ["split_at_lift"]
 
 FloatArray = NDArray[np.float64]
 Codes = NDArray[np.int8]
-#: The arrays of a labelled ring (as :class:`~solver.certified.BoundaryRing`'s fields, in its order).
-Ring = tuple[FloatArray, FloatArray, FloatArray, FloatArray, Codes, NDArray[np.int8], Codes, NDArray[np.bool_]]
 #: A junction goes where the force is this factor above the level, so that its own reading (not lifted)
 #: survives the rounding of the reported forces (12 decimals: 1e-7 of a force at the level of 1e-5).
 _PAST = 1 + 1e-6

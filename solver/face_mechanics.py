@@ -231,12 +231,9 @@ def face_margins(forces: FloatArray, edge_type: NDArray[np.int8], edge_states: C
     if len(edges) == 0:
         return out
     c = stick[edges].argmax(axis=1)
-    f0, f1 = forces[edges, c], forces[(edges + 1) % n, c]  # (m, 3)
-    f = f0[:, None, :] + _ALONG[None, :, None] * (f1 - f0)[:, None, :]  # (m, samples, 3)
-    nc = normals[c][:, None, :]
-    fn = np.einsum("msi,mi->ms", f, normals[c])
-    ft = f - fn[..., None] * nc
-    margin = mu[c][:, None] * fn - np.sqrt(np.einsum("msi,msi->ms", ft, ft))
-    norm = np.sqrt(np.einsum("msi,msi->ms", f, f))
-    out[edges] = (margin / np.maximum(norm, 1e-300)).max(axis=1)
+    f0 = forces[edges]  # (m, k, 3): every contact, read by the state rule's own cone_margins
+    f = f0[:, None] + _ALONG[None, :, None, None] * (forces[(edges + 1) % n] - f0)[:, None]  # (m, samples, k, 3)
+    margin, _, norm = cone_margins(f, normals, mu)
+    at = np.arange(len(edges))
+    out[edges] = (margin[at, :, c] / np.maximum(norm[at, :, c], 1e-300)).max(axis=1)
     return out
